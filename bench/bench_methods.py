@@ -5,7 +5,8 @@ dataset: 70 held + 35 failed grasps, seed 0), the ideal one with each violation 
 paper's model dialled up alone (to its default value), and the example picks in
 ``shared/examples/proxy_picks`` that can be read — it fits every method and prints:
 
-* fit time per pick: median and p99 of single-pick fits, and per pick in one batch;
+* fit time per pick: median and p99 of single-pick fits, and per pick in one batch (the
+  median of five passes for a vectorised batch; the paper's is a loop of single fits);
   picks per second in a batch, and how many times faster than ``--method paper``'s time
   per pick that batch is (``xpaper``);
 * median localisation error (cm) and orientation error (degrees) per outcome, and the
@@ -57,6 +58,9 @@ VIOLATIONS: dict[str, tuple[str, ...]] = {
                        "torque_drift_sigma_nm_s"),
     "stamp jitter, probe noise": ("stamp_jitter_sigma_s", "probe_noise_sigma_m"),
 }
+
+#: Passes of a vectorised batch whose median time is reported.
+BATCH_REPEATS = 5
 
 IDEAL, DEFAULT, PROXY = "ideal", "default (reference)", "proxy_picks (examples)"
 
@@ -125,9 +129,14 @@ def bench(name: str, root: Path, methods: list[str]) -> list[Row]:
     rows = []
     for method in methods:
         solver = METHODS[method]
-        t0 = time.perf_counter()
-        batch = solver.fit_batch(windows, stems)
-        batch_s = (time.perf_counter() - t0) / max(len(windows), 1)
+        # the paper's batch is a loop of single fits (one pass); a vectorised batch is timed
+        # as the median of a few passes, like the single fits' median
+        times = []
+        for _ in range(1 if method == "paper" else BATCH_REPEATS):
+            t0 = time.perf_counter()
+            batch = solver.fit_batch(windows, stems)
+            times.append(time.perf_counter() - t0)
+        batch_s = float(np.median(times)) / max(len(windows), 1)
         if method == "paper":   # its batch is a loop of single fits: reuse their times
             single = np.array([e.runtime_s for e in batch])
         else:

@@ -12,8 +12,8 @@ import pedloc.solvers.fused as fused
 from pedloc.errors import ConfigError
 from pedloc.model import mse
 from pedloc.solvers import METHODS, FusedOptions
-from pedloc.solvers.fused_signal import pack
-from pedloc.solvers.fused_spring import paper_mse
+from pedloc.solvers.fused_signal import flatten
+from pedloc.solvers.fused_spring import paper_mse, paper_terms
 
 from .synthetic import R_O, STEM, make_window, stem_direction
 
@@ -145,7 +145,8 @@ def test_tiny_window_is_flagged() -> None:
 
 
 def _context(window_kwargs: dict, **options: object) -> tuple[fused._Context, np.ndarray]:
-    ctx = fused._context(pack([make_window(**window_kwargs)], [STEM]), FusedOptions(**options))
+    opts = FusedOptions(**options)
+    ctx = fused._context(fused._packed([make_window(**window_kwargs)], [STEM], opts), opts)
     x = np.zeros((1, fused._NX))
     x[0, :3] = ctx.x0[0, :3] + [0.003, -0.002, 0.001]
     x[0, 3:6] = [0.002, -0.001, 0.003]
@@ -204,16 +205,20 @@ def test_gradients_match_finite_differences(angle: float) -> None:
 
 
 def test_gauss_newton_matrix_matches_finite_differences() -> None:
-    """At an exact solution (zero residuals, no noise) J^T W J is the derivative of J^T W r."""
-    ctx = fused._context(pack([make_window(angle_deg=50.0, stem_end_m=0.02)], [STEM]),
-                         FusedOptions())
+    """At an exact solution (zero residuals, no noise) J^T W J is the derivative of J^T W r
+    (every sample: a bin's mean is exact to second order in its motion only)."""
+    opts = FusedOptions(max_bins=0)
+    ctx = fused._context(fused._packed([make_window(angle_deg=50.0, stem_end_m=0.02)], [STEM],
+                                       opts), opts)
     ctx.taut[:] = 1.0       # (a taut stem: off the tension-only hinge's bend at rest)
     ctx.slack[:] = 0.0
     x = np.zeros((1, fused._NX))
     x[0, :3] = R_O - ctx.p.origin[0]
     x[0, 6:9] = [STEM.rest_length, 1 / STEM.stiffness, 0.02]
     h, _ = fused._blocks(ctx, fused._linearise(ctx, x))
-    assert np.all(fused._linearise(ctx, x).chi2[0] < 1e-12)
+    # zero, but for the rounding of the chi-squares' quadratic forms (sums of ~1e6)
+    scale = np.abs(ctx.q_u[0]).max()
+    assert np.all(fused._linearise(ctx, x).chi2[0] < 1e-13 * scale)
     eps = 1e-7
     for block in range(4):
         fd = np.empty((fused._NX, fused._NX))
@@ -235,7 +240,7 @@ def test_errors_in_variables_correction_removes_the_lines_bias() -> None:
     raw, corrected = [], []
     for _ in range(150):
         window = make_window(angle_deg=0.0, force_noise_n=0.1, torque_noise_nm=0.003, rng=rng)
-        ctx = fused._context(pack([window], [STEM]), FusedOptions())
+        ctx = fused._context(fused._packed([window], [STEM], FusedOptions()), FusedOptions())
         x = ctx.x0.copy()
         x[0, :3] = R_O - ctx.p.origin[0]
         y1 = np.concatenate(([1.0], ctx.tmap[0] @ x[0]))
@@ -266,10 +271,10 @@ def test_final_mse_and_spring_part_are_the_papers() -> None:
 def test_spring_part_is_moved_out_of_a_slack_stem() -> None:
     """A start inside the rest length is moved along the force until every sample is taut."""
     window = make_window(angle_deg=30.0)
-    ctx = fused._context(pack([window], [STEM]), FusedOptions())
-    inside = (R_O - 0.004 * stem_direction() - ctx.p.origin[0])[None, None]
-    moved, _ = paper_mse(ctx.paper, inside, taut=0)
-    dist = np.linalg.norm(moved[0, 0] + ctx.p.origin[0] - window.fruit_w, axis=1)
+    flat = flatten([window], [STEM])
+    inside = (R_O - 0.004 * stem_direction() - flat.origin[0])[None, None]
+    moved, _ = paper_mse(paper_terms(flat), inside, taut=0)
+    dist = np.linalg.norm(moved[0, 0] + flat.origin[0] - window.fruit_w, axis=1)
     assert np.all(dist >= STEM.rest_length)
     assert dist.min() < STEM.rest_length + 1e-3
 

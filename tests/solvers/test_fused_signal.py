@@ -1,20 +1,52 @@
-"""What the fused method reads off a window: packing, noise levels, the hand's acceleration."""
+"""What the fused method reads off a window: the flat layout, noise levels, the hand's
+acceleration, the bins and their packing."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 
 from pedloc.solvers.fused_signal import (
-    acceleration,
+    Flat,
+    bin_means,
     cross,
     cross_rolled,
     dot,
+    flatten,
     pack,
     robust_sigma,
 )
+from pedloc.solvers.fused_signal import acceleration as _acceleration
 
 from .synthetic import STEM, make_window
+
+
+def _flat(pos: Sequence[np.ndarray], t: Sequence[np.ndarray]) -> Flat:
+    """A Flat of windows given only by their positions (3, n) and stamps (n,)."""
+    counts = np.array([p.shape[1] for p in pos], dtype=np.intp)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.intp)
+    allpos = np.concatenate(pos, axis=1)
+    zero = np.zeros_like(allpos)
+    m = counts.size
+    return Flat(force=zero, torque=zero, fruit=zero, pos=allpos, stamp=np.concatenate(t),
+                starts=starts, counts=counts, origin=np.zeros((m, 3)),
+                rot0=np.repeat(np.eye(3)[None], m, axis=0), k0=np.ones(m), l0=np.ones(m))
+
+
+def acceleration(pos: Sequence[np.ndarray], t: Sequence[np.ndarray], span: float = 0.02
+                 ) -> list[np.ndarray]:
+    """Each window's acceleration, from one flat pass over all of them."""
+    flat = _flat(pos, t)
+    acc, _ = _acceleration(flat, span)
+    return np.split(acc, flat.starts[1:])
+
+
+def _sigma(x: Sequence[np.ndarray]) -> np.ndarray:
+    """robust_sigma of windows given as (3 g, n) arrays, laid end to end."""
+    flat = _flat([np.zeros((3, a.shape[1])) for a in x], [np.zeros(a.shape[1]) for a in x])
+    return robust_sigma(np.concatenate(x, axis=1), flat)
 
 
 def _ramp(n: int = 400, dt: float = 0.002, ramp_s: float = 0.12, speed: float = 0.1
@@ -31,12 +63,29 @@ def _ramp(n: int = 400, dt: float = 0.002, ramp_s: float = 0.12, speed: float = 
 
 def test_acceleration_follows_a_smooth_ramp() -> None:
     t, pos, a_true = _ramp()
-    acc, dt = acceleration(pos[None], t[None], np.array([t.size]), 0.02)
+    acc, dt = _acceleration(_flat([pos], [t]), 0.02)
     assert dt[0] == pytest.approx(0.002)
     inside = slice(20, 330)
     # a triangle-weighted mean over ~80 ms: close to the truth, which it smooths
-    assert np.max(np.abs(acc[0, inside] - a_true[inside])) < 0.15 * a_true.max()
-    assert np.max(np.abs(acc[0, 250:330])) < 1e-9       # cruise
+    assert np.max(np.abs(acc[inside] - a_true[inside])) < 0.15 * a_true.max()
+    assert np.max(np.abs(acc[250:330])) < 1e-9       # cruise
+
+
+def test_acceleration_is_the_triangle_means_second_difference() -> None:
+    """Hand-computed: H = 2 samples, positions along x extended back by the first one."""
+    t = np.arange(9) * 0.01
+    s = np.array([0.0, 0.0, 1.0, 3.0, 6.0, 10.0, 15.0, 21.0, 28.0]) * 1e-3
+    pos = np.stack((s, 0 * s, 0 * s))
+    acc = acceleration([pos], [t], span=0.02)[0]
+    ext = np.concatenate(([0.0] * 3, s))             # 2 H - 1 samples before the start
+    tri = np.convolve(ext, [1, 2, 1])[1:-1] / 4.0    # triangle means, centred
+    i = np.arange(3, 3 + 5)                          # samples 0..4 (= n - 2 H); then held
+    want = (tri[i + 2] - 2 * tri[i] + tri[i - 2]) / (2 * 0.01) ** 2
+    np.testing.assert_allclose(acc[:5], want, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(acc[5:], want[-1], rtol=1e-9)
+    # a constant second difference of 1 mm from the second sample on: 10 m/s^2 where the
+    # stencil (samples i - 3 .. i + 3) sees only that
+    assert acc[4] == pytest.approx(1e-3 / 0.01**2, rel=1e-9)
 
 
 def test_acceleration_ignores_a_slow_interpolated_pose_stream() -> None:
@@ -44,76 +93,104 @@ def test_acceleration_ignores_a_slow_interpolated_pose_stream() -> None:
     t, pos, _ = _ramp()
     keys = np.arange(0, t.size, 4)
     slow = np.stack([np.interp(t, t[keys], pos[k, keys]) for k in range(3)])
-    fast, _ = acceleration(pos[None], t[None], np.array([t.size]), 0.02)
-    interp, _ = acceleration(slow[None], t[None], np.array([t.size]), 0.02)
+    fast, interp = acceleration([pos], [t])[0], acceleration([slow], [t])[0]
     assert np.max(np.abs(interp - fast)) < 0.05 * np.max(np.abs(fast))
 
 
-def test_acceleration_batch_matches_single() -> None:
+def test_acceleration_end_to_end_matches_one_by_one() -> None:
     t, pos, _ = _ramp()
-    padded = np.concatenate((pos, np.repeat(pos[:, -1:], 60, axis=1)), axis=1)
-    tp = np.concatenate((t, np.repeat(t[-1:], 60)))
-    one, _ = acceleration(pos[None], t[None], np.array([t.size]), 0.02)
-    both, _ = acceleration(np.stack((padded, padded)), np.stack((tp, tp)),
-                           np.array([t.size, t.size]), 0.02)
-    np.testing.assert_allclose(both[:, : t.size], np.repeat(one, 2, axis=0), atol=1e-9)
-    for n in (3, 4, 9, 41):      # short windows shorten the stencil
-        short, _ = acceleration(pos[None, :, :n], t[None, :n], np.array([n]), 0.02)
-        pair, _ = acceleration(np.stack((pos[:, :n],) * 2), np.stack((t[:n],) * 2),
-                               np.array([n, n]), 0.02)
-        np.testing.assert_allclose(pair[0], short[0], atol=1e-9)
+    sizes = (400, 250, 1, 2, 3, 4, 9, 41)       # short windows shorten the stencil
+    both = acceleration([pos[:, :n] for n in sizes], [t[:n] for n in sizes])
+    for n, got in zip(sizes, both, strict=True):
+        np.testing.assert_allclose(got, acceleration([pos[:, :n]], [t[:n]])[0], atol=1e-9)
+    assert np.all(both[2] == 0.0)
+    assert np.all(both[3] == 0.0)
 
 
 def test_robust_sigma_measures_white_noise_and_shrugs_off_spikes() -> None:
     rng = np.random.default_rng(0)
-    x = rng.normal(size=(1, 6, 3000)) * np.array([0.07] * 3 + [0.003] * 3)[None, :, None]
-    sig = robust_sigma(x, None)[0]
+    x = rng.normal(size=(6, 3000)) * np.array([0.07] * 3 + [0.003] * 3)[:, None]
+    sig = _sigma([x])[0]
     np.testing.assert_allclose(sig, [0.07, 0.003], rtol=0.05)
     spiky = x.copy()
-    spiky[0, 0, ::100] += 5.0                           # 1 % of samples, 70 sigma
-    assert robust_sigma(spiky, None)[0, 0] < 1.25 * 0.07
+    spiky[0, ::100] += 5.0                           # 1 % of samples, 70 sigma
+    assert _sigma([spiky])[0, 0] < 1.25 * 0.07
 
 
 def test_robust_sigma_moves_smoothly_with_each_sample() -> None:
     rng = np.random.default_rng(1)
-    x = rng.normal(size=(1, 3, 301)) * 0.05
-    a, b = robust_sigma(x[:, :, 1:], None)[0, 0], robust_sigma(x, None)[0, 0]
+    x = rng.normal(size=(3, 301)) * 0.05
+    a, b = _sigma([x[:, 1:]])[0, 0], _sigma([x])[0, 0]
     assert abs(a - b) < 0.02 * a            # one sample more: a fraction of a percent
 
 
-def test_robust_sigma_with_padding_equals_unpadded() -> None:
+def test_robust_sigma_end_to_end_equals_one_by_one() -> None:
     rng = np.random.default_rng(2)
-    x = rng.normal(size=(2, 6, 500))
-    mask = np.ones((2, 500))
-    mask[1, 350:] = 0.0
-    np.testing.assert_allclose(robust_sigma(x, mask)[1], robust_sigma(x[1:, :, :350], None)[0],
-                               rtol=1e-12)
+    parts = [rng.normal(size=(6, n)) * (1 + j) for j, n in enumerate((500, 350, 2, 40))]
+    both = _sigma(parts)
+    for j, x in enumerate(parts):
+        np.testing.assert_allclose(both[j], _sigma([x])[0], rtol=1e-12)
+    assert np.all(both[2] == 0.0)                      # under three samples: none
+
+
+def test_bins_are_runs_of_consecutive_samples() -> None:
+    sizes = (1000, 130, 128, 40)
+    flat = _flat([np.zeros((3, n)) for n in sizes], [np.zeros(n) for n in sizes])
+    bins = bin_means(flat, 128)
+    # b = ceil(n / 128) samples per bin, counted back from the last; the first holds the rest
+    np.testing.assert_array_equal(bins.n_bins, [125, 65, 128, 40])
+    for j, (n, b) in enumerate(zip(sizes, (8, 2, 1, 1), strict=True)):
+        sl = slice(bins.offsets[j], bins.offsets[j] + bins.n_bins[j])
+        counts = bins.counts[sl]
+        assert counts.sum() == n
+        np.testing.assert_array_equal(counts[1:], b)
+        assert 1 <= counts[0] <= b
+        np.testing.assert_array_equal(bins.starts[sl], flat.starts[j] + np.concatenate(
+            ([0], np.cumsum(counts)[:-1])))
+    # means are exact for data linear in the sample index
+    line = np.arange(flat.stamp.size, dtype=float)
+    mid = bins.starts + (bins.counts - 1) / 2
+    np.testing.assert_allclose(bins.means(line[None])[0], mid)
+    assert bin_means(flat, 0).identity
+    assert bin_means(flat, 2000).identity
 
 
 def test_pack_batch_matches_single() -> None:
     rng = np.random.default_rng(3)
     windows = [make_window(angle_deg=a, n=n, force_noise_n=0.05, torque_noise_nm=0.003, rng=rng)
                for a, n in ((0.0, 90), (40.0, 130))]
-    both = pack(windows, [STEM, STEM])
+
+    def packed(ws: list) -> object:
+        flat = flatten(ws, [STEM] * len(ws))
+        bins = bin_means(flat, 0)
+        means = np.stack((flat.force, flat.torque, flat.fruit, flat.pos))
+        var = np.arange(4 * flat.stamp.size, dtype=float).reshape(4, -1)
+        return pack(flat, bins, means, var, np.ones((len(ws), 2)), range(len(ws)))
+
+    both = packed(windows)
     assert both.mask is not None
     assert both.mask[0].sum() == 90
     for j, w in enumerate(windows):
-        one = pack([w], [STEM])
+        one = packed([w])
         n = w.n_samples
         for name in ("force", "torque", "fruit", "pos"):
             np.testing.assert_allclose(getattr(both, name)[j, :, :n], getattr(one, name)[0],
                                        atol=1e-12)
+        np.testing.assert_allclose(both.pos0[j], one.pos0[0])
         # the torque is about r_a0, where positions are centred
         np.testing.assert_allclose(one.torque[0] + cross(np.broadcast_to(
             w.fruit_w[0][None, :, None], one.force.shape), one.force)[0], w.torque_w.T,
             atol=1e-12)
         np.testing.assert_allclose(one.fruit[0, :, 0], 0.0, atol=1e-15)
+        np.testing.assert_allclose(one.pos0[0], w.sensor2world_pos[0] - w.fruit_w[0])
         # the rolled rows: x, y, z, x, y of each array, the arrays views of them
-        for packed in (one, both):
-            rolled = packed.rolled
+        for p in (one, both):
+            rolled = p.rolled
             np.testing.assert_array_equal(rolled[:, :, 3:], rolled[:, :, :2])
-            assert np.shares_memory(packed.force, rolled)
-            np.testing.assert_array_equal(rolled[:, 1, :3], packed.torque)
+            assert np.shares_memory(p.force, rolled)
+            np.testing.assert_array_equal(rolled[:, 1, :3], p.torque)
+    # padding repeats the last bin
+    np.testing.assert_array_equal(both.var_f[0, 90:], both.var_f[0, 89])
 
 
 def test_dot_and_cross_are_per_sample() -> None:

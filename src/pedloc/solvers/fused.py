@@ -99,7 +99,8 @@ covariance is a sandwich anyway (below).
 
 Per-sample noise (``fused_signal``)
 -----------------------------------
-:math:`\sigma_F` and :math:`\sigma_\tau` are measured in the window itself, from the
+:math:`\sigma_F` and :math:`\sigma_\tau` are measured in the window itself (every raw
+sample), from the
 second differences of the force and of the torque about the sensor (a smooth pull has
 nearly none): their mean square, clipped at three times their mean-absolute scale (robust
 to a few spikes, and smooth in every sample, as a median is not), floored. While the
@@ -112,17 +113,34 @@ interpolation kinks a short difference turns into spikes), with accelerations be
 samples in every block (:math:`n_c` samples per ``inertia_correlation_s``: the inertial
 error does not average down).
 
+Bins
+----
+The blocks below are fitted to means of ``b = ceil(n / max_bins)`` consecutive samples
+(``max_bins`` = 96; ``fused_signal``): a bin's force, torque and positions are its
+samples' means, its weight the inverse variance of its mean force
+(:math:`c^2/\sum_i\sigma_{F,i}^2` for :math:`c` samples; inertia included), its torque
+and white force noise :math:`\sigma^2/c`. The torque block is linear in the data, so
+exact on means; the others are smooth over a bin (second order in its motion). The
+variance components count raw samples: a bin's chi-square is its samples' less their
+scatter about its mean, which is white noise at the measured level, so its expectation
+is added back. Bins hold equally many samples (uneven counts beat against a slow pose
+stream's period). The fit's cost no longer grows with the sensor's rate, and a batch's
+picks, all between ``max_bins / 2`` and ``max_bins`` bins long, share a few packed
+solves. The paper's MSE (``final_mse``) and the spring part's tension are evaluated
+over every raw sample.
+
 Sufficient statistics
 ---------------------
-The per-sample weights (T's lever, D's stem length) are evaluated once, at the
-closed-form start, and held. T is then a quadratic in :math:`y = (r_T, o)` and D a
-quadratic in the stem end :math:`z = r_O - R_0\delta - \rho\hat b`: their chi-squares and
-gradients come from small matrices summed over the samples once (one product of a
+(Per bin; "sample" here means a bin.) The per-sample weights (T's lever, D's stem
+length) are evaluated once, at the closed-form start, and held. T is then a quadratic in
+:math:`y = (r_T, o)` and D a quadratic in the stem end
+:math:`z = r_O - R_0\delta - \rho\hat b`: their chi-squares and gradients come from
+small matrices summed over the samples once (one product of a
 weights-by-samples matrix with a samples-by-features one). M is evaluated over the
 samples once per linearisation: its whitened Jacobian rows and residuals :math:`V` give
 :math:`VV^T` (its normal equations and chi-square) and the lag-1 products, so its linear
 model is at hand wherever the next step lands. Arrays are component-major,
-``(picks, axis, samples)``; a batch is padded per group of similar window lengths.
+``(picks, axis, bins)``; a batch is padded per group of similar numbers of bins.
 
 Block scales (variance components)
 ----------------------------------
@@ -188,7 +206,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -202,18 +220,23 @@ from ..model import StemModel
 from ..window import Window
 from .base import Estimate
 from .fused_signal import (
+    Bins,
+    Flat,
     Packed,
     acceleration,
+    bin_means,
+    cross,
     cross_rolled,
     dot,
     eigvalsh,
+    flatten,
     matvec,
     pack,
     robust_sigma,
     solve,
     vecdot,
 )
-from .fused_spring import PaperTerms, paper_mse, paper_terms
+from .fused_spring import paper_mse, paper_terms
 
 __all__ = ["BLOCKS", "CHI2_3_95", "FusedMethod", "FusedOptions", "chi2_3_cdf"]
 
@@ -301,6 +324,9 @@ class FusedOptions:
     quality_samples_scale : float
         ``quality`` is multiplied by ``1 - exp(-n / this)``: a window of a few samples
         cannot show the residual structure that would flag a broken assumption.
+    max_bins : int
+        The fit runs on at most this many means of consecutive samples per window (noise
+        levels, acceleration and the paper's MSE use every sample); 0 fits every sample.
     """
 
     blocks: tuple[str, ...] = BLOCKS
@@ -331,6 +357,7 @@ class FusedOptions:
     max_step_m: float = 0.05
     bad_error_m: float = 0.05
     quality_samples_scale: float = 20.0
+    max_bins: int = 96
 
     def __post_init__(self) -> None:
         unknown = [b for b in self.blocks if b not in BLOCKS]
@@ -368,6 +395,8 @@ _RO, _DELTA, _L, _C, _RHO, _S, _O, _T = (slice(0, 3), slice(3, 6), 6, 7, 8, 9, s
 _NX = 14
 _EYE3 = np.eye(3)
 _EYE2 = np.eye(2)
+#: Residuals per sample of the torque, direction and magnitude blocks.
+_DIMS = np.array([3.0, 2.0, 1.0])
 #: Residual degrees of freedom the profiled nuisances take (magnitude block: l - rho, c).
 _PROFILED = np.array([0.0, 0.0, 2.0])
 _EYE_X = np.eye(_NX)
@@ -450,12 +479,12 @@ class _Context:
     side: Array        # (m, 3, 2) one-sided priors (c, s): mid weight, half span, 1/(2 width)
     use: Array         # (4,) block switches
     all_used: bool     # every block on
-    counts: Array      # (m, 3) residuals per data block
-    n_real: Array      # (m,)
+    counts: Array      # (m, 3) residuals per data block (raw samples)
+    within: Array      # (m, 3) of those, the scatter inside the bins (white, at its level)
+    n_samples: Array   # (m,) raw samples
     x0: Array          # (m, 14) the closed-form start (centred coordinates)
     sig_f: Array       # (m,) force noise (floored)
     sig_t: Array       # (m,) torque noise (floored)
-    paper: PaperTerms  # per-sample sums for the paper's MSE
 
 
 def _sym3(s6: Array) -> Array:
@@ -484,7 +513,7 @@ _TEMPLATES: dict[int, tuple[FusedOptions, tuple[Any, ...]]] = {}
 
 
 def _templates(opts: FusedOptions) -> tuple[Array, Array, Array, Array, Array,
-                                            tuple[NDArray[np.intp], NDArray[np.intp], Array]]:
+                                            tuple[NDArray[np.intp], Array]]:
     """Per-option constants: prior weights and means (the pick-independent entries), the
     block switches, the unit vector up and the maps from the weighted sums to the blocks'
     matrices (cached per options object)."""
@@ -513,10 +542,10 @@ def _templates(opts: FusedOptions) -> tuple[Array, Array, Array, Array, Array,
     use = np.array([name in opts.blocks for name in BLOCKS], dtype=float)
     up = -np.asarray(opts.gravity_w, dtype=float)
     up = up / max(float(np.linalg.norm(up)), _TINY)
-    m0, m1 = _stats_maps(opts.eiv_curvature)
-    # only the sums the blocks use: their rows of the two maps, stacked
-    r0, r1 = np.flatnonzero(np.any(m0 != 0, axis=1)), np.flatnonzero(np.any(m1 != 0, axis=1))
-    maps = (r0, r1, np.concatenate((m0[r0], m1[r1])))
+    m0 = _stats_map(opts.eiv_curvature)
+    # only the sums the blocks use: their rows of the map
+    rows = np.flatnonzero(np.any(m0 != 0, axis=1))
+    maps = (rows, m0[rows])
     for a in (w, mean, side, use, up, *maps):
         a.setflags(write=False)
     out = (w, mean, side, use, up, maps)
@@ -531,14 +560,17 @@ _STATS_SIZES = tuple(math.prod(shape) for shape in _STATS_SHAPES)
 _STATS_SLICES = tuple(zip(np.cumsum((0, *_STATS_SIZES))[:-1].tolist(),
                           np.cumsum(_STATS_SIZES).tolist(), strict=True))
 _STATS_LAYOUT = tuple(zip(_STATS_SLICES, _STATS_SHAPES, strict=True))
+#: Rows of per-sample weights the sums are formed with.
+_WEIGHT_ROWS = 15
 
 
-def _stats_maps(beta: float) -> tuple[Array, Array]:
-    """Constant maps from the weighted sums S[row, feature] (12 x 24, flattened) to the
-    blocks' matrices: ``stats = S @ M0 + sigma_F^2 S @ M1``.
+def _stats_map(beta: float) -> Array:
+    """The constant map from the weighted sums S[row, feature] (15 x 24, flattened) to the
+    blocks' matrices: ``stats = S @ M``.
 
     Weight rows: 0-2 wp phi^k, 3 wp |tau|^2, 4 w_d, 5 w_d / |F|^2, 6 kappa, 7 kappa / |F|^2,
-    8 lam, 9 lam / |F|^2, 10 lam phi, 11 lam phi / |F|^2. Feature rows: 0 one, 1-6 F F^T,
+    8 lam, 9 lam / |F|^2, 10 lam phi, 11 lam phi / |F|^2, 12-14 wp phi^k sigma_i^2 (the
+    white force noise of bin i: the torque block's errors-in-variables terms). Feature rows: 0 one, 1-6 F F^T,
     7-9 F, 10-12 a, 13-15 (F.a) F, 16 |a|^2, 17 (F.a)^2, 18-20 p, 21-23 tau x F.
     Laid out: q_t (torque chi2 form in (1, y)), g_t (its corrected half-gradient), a6h (its
     normal matrix: uncorrected minus beta times the correction), c_td (torque-direction
@@ -548,7 +580,7 @@ def _stats_maps(beta: float) -> tuple[Array, Array]:
     (9, 10) map of u.
     """
     size = _STATS_SLICES[-1][1]
-    m0, m1 = np.zeros((12 * 24, size)), np.zeros((12 * 24, size))
+    m0 = np.zeros((_WEIGHT_ROWS * 24, size))
 
     def at(r: int, c: int) -> int:
         return 24 * r + c
@@ -556,9 +588,9 @@ def _stats_maps(beta: float) -> tuple[Array, Array]:
     def ff(i: int, j: int) -> int:                 # F F^T entry (i, j)
         return 1 + _SYM6[3 * i + j]
 
-    def put(mat: int, i: int, j: int, r: int, c: int, coef: float, eiv: bool = False) -> None:
+    def put(mat: int, i: int, j: int, r: int, c: int, coef: float) -> None:
         start = _STATS_SLICES[mat][0]
-        (m1 if eiv else m0)[at(r, c), start + i * _STATS_SHAPES[mat][1] + j] += coef
+        m0[at(r, c), start + i * _STATS_SHAPES[mat][1] + j] += coef
 
     qt, gt, a6h, ctd, qd, gd, sd = range(7)
     blk = ((0, 1), (1, 2))                         # phi power of the torque block (a, b)
@@ -572,15 +604,15 @@ def _stats_maps(beta: float) -> tuple[Array, Array]:
                 put(qt, 1 + row, 1 + col, k, c, coef)
                 put(gt, row, 1 + col, k, c, coef)
                 put(a6h, row, col, k, c, coef)
-            if i == j:
-                put(gt, row, 1 + col, k, 0, -2.0, eiv=True)
-                put(a6h, row, col, k, 0, -2.0 * beta, eiv=True)
+            if i == j:                             # errors in variables: rows 12 + k
+                put(gt, row, 1 + col, 12 + k, 0, -2.0)
+                put(a6h, row, col, 12 + k, 0, -2.0 * beta)
     put(qt, 0, 0, 3, 0, 1.0)
     for a, i in np.ndindex(2, 3):                  # b6 = sum wp phi^a tau x F; qb6 = 2 s^2 p
         put(qt, 0, 1 + 3 * a + i, a, 21 + i, 1.0)
         put(qt, 1 + 3 * a + i, 0, a, 21 + i, 1.0)
         put(gt, 3 * a + i, 0, a, 21 + i, 1.0)
-        put(gt, 3 * a + i, 0, a, 18 + i, 2.0, eiv=True)
+        put(gt, 3 * a + i, 0, 12 + a, 18 + i, 2.0)
     for a, i, j in np.ndindex(2, 3, 3):            # c_td: sum lam phi^a (I - u u^T)
         if i == j:
             put(ctd, 3 * a + i, j, 8 + 2 * a, 0, 1.0)
@@ -624,29 +656,22 @@ def _stats_maps(beta: float) -> tuple[Array, Array]:
     for i, j in np.ndindex(3, 4):
         src.append(h0 + 4 * i + j)
         dst.append(g0_td + 10 * (6 + i) + dmap[j])
-    for mp in (m0, m1):
-        mp[:, dst] = mp[:, src]
-    return m0, m1
+    m0[:, dst] = m0[:, src]
+    return m0
 
 
-def _context(p: Packed, opts: FusedOptions) -> _Context:
-    """Noise levels, weights (held at the closed-form start), the start, and the torque
-    and direction blocks' sufficient statistics with their errors-in-variables terms."""
-    m, n = p.shape
-    mask = p.mask
-    f, tau, fruit, pos = p.force, p.torque, p.fruit, p.pos
-    c0 = 1.0 / p.k0
-    l0 = p.l0
-
-    # ---- noise levels and per-sample force noise ---------------------------------------
-    x6 = np.empty((m, 6, n))
-    x6[:, :3] = f
-    f5, tau5, pos5 = p.rolled[:, 0], p.rolled[:, 1], p.rolled[:, 3]
-    np.subtract(tau, cross_rolled(pos5, f5), out=x6[:, 3:])   # torque about the sensor
-    sig_raw = robust_sigma(x6, mask)
+def _noise(flat: Flat, opts: FusedOptions) -> tuple[Bins, Array, Array, Array]:
+    """The raw samples' noise levels and the hand's acceleration, and the bins the fit
+    runs on: their means (4, 3, B), variances (``var_f``, ``var_t``, ``white_f``; 3, B),
+    and each window's floored σ_F, σ_τ (m, 2)."""
+    f, tau, pos = flat.force, flat.torque, flat.pos
+    x6 = np.empty((6, f.shape[1]))
+    x6[:3] = f
+    np.subtract(tau, cross(pos[None], f[None])[0], out=x6[3:])   # torque about the sensor
+    sig_raw = robust_sigma(x6, flat)
     s2f = sig_raw[:, 0] ** 2                             # white force noise (unfloored)
     sig = np.maximum(sig_raw, (opts.force_noise_floor_n, opts.torque_noise_floor_nm))
-    acc, dt = acceleration(pos, p.stamp, p.count, opts.accel_span_s)
+    acc, dt = acceleration(flat, opts.accel_span_s)
     a0 = opts.accel_resolution_m_s2
     if a0 > 0:   # a smooth dead zone: |a| below the pose stream's resolution counts ~0
         acc = np.sqrt(acc * acc + (0.1 * a0) ** 2) - a0
@@ -654,8 +679,45 @@ def _context(p: Packed, opts: FusedOptions) -> _Context:
     # the inertial error is common to the ramp's samples (it does not average down):
     # its per-sample variance counts once per correlated sample
     n_corr = np.maximum(1.0, opts.inertia_correlation_s / dt)
-    sf2 = (n_corr * opts.hand_mass_kg**2)[:, None] * (acc * acc) + (sig[:, 0] ** 2)[:, None]
-    st2 = (sig[:, 1] ** 2)[:, None]
+    single = flat.counts.size == 1
+    pick = flat.pick
+    sf2 = acc * acc
+    sf2 *= (n_corr * opts.hand_mass_kg**2)[0 if single else pick]
+    sf2 += (sig[:, 0] ** 2)[0 if single else pick]
+    bins = bin_means(flat, opts.max_bins)
+    raw = np.empty((f.shape[1], 13))                     # sample-major: summed by a matrix
+    raw[:, 0:3], raw[:, 3:6], raw[:, 6:9], raw[:, 9:12] = f.T, tau.T, flat.fruit.T, pos.T
+    raw[:, 12] = sf2
+    sums = bins.sums_t(raw).T
+    count = bins.counts
+    means = (sums[:12] / count).reshape(4, 3, -1)
+    var = np.empty((4, count.size))
+    var[3] = count
+    np.divide(sums[12], count * count, out=var[0])       # of the mean of the bin's samples
+    bp = 0 if single else bins.pick
+    np.divide((sig[:, 1] ** 2)[bp], count, out=var[1])
+    np.divide(s2f[bp], count, out=var[2])
+    return bins, means, var, sig
+
+
+def _packed(windows: Sequence[Window], stems: Sequence[StemModel], opts: FusedOptions
+            ) -> Packed:
+    """All the windows' bins in one pack (what the fit of one group sees)."""
+    flat = flatten(windows, stems)
+    bins, means, var, sig = _noise(flat, opts)
+    return pack(flat, bins, means, var, sig, range(len(windows)))
+
+
+def _context(p: Packed, opts: FusedOptions) -> _Context:
+    """Weights (held at the closed-form start), the start, and the torque and direction
+    blocks' sufficient statistics with their errors-in-variables terms."""
+    m, n = p.shape
+    mask = p.mask
+    f, tau, fruit, pos = p.force, p.torque, p.fruit, p.pos
+    c0 = 1.0 / p.k0
+    l0 = p.l0
+    sig = p.sigma
+    sf2, st2, s2 = p.var_f, p.var_t, p.white_f
     inv_sf2 = 1.0 / sf2 if mask is None else mask / sf2
 
     nf2 = dot(f, f)
@@ -684,7 +746,7 @@ def _context(p: Packed, opts: FusedOptions) -> _Context:
     # ---- closed-form start: the per-sample points, weighted ---------------------------
     length0 = l0[:, None] + nf * c0[:, None]
     w_dir0 = nf2 * inv_sf2 / (length0 * length0)
-    # along u_i a point is off by ~ L theta^2 / 2 where the direction is off by theta
+    w_mag0 = inv_sf2 / (c0[:, None] ** 2 + (length0 * inv_nf2) ** 2 * sf2)
     w_mag0 = inv_sf2 / (c0[:, None] ** 2 + (length0 * inv_nf2) ** 2 * sf2)
     w0 = np.empty((m, 3, n))
     np.subtract(w_mag0, w_dir0, out=w0[:, 0])
@@ -710,13 +772,13 @@ def _context(p: Packed, opts: FusedOptions) -> _Context:
     wd_f = inv_sf2 / ndd2
     # errors in variables, direction: its noise (sigma_F / |F| across u) adds
     # kappa_i (|d_i|^2 + (u_i.d_i)^2) to E[chi2], kappa_i = w_i sigma_F^2 / |F_i|^2
-    kap = s2f[:, None] * wd_f
+    kap = s2 * wd_f
     # the torque and direction blocks share the force's noise: their scores' cross-
     # covariance is sum_i lam_i [P_i; phi_i P_i], lam_i = s^2 (w_d L / |F|) wp (F.lever)
     lam = kap * np.sqrt(ndd2) * nf * wp * dot(f, lev)
     feats[:, 18:21] = pos
-    cross_rolled(tau5, f5, out=feats[:, 21:24])
-    wts = np.empty((m, 12, n))
+    cross_rolled(p.rolled[:, 1], p.rolled[:, 0], out=feats[:, 21:24])
+    wts = np.empty((m, _WEIGHT_ROWS, n))
     wts[:, 0] = wp
     np.multiply(wp, phi, out=wts[:, 1])
     np.multiply(wts[:, 1], phi, out=wts[:, 2])
@@ -729,16 +791,11 @@ def _context(p: Packed, opts: FusedOptions) -> _Context:
     np.multiply(lam, inv_nf2, out=wts[:, 9])
     np.multiply(lam, phi, out=wts[:, 10])
     np.multiply(wts[:, 9], phi, out=wts[:, 11])
-    sums = wts @ feats_t                                               # (m, 12, 24)
-    # every block's matrices are linear in those sums (the errors-in-variables terms in
-    # sigma_F^2 times them): one product with two constant maps
-    w_tpl, mean_tpl, side_tpl, use, up, maps = _templates(opts)
-    flat = sums.reshape(m, -1)
-    rows0, rows1, smap = maps
-    used = np.empty((m, rows0.size + rows1.size))
-    used[:, :rows0.size] = flat[:, rows0]
-    np.multiply(flat[:, rows1], s2f[:, None], out=used[:, rows0.size:])
-    stats = used @ smap
+    np.multiply(wts[:, :3], s2[:, None], out=wts[:, 12:])
+    sums = wts @ feats_t                                               # (m, 15, 24)
+    # every block's matrices are linear in those sums: one product with a constant map
+    w_tpl, mean_tpl, side_tpl, use, up, (rows, smap) = _templates(opts)
+    stats = sums.reshape(m, -1)[:, rows] @ smap
     q_t, g_t, a6h, c_td, q_d, g_d, s_d, q_u, g_u = [
         stats[:, a:b].reshape(m, *shape) for (a, b), shape in _STATS_LAYOUT]
     ubar = matvec(f, nf * inv_sf2)
@@ -761,16 +818,16 @@ def _context(p: Packed, opts: FusedOptions) -> _Context:
     x0 = prior_mean.copy()
     x0[:, _RO] = r_dir
     sqrt_wm0 = np.sqrt(inv_sf2)
-    n_real = p.count.astype(float)
+    n_bins, n_samples = p.n_bins.astype(float), p.n_samples.astype(float)
     return _Context(
         p=p, nf=nf, taut=taut, slack=1.0 - taut, sqrt_wm0=sqrt_wm0, nf_w0=sqrt_wm0 * nf,
         inv_hinge=1.0 / (_HINGE_WIDTH * c0 * sig[:, 0])[:, None], tmap=tmap, q_t=q_t,
         g_t=g_t, h_t=h_t, q_d=q_d, g_d=g_d, s_d=s_d, q_u=q_u, g_u=g_u, c_td=c_td, c0=c0,
         prior_w=np.tile(w_tpl, (m, 1)), prior_mean=prior_mean, side=side, use=use,
         all_used=bool(use.all()),
-        counts=n_real[:, None] * (3.0, 2.0, 1.0), n_real=n_real, x0=x0,
-        sig_f=sig[:, 0], sig_t=sig[:, 1],
-        paper=paper_terms(f, fruit, mask, p.k0, l0, nf2=nf2, aa=aa, fa=fa))
+        counts=n_samples[:, None] * _DIMS, within=(n_samples - n_bins)[:, None] * _DIMS,
+        n_samples=n_samples, x0=x0,
+        sig_f=sig[:, 0], sig_t=sig[:, 1])
 
 
 @dataclass
@@ -958,6 +1015,9 @@ def _rescale(ctx: _Context, opts: FusedOptions, hinv: Array | None, lin: _Lin,
     w[:, 3:5] -= solve(g22, lin.gam_m[:, 3:5, None])[..., 0]
     chi2 = lin.chi2[:, :3].copy()
     chi2[:, 2] = vecdot(matvec(g6, w), w)
+    # as the raw samples' would be: the scatter of the samples about their bin's mean is
+    # white noise at the level measured from those samples
+    chi2 += ctx.within
     # structured (autocorrelated) residuals count as fewer samples: kappa = (1+r)/(1-r)
     r1 = np.minimum(np.maximum(vecdot(matvec(lin.lg6, w), w)
                                / np.maximum(chi2[:, 2], _TINY), 0.0), 0.95)
@@ -985,8 +1045,8 @@ class _Result:
     sigma_f: Array
     sigma_t: Array
     spring_iterations: Array
-    spring_mse: Array
-    final_mse: Array
+    spring_centred: Array   # (m, 3) the spring part before tension, r_a0 the origin
+    x_centred: Array        # (m, 3) r_O, r_a0 the origin
     quality: Array
     radius95_m: Array
     disagreement: Array
@@ -1071,11 +1131,10 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
     k3 = lin0.gram[:, :3, :3] * wb[:, 2, None, None] + ctx.s_d * wb[:, 1, None, None]
     g3 = lin0.gam_m[:, :3] * wb[:, 2, None] + lin0.gam_d * wb[:, 1, None]
     jzt = jz.transpose(0, 2, 1)
+    # (its tension, and the paper's MSE there and at the fused estimate, over the raw
+    # samples: _run)
     r_spring = ctx.x0[:, _RO] - solve(jzt @ k3 @ jz + 1e-12 * _EYE3,
                                                  matvec(jzt, g3)[..., None])[..., 0]
-    # tension kept, and the paper's MSE there and at the fused estimate (SPEC's final_mse)
-    pts, mses = paper_mse(ctx.paper, np.stack((x[:, _RO], r_spring), 1), taut=1)
-    r_spring = pts[:, 1]
 
     # ---- uncertainty and quality -------------------------------------------------------
     diff = r_tq - r_dm
@@ -1090,23 +1149,70 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
     radius95 = np.sqrt(CHI2_3_95 * np.maximum(lam[:m], 0.0))
     # a few samples cannot show the residual structure that flags a broken assumption
     quality = chi2_3_cdf(opts.bad_error_m**2 / np.maximum(lam[m:], _TINY)) * (
-        1.0 - np.exp(-ctx.n_real / max(opts.quality_samples_scale, _TINY)))
+        1.0 - np.exp(-ctx.n_samples / max(opts.quality_samples_scale, _TINY)))
 
     origin = p.origin
     xw = x.copy()
     xw[:, _RO] += origin
     # {S0}: r_O - sensor position at sample 0 (r_a0 is the origin), in the sensor's axes
-    x_s0 = matvec(p.rot0.transpose(0, 2, 1), x[:, _RO] - p.pos[:, :, 0])
+    x_s0 = matvec(p.rot0.transpose(0, 2, 1), x[:, _RO] - p.pos0)
     return _Result(
         x=xw, x_s0=x_s0, cov=cov, converged=length < opts.tolerance_m, scales=scales,
-        rho=vecdot(matvec(lin.lg6, lin.w6), lin.w6) / np.maximum(lin.chi2[:, 2], _TINY),
+        rho=vecdot(matvec(lin.lg6, lin.w6), lin.w6) / np.maximum(lin.chi2[:, 2]
+                                                                 + ctx.within[:, 2], _TINY),
         chi2=lin.chi2, parts={"direction": ctx.x0[:, _RO] + origin, "torque": r_tq + origin,
-                              "direction_magnitude": r_dm + origin,
-                              "spring": r_spring + origin},
+                              "direction_magnitude": r_dm + origin},
         sigma_f=ctx.sig_f, sigma_t=ctx.sig_t, spring_iterations=np.ones(m, dtype=int),
-        spring_mse=mses[:, 1], final_mse=mses[:, 0], quality=quality, radius95_m=radius95,
+        spring_centred=r_spring, x_centred=x[:, _RO], quality=quality, radius95_m=radius95,
         disagreement=np.sqrt(np.maximum(maha, 0.0)),
     )
+
+
+class _Details(Mapping[str, Any]):
+    """An estimate's ``details``, built from its batch's arrays on first access (most of a
+    batch's are never read)."""
+
+    __slots__ = ("_args", "_items")
+
+    def __init__(self, res: _Result, j: int, spring: list[float], spring_mse: float) -> None:
+        self._args = (res, j, spring, spring_mse)
+        self._items: dict[str, Any] | None = None
+
+    def _get(self) -> dict[str, Any]:
+        if self._items is None:
+            res, j, spring, spring_mse = self._args
+            x = res.x[j].tolist()
+            self._items = {
+                "parts": {**{name: v[j] for name, v in res.parts.items()},
+                          "spring": np.array(spring)},
+                "fruit_offset_s": res.x[j, 3:6],
+                "stem_end_offset_m": x[8],
+                "torque_gravity_shift_m": x[9],
+                "torque_line_shift_m": x[13],
+                "rest_length_m": x[6],
+                "effective_stiffness_n_m": 1.0 / x[7] if x[7] > 0 else math.inf,
+                "block_scales": dict(zip(BLOCKS, res.scales[j].tolist(), strict=True)),
+                "block_lag1": {"magnitude": float(res.rho[j])},
+                "block_chi2": dict(zip(BLOCKS, res.chi2[j].tolist(), strict=True)),
+                "force_noise_n": float(res.sigma_f[j]),
+                "torque_noise_nm": float(res.sigma_t[j]),
+                "parts_disagreement": float(res.disagreement[j]),
+                "spring_mse": spring_mse,
+                "spring_iterations": int(res.spring_iterations[j]),
+            }
+        return self._items
+
+    def __getitem__(self, key: str) -> Any:
+        return self._get()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+    def __repr__(self) -> str:
+        return repr(self._get())
 
 
 def _length_groups(lengths: Sequence[int], *, slack: float = 1.3) -> list[list[int]]:
@@ -1150,45 +1256,32 @@ class FusedMethod:
              options: dict[str, Any]) -> list[Estimate]:
         opts = FusedOptions(**options) if options else _DEFAULT_OPTIONS
         start = time.perf_counter()
-        groups = [[0]] if len(windows) == 1 else _length_groups([w.n_samples for w in windows])
-        results = [(_solve(pack([windows[i] for i in g], [stems[i] for i in g]), opts), g)
-                   for g in groups]
+        flat = flatten(windows, stems)
+        bins, means, var, sig = _noise(flat, opts)
+        groups = [[0]] if len(windows) == 1 else _length_groups(bins.n_bins.tolist())
+        results = [(_solve(pack(flat, bins, means, var, sig, g), opts), g) for g in groups]
+        # the paper's MSE at the estimate (SPEC's final_mse) and the spring part, kept taut,
+        # over every raw sample
+        points = np.empty((len(windows), 2, 3))
+        for res, g in results:
+            points[g, 0], points[g, 1] = res.x_centred, res.spring_centred
+        points, mses = paper_mse(paper_terms(flat), points, taut=1)
+        springs = (points[:, 1] + flat.origin).tolist()
         runtime = (time.perf_counter() - start) / len(windows)
         message_cap = f"{opts.max_iterations} Gauss–Newton steps, the last above tolerance_m"
         out: list[Estimate | None] = [None] * len(windows)
+        final_mse = mses[:, 0].tolist()
         for res, g in results:
-            xs, scales, chi2 = res.x.tolist(), res.scales.tolist(), res.chi2.tolist()
-            rho, conv = res.rho.tolist(), res.converged.tolist()
-            sig_f, sig_t, dis = res.sigma_f.tolist(), res.sigma_t.tolist(), res.disagreement.tolist()
-            spring_mse, final_mse = res.spring_mse.tolist(), res.final_mse.tolist()
+            conv = res.converged.tolist()
             quality, r95 = res.quality.tolist(), (100.0 * res.radius95_m).tolist()
-            its = res.spring_iterations.tolist()
             for j, i in enumerate(g):
-                x = xs[j]
-                details = {
-                    "parts": {name: v[j] for name, v in res.parts.items()},
-                    "fruit_offset_s": res.x[j, 3:6],
-                    "stem_end_offset_m": x[8],
-                    "torque_gravity_shift_m": x[9],
-                    "torque_line_shift_m": x[13],
-                    "rest_length_m": x[6],
-                    "effective_stiffness_n_m": 1.0 / x[7] if x[7] > 0 else math.inf,
-                    "block_scales": dict(zip(BLOCKS, scales[j], strict=True)),
-                    "block_lag1": {"magnitude": rho[j]},
-                    "block_chi2": dict(zip(BLOCKS, chi2[j], strict=True)),
-                    "force_noise_n": sig_f[j],
-                    "torque_noise_nm": sig_t[j],
-                    "parts_disagreement": dis[j],
-                    "spring_mse": spring_mse[j],
-                    "spring_iterations": its[j],
-                }
                 converged = conv[j]
                 out[i] = Estimate(
                     method=self.name, position_w=res.x[j, :3].copy(), position_s0=res.x_s0[j],
-                    final_mse=final_mse[j], iterations=opts.max_iterations,
+                    final_mse=final_mse[i], iterations=opts.max_iterations,
                     restarts=0, runtime_s=runtime, converged=converged, window=windows[i],
                     stem=stems[i], message="converged" if converged else message_cap,
                     covariance_w=res.cov[j], radius95_cm=r95[j], quality=quality[j],
-                    details=details,
+                    details=_Details(res, j, springs[i], float(mses[i, 1])),
                 )
         return [e for e in out if e is not None]

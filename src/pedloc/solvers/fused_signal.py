@@ -1,5 +1,6 @@
-r"""What ``--method fused`` reads off a window before it fits: windows packed into arrays,
-the noise levels of force and torque, and the hand's acceleration.
+r"""What ``--method fused`` reads off a window before it fits: the raw samples laid end to
+end, their noise levels and the hand's acceleration, the block means the fit runs on,
+and those packed into arrays.
 
 Everything here is a smooth (at worst Lipschitz) function of the samples, so that
 recordings of the same pick that differ by rounding, or whose pose stream was sampled
@@ -7,18 +8,33 @@ slower and interpolated, give the same weights.
 
 Layout
 ------
-Windows are packed component-major, ``(m, 3, n)`` (pick, axis, sample), so that numpy's
-inner loops run over the samples: per-sample dot and cross products are a few array
-operations on ``(m, n)`` rows, and every weighted sum over the samples is one matrix
-product.
+The raw samples of every window of a batch are laid end to end, component-major
+(:class:`Flat`: ``(3, N)`` per quantity, ``N`` the samples of all picks): the noise
+levels, the acceleration and the paper's MSE are per-sample passes over that, with
+per-pick sums by ``np.add.reduceat``, no padding and no loop over picks or samples.
+
+Block means
+-----------
+The fit itself does not need every sample of a long window: the physics is smooth on the
+scale of a few samples and the noise is white, so a window of ``n`` samples is reduced to
+``min(n, max_bins)`` means of consecutive samples (bins of ``n / max_bins`` samples,
+rounded to whole samples; boundaries depend on ``n`` alone). A bin's mean carries the
+noise variance of one sample over its count, its weight is the inverse of its mean's
+variance (inertia included), and every residual of the fit is either linear in the data
+(the torque lines; exact for means) or smooth over a bin (direction, magnitude: second
+order in a bin's motion, micrometres). The fit's cost then no longer grows with the
+sensor's rate, and the picks of a batch, most of them ``max_bins`` long, share one
+packed solve. Packs are component-major, ``(m, 3, n)`` (pick, axis, bin), so that
+numpy's inner loops run over the bins.
 
 Noise levels
 ------------
-:math:`\sigma_F`, :math:`\sigma_\tau`: white noise of variance :math:`\sigma^2` gives
-second differences of variance :math:`6\sigma^2`; a smooth pull has nearly none. Their
-median (MAD) is robust but moves by a whole order statistic when a sample is added, so
-the estimate is the mean square of the second differences clipped at three MAD-σ
-(Huber-type, corrected for the clipping), which moves smoothly with each sample.
+:math:`\sigma_F`, :math:`\sigma_\tau` (from the raw samples): white noise of variance
+:math:`\sigma^2` gives second differences of variance :math:`6\sigma^2`; a smooth pull has
+nearly none. Their median (MAD) is robust but moves by a whole order statistic when a
+sample is added, so the estimate is the mean square of the second differences clipped at
+three MAD-σ (Huber-type, corrected for the clipping), which moves smoothly with each
+sample.
 
 The hand's acceleration
 -----------------------
@@ -43,21 +59,22 @@ controller's clock, while the stamps carry the transport's jitter.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
 
 from ..model import StemModel
 from ..window import Window
 
-__all__ = ["Packed", "acceleration", "cross", "cross_rolled", "dot", "eigvalsh", "matvec",
-           "pack", "robust_sigma", "solve", "vecdot"]
+__all__ = ["Bins", "Flat", "Packed", "acceleration", "bin_means", "cross", "cross_rolled",
+           "dot", "eigvalsh", "flatten", "matvec", "pack", "robust_sigma", "solve", "vecdot"]
 
 Array = NDArray[np.float64]
+Index = NDArray[np.intp]
 
 
 def vecdot(a: Array, b: Array) -> Array:
@@ -106,40 +123,334 @@ if hasattr(np, "matvec"):
 
 
 @dataclass
-class Packed:
-    """m windows as arrays, component-major, centred on each pick's first fruit centre.
+class Flat:
+    """The raw samples of m windows laid end to end, centred on each pick's first fruit
+    centre.
 
     Positions are relative to ``origin`` (r_a0, per pick) and torques are about it, so that
-    the sums the solver forms stay well conditioned. A batch of windows of different
-    lengths is padded to the longest by repeating each one's last sample; ``mask`` then
-    marks the real samples (``None``: no padding, as for a single pick).
+    the sums the solver forms stay well conditioned.
+
+    Attributes
+    ----------
+    force : ndarray, shape (3, N)
+        Tared force in {W}, N (N: the samples of all windows).
+    torque : ndarray, shape (3, N)
+        Tared torque about ``origin``, in {W}, N m.
+    fruit : ndarray, shape (3, N)
+        Fruit centre r_a,i − origin, m.
+    pos : ndarray, shape (3, N)
+        Sensor origin − origin, m.
+    stamp : ndarray, shape (N,)
+        Time, s.
+    starts, counts : ndarray of int, shape (m,)
+        Each window's first sample and its number of samples.
+    origin : ndarray, shape (m, 3)
+        r_a0 in {W}, m.
+    rot0 : ndarray, shape (m, 3, 3)
+        The sensor's orientation at each window's first sample.
+    k0, l0 : ndarray, shape (m,)
+        Nominal stiffness (N/m) and rest length (m).
+    """
+
+    force: Array
+    torque: Array
+    fruit: Array
+    pos: Array
+    stamp: Array
+    starts: Index
+    counts: Index
+    origin: Array
+    rot0: Array
+    k0: Array
+    l0: Array
+
+    @property
+    def ends(self) -> Index:
+        """One past each window's last sample."""
+        return np.asarray(self.starts + self.counts)
+
+    @cached_property
+    def pick(self) -> Index:
+        """(N,) the window each sample belongs to."""
+        return np.repeat(np.arange(self.counts.size), self.counts)
+
+    def sums(self, a: Array) -> Array:
+        """Per-window sums of `a` (..., N) along its last axis, (..., m)."""
+        if self.counts.size == 1:
+            return np.asarray(a.sum(axis=-1, keepdims=True))
+        return np.asarray(np.add.reduceat(a, self.starts, axis=-1))
+
+    def maxima(self, a: Array) -> Array:
+        """Per-window maxima of `a` (..., N) along its last axis, (..., m)."""
+        if self.counts.size == 1:
+            return np.asarray(a.max(axis=-1, keepdims=True))
+        return np.asarray(np.maximum.reduceat(a, self.starts, axis=-1))
+
+
+def flatten(windows: Sequence[Window], stems: Sequence[StemModel]) -> Flat:
+    """The windows' samples end to end, component-major, centred on each one's r_a0."""
+    m = len(windows)
+    counts = np.fromiter((w.n_samples for w in windows), dtype=np.intp, count=m)
+    if m == 0 or counts.min() < 1:
+        raise ValueError("flatten: every window needs at least one sample")
+    starts = np.zeros(m, dtype=np.intp)
+    np.cumsum(counts[:-1], out=starts[1:])
+    n = int(counts.sum())
+    cols = np.empty((4, 3, n))
+    stamp = np.empty(n)
+    names = ("force_w", "torque_w", "fruit_w", "sensor2world_pos")
+    if m == 1:
+        for k, name in enumerate(names):
+            cols[k] = getattr(windows[0], name).T
+        stamp[:] = windows[0].stamp_s
+    else:
+        for k, name in enumerate(names):
+            np.concatenate([getattr(w, name).T for w in windows], axis=1, out=cols[k])
+        np.concatenate([w.stamp_s for w in windows], out=stamp)
+    origin = np.array([w.fruit_w[0] for w in windows])
+    o = origin.T if m == 1 else np.repeat(origin.T, counts, axis=1)     # (3, N)
+    cols[2] -= o
+    cols[3] -= o
+    cols[1] -= cross(o[None], cols[None, 0])[0]        # torque about r_a0: tau - r_a0 x F
+    return Flat(force=cols[0], torque=cols[1], fruit=cols[2], pos=cols[3], stamp=stamp,
+                starts=starts, counts=counts, origin=origin,
+                rot0=np.array([w.sensor2world_rot[0] for w in windows]),
+                k0=np.array([float(s.stiffness) for s in stems]),
+                l0=np.array([float(s.rest_length) for s in stems]))
+
+
+#: Clip of the second differences, in units of their σ; E[min(Z², c²)] for Z ~ N(0, 1)
+#: (= P(χ²₃ ≤ c²) + c² P(χ²₁ > c²)); and σ / E|Z σ| = sqrt(π / 2).
+_CLIP = 3.0
+_CLIP_MEAN = 0.9950072780344534
+_L1_TO_SIGMA = 1.2533141373155003
+
+
+def robust_sigma(x: Array, flat: Flat) -> Array:
+    """Per-window σ of white noise on each 3-vector of `x` (3 g, N), shape (m, g).
+
+    The mean square of the second differences (6 σ² for white noise), each clipped at
+    three times their mean-absolute scale: robust to a few spikes, and it moves smoothly
+    with every sample (a median would jump by a whole order statistic). A window of fewer
+    than three samples gets 0.
+    """
+    k, n = x.shape
+    g = k // 3
+    d2 = np.zeros((k, n))          # column c: centred on sample c + 1 (the last two: 0)
+    if n >= 3:
+        body = d2[:, :-2]
+        np.subtract(x[:, 2:], x[:, 1:-1], out=body)
+        body -= x[:, 1:-1]
+        body += x[:, :-2]
+    # those centred on a window's first or last sample straddle two windows
+    bad = np.concatenate((flat.starts[1:] - 1, flat.ends - 2))
+    d2[:, bad[bad >= 0]] = 0.0
+    per = 1.0 / (3.0 * np.maximum(flat.counts - 2, 1))
+    ad = np.abs(d2).reshape(g, 3, n)
+    s1 = flat.sums(ad[:, 0] + ad[:, 1] + ad[:, 2]) * (per * _L1_TO_SIGMA)
+    clip = np.square(_CLIP * s1)                                   # (g, m)
+    sq = np.square(d2, out=d2).reshape(g, 3, n)
+    np.minimum(sq, (clip if flat.counts.size == 1 else np.repeat(clip, flat.counts, axis=1)
+                    )[:, None], out=sq)
+    ms = flat.sums(sq[:, 0] + sq[:, 1] + sq[:, 2]) * per
+    return np.asarray(np.sqrt(ms / (6.0 * _CLIP_MEAN)).T)
+
+
+def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
+    """The hand's acceleration along its travel, (N,), m/s², and each window's mean sample
+    interval, (m,), s.
+
+    ``span_s`` is the box length H dt, s (rounded to whole samples; shortened for short
+    windows, and 0 for windows of fewer than three samples).
+    """
+    s, cnt = flat.starts, flat.counts
+    last = flat.ends - 1
+    dt = (flat.stamp[last] - flat.stamp[s]) / np.maximum(cnt - 1, 1)
+    dt = np.where(dt > 0, dt, 1.0)
+    h = np.minimum(np.maximum(np.rint(span_s / dt).astype(np.intp), 1), (cnt - 1) // 2)
+    travel = flat.pos[:, last] - flat.pos[:, s]                       # (3, m)
+    travel /= np.maximum(np.sqrt((travel * travel).sum(axis=0)), 1e-12)
+    single = cnt.size == 1
+    if single:
+        return _acceleration_one(flat.pos, int(h[0]), travel[:, 0], float(dt[0])), dt
+    tr = np.repeat(travel, cnt, axis=1)
+    pos = flat.pos
+    # along the travel, 0 at each window's first sample
+    along = tr[0] * pos[0] + tr[1] * pos[1] + tr[2] * pos[2]
+    along -= np.repeat(along[s], cnt)
+    out = np.zeros(along.size)
+    for hh in np.unique(h[h > 0]).tolist():   # one pass per distinct stencil (one rate: one)
+        sel = h == hh
+        samples: slice | Index = slice(None) if sel.all() else np.flatnonzero(sel[flat.pick])
+        n_sel = cnt[sel]
+        first = np.zeros(n_sel.size, dtype=np.intp)
+        np.cumsum(n_sel[:-1], out=first[1:])
+        gap = 2 * hh - 1
+        # the selected windows end to end, each extended back by its first position (0)
+        # over the stencil's half-width and offset by its mean over that stretch: the
+        # acceleration ignores a constant, and the running sums below then stay the size
+        # of one window's rather than growing with every window before it
+        vals = along[samples]
+        region = n_sel + gap
+        ext = np.repeat(-np.add.reduceat(vals, first) / region, region)
+        local = np.arange(vals.size) - np.repeat(first, n_sel)
+        dest = np.arange(vals.size) + gap * np.repeat(np.arange(1, n_sel.size + 1), n_sel)
+        ext[dest] += vals
+        cz = np.zeros(ext.size + 1)
+        np.cumsum(ext, out=cz[1:])
+        box = cz[hh:] - cz[:-hh]                  # box[y]: sum of ext[y : y + H]
+        dz = np.zeros(box.size + 1)
+        np.cumsum(box, out=dz[1:])
+        tri = dz[hh:] - dz[:-hh]                  # H^2 x the triangle mean at y + H - 1
+        # near the end the stencil would leave the window: the nearest value from inside
+        x = dest + np.minimum(local, np.repeat(n_sel - 2 * hh, n_sel)) - local
+        acc = tri[x + 1] - 2.0 * tri[x + 1 - hh] + tri[x + 1 - 2 * hh]
+        acc /= hh**4 * np.repeat(dt[sel] ** 2, n_sel)
+        out[samples] = acc
+    return out, dt
+
+
+#: Samples from which bin sums are one sparse matrix product rather than a reduceat.
+_SPARSE_FROM = 8192
+
+
+def _acceleration_one(pos: Array, h: int, travel: Array, dt: float) -> Array:
+    """:func:`acceleration` of one window (3, n): one convolution with the stencil."""
+    n = pos.shape[1]
+    out = np.zeros(n)
+    if h <= 0:
+        return out
+    ext = np.zeros(2 * h - 1 + n)              # extended back by the first position (0)
+    np.matmul(travel, pos, out=ext[2 * h - 1:])
+    ext[2 * h - 1:] -= ext[2 * h - 1]
+    acc = np.convolve(ext, _accel_kernel(h), mode="valid")       # a symmetric kernel
+    out[: n + 1 - 2 * h] = acc
+    out[n + 1 - 2 * h:] = acc[-1]        # the stencil would leave the window: held
+    out /= (h * dt) ** 2
+    return out
+
+
+@lru_cache(maxsize=16)
+def _accel_kernel(h: int) -> Array:
+    """Weights of the second difference (step h) of triangle (box * box, length 2h - 1)
+    means, length 4h - 1, centred, per unit (h dt)²."""
+    box = np.ones(h) / h
+    tri = np.convolve(box, box)
+    step = np.zeros(2 * h + 1)
+    step[[0, h, 2 * h]] = (1.0, -2.0, 1.0)
+    kernel = np.convolve(tri, step)
+    kernel.setflags(write=False)
+    return kernel
+
+
+@dataclass
+class Bins:
+    """Each window's samples in at most ``max_bins`` runs of consecutive samples.
+
+    Attributes
+    ----------
+    starts : ndarray of int, shape (B,)
+        Each bin's first sample in the :class:`Flat` (B: the bins of all windows).
+    counts : ndarray, shape (B,)
+        Samples per bin (float).
+    offsets, n_bins : ndarray of int, shape (m,)
+        Each window's first bin and its number of bins.
+    identity : bool
+        Every bin is one sample (no window longer than ``max_bins``).
+    """
+
+    starts: Index
+    counts: Array
+    offsets: Index
+    n_bins: Index
+    identity: bool
+
+    def means(self, a: Array) -> Array:
+        """Per-bin means of `a` (k, N) along its last axis, (k, B)."""
+        return a if self.identity else np.asarray(self.sums(a) / self.counts)
+
+    def sums(self, a: Array) -> Array:
+        """Per-bin sums of `a` (k, N), (k, B)."""
+        return a if self.identity else self.sums_t(np.ascontiguousarray(a.T)).T
+
+    def sums_t(self, a: Array) -> Array:
+        """Per-bin sums of sample-major `a` (N, k), (B, k)."""
+        if self.identity:
+            return a
+        if a.shape[0] < _SPARSE_FROM:     # a few windows: building the matrix costs more
+            return np.asarray(np.add.reduceat(a, self.starts, axis=0))
+        return np.asarray(self._summing @ a)
+
+    @cached_property
+    def _summing(self) -> sparse.csr_matrix:
+        """(B, N) the sparse 0/1 matrix that sums each bin's samples."""
+        n = int(self.counts.sum())
+        return sparse.csr_matrix((np.ones(n), np.arange(n), np.append(self.starts, n)),
+                                 shape=(self.starts.size, n))
+
+    @cached_property
+    def pick(self) -> Index:
+        """(B,) the window each bin belongs to."""
+        return np.repeat(np.arange(self.n_bins.size), self.n_bins)
+
+
+def bin_means(flat: Flat, max_bins: int) -> Bins:
+    """Bins of ``b = ceil(n / max_bins)`` consecutive samples, counted back from each
+    window's last sample (the first bin holds the rest: the pull's start, where the force
+    is smallest); their boundaries a function of the window's length alone. Equal counts
+    keep the bins' weights even (uneven ones beat against a pose stream's period).
+    ``max_bins <= 0`` keeps every sample."""
+    cnt = flat.counts
+    size = np.ones_like(cnt) if max_bins <= 0 else -(-cnt // max_bins)
+    nb = -(-cnt // size)
+    offsets = np.zeros(nb.size, dtype=np.intp)
+    np.cumsum(nb[:-1], out=offsets[1:])
+    if np.array_equal(nb, cnt):
+        return Bins(starts=np.arange(int(cnt.sum())), counts=np.ones(int(cnt.sum())),
+                    offsets=offsets, n_bins=nb, identity=True)
+    pick = np.repeat(np.arange(nb.size), nb)
+    k = np.arange(int(nb.sum())) - offsets[pick]            # bin index within its window
+    b_p, n_p, nb_p = size[pick], cnt[pick], nb[pick]
+    lo = flat.starts[pick] + np.maximum(n_p - (nb_p - k) * b_p, 0)
+    hi = flat.starts[pick] + n_p - (nb_p - k - 1) * b_p
+    return Bins(starts=lo, counts=(hi - lo).astype(float), offsets=offsets, n_bins=nb,
+                identity=False)
+
+
+@dataclass
+class Packed:
+    """m windows' bins as arrays, component-major, centred on each pick's r_a0.
+
+    A batch of windows with different numbers of bins is padded to the longest by
+    repeating each one's last bin; ``mask`` then marks the real bins (``None``: no padding,
+    as for a single pick). Every weight the fit forms is multiplied by it.
 
     Attributes
     ----------
     rolled : ndarray, shape (m, 4, 5, n)
-        Force, torque, fruit and pos with their rows x, y, z, x, y: a cross product is
-        then two products of shifted rows (:func:`cross_rolled`); the four arrays below
-        are views of its first three rows.
-    force : ndarray, shape (m, 3, n)
-        Tared force in {W}, N.
-    torque : ndarray, shape (m, 3, n)
-        Tared torque about ``origin``, in {W}, N m.
-    fruit : ndarray, shape (m, 3, n)
-        Fruit centre r_a,i − origin, m.
-    pos : ndarray, shape (m, 3, n)
-        Sensor origin − origin, m.
-    rot0 : ndarray, shape (m, 3, 3)
-        The sensor's orientation at the window's first sample.
-    stamp : ndarray, shape (m, n)
-        Time, s.
+        Force, torque, fruit and pos (bin means) with their rows x, y, z, x, y: a cross
+        product is then two products of shifted rows (:func:`cross_rolled`); the four
+        arrays below are views of its first three rows.
+    force, torque, fruit, pos : ndarray, shape (m, 3, n)
+        As in :class:`Flat`, per bin.
+    var_f : ndarray, shape (m, n)
+        Variance per axis of each bin's mean force: white noise and the hand's inertia, N².
+    var_t : ndarray, shape (m, n)
+        Variance per axis of each bin's mean torque, (N m)².
+    white_f : ndarray, shape (m, n)
+        The white-noise part of ``var_f`` (unfloored: the errors-in-variables terms), N².
+    count : ndarray, shape (m, n)
+        Raw samples per bin.
     mask : ndarray, shape (m, n), or None
-        1 for real samples, 0 for padding; ``None`` when nothing is padded.
-    count : ndarray of int, shape (m,)
-        Real samples per pick.
-    origin : ndarray, shape (m, 3)
-        r_a0 in {W}, m.
-    k0, l0 : ndarray, shape (m,)
-        Nominal stiffness (N/m) and rest length (m).
+        1 for real bins, 0 for padding.
+    n_bins, n_samples : ndarray of int, shape (m,)
+        Real bins, and the raw samples behind them.
+    sigma : ndarray, shape (m, 2)
+        σ_F, σ_τ of one raw sample (floored).
+    origin, rot0, k0, l0
+        As in :class:`Flat`.
+    pos0 : ndarray, shape (m, 3)
+        The sensor's origin at the first raw sample − origin, m.
     """
 
     rolled: Array
@@ -147,18 +458,60 @@ class Packed:
     torque: Array
     fruit: Array
     pos: Array
-    rot0: Array
-    stamp: Array
+    var_f: Array
+    var_t: Array
+    white_f: Array
+    count: Array
     mask: Array | None
-    count: NDArray[np.int_]
+    n_bins: Index
+    n_samples: Index
+    sigma: Array
     origin: Array
+    rot0: Array
+    pos0: Array
     k0: Array
     l0: Array
 
     @property
     def shape(self) -> tuple[int, int]:
-        """(m, n): picks and (padded) samples."""
+        """(m, n): picks and (padded) bins."""
         return self.force.shape[0], self.force.shape[2]
+
+
+def pack(flat: Flat, bins: Bins, means: Array, variances: Array, sigma: Array,
+         picks: Sequence[int] | Index) -> Packed:
+    """Some windows' bins as (m, 3, n) arrays (edge-padded to the longest).
+
+    Parameters
+    ----------
+    means : ndarray, shape (4, 3, B)
+        Force, torque, fruit and pos per bin.
+    variances : ndarray, shape (4, B)
+        ``var_f``, ``var_t``, ``white_f`` and ``count`` per bin.
+    sigma : ndarray, shape (m_all, 2)
+        Floored σ_F, σ_τ per window.
+    picks : sequence of int
+        The windows to pack.
+    """
+    sel = np.asarray(picks, dtype=np.intp)
+    nb = bins.n_bins[sel]
+    m, n = sel.size, int(nb.max())
+    rolled = np.empty((m, 4, 5, n))
+    if m == 1 and means.shape[-1] == n:
+        rolled[0, :, :3] = means
+        per = variances[:, None]
+    else:
+        idx = bins.offsets[sel][:, None] + np.minimum(np.arange(n), (nb - 1)[:, None])
+        rolled[:, :, :3] = means[:, :, idx].transpose(2, 0, 1, 3)
+        per = variances[:, idx]
+    rolled[:, :, 3:] = rolled[:, :, :2]
+    full = bool(np.all(nb == n))
+    mask = None if full else (np.arange(n)[None, :] < nb[:, None]).astype(float)
+    return Packed(rolled=rolled, force=rolled[:, 0, :3], torque=rolled[:, 1, :3],
+                  fruit=rolled[:, 2, :3], pos=rolled[:, 3, :3], var_f=per[0], var_t=per[1],
+                  white_f=per[2], count=per[3], mask=mask, n_bins=nb, n_samples=flat.counts[sel],
+                  sigma=sigma[sel], origin=flat.origin[sel], rot0=flat.rot0[sel],
+                  pos0=flat.pos[:, flat.starts[sel]].T, k0=flat.k0[sel], l0=flat.l0[sel])
 
 
 def dot(a: Array, b: Array) -> Array:
@@ -187,189 +540,3 @@ def cross_rolled(a: Array, b: Array, out: Array | None = None) -> Array:
     out = np.multiply(a[:, 1:4], b[:, 2:5], out=out)
     out -= a[:, 2:5] * b[:, 1:4]
     return out
-
-
-def pack(windows: Sequence[Window], stems: Sequence[StemModel]) -> Packed:
-    """The windows as (m, 3, n) arrays (edge-padded to the longest), centred on r_a0."""
-    m = len(windows)
-    if m == 1:
-        w, st = windows[0], stems[0]
-        o = w.fruit_w[0]
-        # torque about r_a0: tau - r_a0 x F (as rows: F @ [r_a0]x)
-        ox = np.array([[0.0, -o[2], o[1]], [o[2], 0.0, -o[0]], [-o[1], o[0], 0.0]])
-        rows = np.empty((4, w.n_samples, 3))
-        rows[0] = w.force_w
-        np.add(w.torque_w, w.force_w @ ox, out=rows[1])
-        np.subtract(w.fruit_w, o, out=rows[2])
-        np.subtract(w.sensor2world_pos, o, out=rows[3])
-        cols = np.empty((1, 4, 5, w.n_samples))
-        cols[0, :, :3] = rows.transpose(0, 2, 1)
-        cols[0, :, 3:] = cols[0, :, :2]
-        return Packed(rolled=cols, force=cols[:, 0, :3], torque=cols[:, 1, :3],
-                      fruit=cols[:, 2, :3], pos=cols[:, 3, :3], rot0=w.sensor2world_rot[None, 0],
-                      stamp=w.stamp_s[None], mask=None,
-                      count=np.array([w.n_samples]), origin=o[None].copy(),
-                      k0=np.array([float(st.stiffness)]), l0=np.array([float(st.rest_length)]))
-    counts = np.array([w.n_samples for w in windows], dtype=int)
-    k0 = np.array([s.stiffness for s in stems], dtype=float)
-    l0 = np.array([s.rest_length for s in stems], dtype=float)
-    n = int(counts.max())
-    origin = np.array([w.fruit_w[0] for w in windows])
-    rot0 = np.array([w.sensor2world_rot[0] for w in windows])
-
-    rolled = np.empty((m, 4, 5, n))
-    for k, name in enumerate(("force_w", "torque_w", "fruit_w", "sensor2world_pos")):
-        out = rolled[:, k, :3]
-        for j, win in enumerate(windows):   # one copy per pick, not per sample
-            a = getattr(win, name)
-            out[j, :, : a.shape[0]] = a.T
-            out[j, :, a.shape[0]:] = a[-1][:, None]
-    force, torque, fruit, pos = (rolled[:, k, :3] for k in range(4))
-    o = origin[:, :, None]
-    fruit -= o
-    pos -= o
-    # torque about r_a0: tau - r_a0 x F
-    torque -= cross(np.broadcast_to(o, force.shape), force)
-    rolled[:, :, 3:] = rolled[:, :, :2]
-    stamp = np.empty((m, n))
-    for j, win in enumerate(windows):
-        stamp[j, : counts[j]] = win.stamp_s
-        stamp[j, counts[j]:] = win.stamp_s[-1]
-    full = bool(np.all(counts == n))
-    mask = None if full else (np.arange(n)[None, :] < counts[:, None]).astype(float)
-    return Packed(rolled=rolled, force=force, torque=torque, fruit=fruit, pos=pos, rot0=rot0,
-                  stamp=stamp, mask=mask, count=counts, origin=origin, k0=k0, l0=l0)
-
-
-#: Clip of the second differences, in units of their σ; E[min(Z², c²)] for Z ~ N(0, 1)
-#: (= P(χ²₃ ≤ c²) + c² P(χ²₁ > c²)); and σ / E|Z σ| = sqrt(π / 2).
-_CLIP = 3.0
-_CLIP_MEAN = 0.9950072780344534
-_L1_TO_SIGMA = 1.2533141373155003
-
-
-def robust_sigma(x: Array, mask: Array | None) -> Array:
-    """Per-pick σ of white noise on each 3-vector of `x` (m, 3 g, n), shape (m, g).
-
-    The mean square of the second differences (6 σ² for white noise), each clipped at
-    three times their mean-absolute scale: robust to a few spikes, and it moves smoothly
-    with every sample (a median would jump by a whole order statistic).
-    """
-    m, k, n = x.shape
-    g = k // 3
-    if n < 3:
-        return np.zeros((m, g))
-    if mask is None:
-        # second differences along each pick's rows laid end to end (contiguous), with
-        # the two that straddle each row's end set to zero
-        flat = x.reshape(m, k * n)
-        d1 = flat[:, 1:] - flat[:, :-1]
-        d2 = np.zeros((m, k * n))
-        np.subtract(d1[:, 1:], d1[:, :-1], out=d2[:, :-2])
-        d2[:, _row_ends(k, n)] = 0.0
-        per = 1.0 / (3.0 * (n - 2))
-        s1 = np.abs(d2).reshape(m, g, 3 * n).sum(axis=2) * (per * _L1_TO_SIGMA)
-        ms = np.minimum(np.square(d2).reshape(m, g, 3 * n),
-                        (_CLIP * s1)[..., None] ** 2).sum(axis=2) * per
-    else:
-        d2 = (x[:, :, 2:] - x[:, :, 1:-1]) - (x[:, :, 1:-1] - x[:, :, :-2])
-        ad = np.abs(d2).reshape(m, g, 3, n - 2)
-        sq = d2.reshape(m, g, 3, n - 2) ** 2
-        ok = mask[:, None, None, 2:]
-        real = 3.0 * np.maximum(ok.sum(axis=3), 1.0)              # (m, 1, 1)
-        s1 = (ad * ok).sum(axis=(2, 3)) / real[..., 0] * _L1_TO_SIGMA
-        ms = (np.minimum(sq, (_CLIP * s1)[..., None, None] ** 2) * ok).sum(axis=(2, 3)) / real[..., 0]
-    return np.asarray(np.sqrt(ms / (6.0 * _CLIP_MEAN)))
-
-
-@lru_cache(maxsize=64)
-def _row_ends(k: int, n: int) -> NDArray[np.intp]:
-    """Where second differences of k rows of n, laid end to end, straddle a row's end."""
-    ends = (np.arange(1, k) * n)[:, None] + np.array([-2, -1])
-    out = ends.ravel()
-    out.setflags(write=False)
-    return out
-
-
-def acceleration(pos: Array, stamp: Array, count: NDArray[np.int_], span_s: float
-                 ) -> tuple[Array, Array]:
-    """The hand's acceleration along its travel, (m, n), m/s², and each pick's mean
-    sample interval, (m,), s.
-
-    Parameters
-    ----------
-    pos : ndarray, shape (m, 3, n)
-        Positions (padded picks repeat their last sample), m.
-    stamp : ndarray, shape (m, n)
-        Time, s (only each pick's mean sample interval is used).
-    count : ndarray of int, shape (m,)
-        Real samples per pick.
-    span_s : float
-        Box length H dt, s (rounded to whole samples; shortened for short windows).
-    """
-    m, _, n = pos.shape
-    if m == 1:
-        return _acceleration_one(pos[0], stamp[0], int(count[0]), span_s)
-    rows = np.arange(m)
-    last = count - 1
-    dt = (stamp[rows, last] - stamp[:, 0]) / np.maximum(last, 1)
-    dt = np.where(dt > 0, dt, 1.0)
-    h = np.minimum(np.maximum(np.rint(span_s / dt).astype(int), 1), last // 2)
-    travel = pos[rows, :, last] - pos[:, :, 0]
-    travel = travel / np.maximum(np.sqrt(np.einsum("mk,mk->m", travel, travel)), 1e-12)[:, None]
-    along = np.einsum("mkn,mk->mn", pos - pos[:, :, :1], travel)   # (m, n), 0 at the start
-    out = np.zeros((m, n))
-    for hh in np.unique(h[h > 0]):      # one pass per distinct stencil (one, at one rate)
-        hh = int(hh)
-        sel: slice | NDArray[np.int_] = slice(None) if np.all(h == hh) else np.flatnonzero(h == hh)
-        # the hand is still before the pull's start: extended back by the first position
-        # (2 H - 1 samples, the stencil's half-width); two running box means of H samples
-        # make the triangle means, and their second difference H apart is the acceleration
-        ext = np.zeros((along[sel].shape[0], 2 * hh - 1 + n + 1))
-        np.cumsum(along[sel], axis=1, out=ext[:, 2 * hh:])
-        box = ext[:, hh:] - ext[:, :-hh]                             # H x box means
-        c2 = np.zeros((box.shape[0], box.shape[1] + 1))
-        np.cumsum(box, axis=1, out=c2[:, 1:])
-        tri = c2[:, hh:] - c2[:, :-hh]                               # H^2 x triangle means
-        acc = tri[:, : n + 1 - 2 * hh] - 2.0 * tri[:, hh: n + 1 - hh] + tri[:, 2 * hh: n + 1]
-        # near the end the stencil would leave the window: the nearest value from inside
-        idx = np.minimum(np.arange(n)[None, :], (count[sel] - 2 * hh)[:, None])
-        acc = np.take_along_axis(acc, idx, axis=1)
-        out[sel] = acc / (hh**4 * dt[sel] ** 2)[:, None]
-    return out, dt
-
-
-def _acceleration_one(pos: Array, stamp: Array, count: int, span_s: float
-                      ) -> tuple[Array, Array]:
-    """:func:`acceleration` for one window (no padding), pos (3, n)."""
-    n = pos.shape[1]
-    dt = (float(stamp[count - 1]) - float(stamp[0])) / max(count - 1, 1)
-    if not dt > 0:
-        dt = 1.0
-    h = min(max(round(span_s / dt), 1), (count - 1) // 2)
-    out = np.zeros((1, n))
-    if h <= 0:
-        return out, np.array([dt])
-    travel = pos[:, count - 1] - pos[:, 0]
-    travel = travel / max(math.sqrt(float(travel @ travel)), 1e-12)
-    ext = np.zeros(2 * h - 1 + n)
-    np.matmul(travel, pos, out=ext[2 * h - 1:])
-    ext[2 * h - 1:] -= ext[2 * h - 1]
-    acc = np.convolve(ext, _accel_kernel(h), mode="valid")      # symmetric kernel
-    out[0, : n + 1 - 2 * h] = acc
-    out[0, n + 1 - 2 * h:] = acc[-1]
-    out /= (h * dt) ** 2
-    return out, np.array([dt])
-
-
-@lru_cache(maxsize=16)
-def _accel_kernel(h: int) -> Array:
-    """Weights of the second difference (step h) of triangle (box * box, length 2h - 1)
-    means, length 4h - 1, centred, per unit (h dt)²."""
-    box = np.ones(h) / h
-    tri = np.convolve(box, box)
-    step = np.zeros(2 * h + 1)
-    step[[0, h, 2 * h]] = (1.0, -2.0, 1.0)
-    kernel = np.convolve(tri, step)
-    kernel.setflags(write=False)
-    return kernel

@@ -11,11 +11,10 @@ work. Tension is then kept by construction: the point moves along the mean force
 far enough that every sample is taut (the larger root of a quadratic per sample; no move
 where all are taut already).
 
-The MSE needs only per-sample sums that do not depend on the point: with
-:math:`\rho_i = l/\lVert d_i\rVert`,
+The MSE is over every raw sample (SPEC.md's ``final_mse``), one pass over the samples of
+all picks at once: with :math:`\rho_i = l/\lVert d_i\rVert`,
 :math:`\lVert e_i\rVert^2 = |F_i|^2 - 2k(1-\rho_i)\,F_i\cdot d_i + k^2(1-\rho_i)^2
-\lVert d_i\rVert^2`, :math:`\lVert d_i\rVert^2 = |r|^2 - 2 r\cdot r_{a,i} + |r_{a,i}|^2`,
-:math:`F_i\cdot d_i = F_i\cdot r - F_i\cdot r_{a,i}`.
+\lVert d_i\rVert^2`.
 """
 
 from __future__ import annotations
@@ -24,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .fused_signal import Flat
 
 __all__ = ["PaperTerms", "paper_mse", "paper_terms"]
 
@@ -36,82 +37,64 @@ _PUSH_M = 1e-4
 
 @dataclass
 class PaperTerms:
-    """Per-sample quantities of the paper's residual that do not depend on r (m picks)."""
+    """What the paper's residual needs that does not depend on r (the raw samples of m
+    picks, end to end)."""
 
-    force: Array       # (m, 3, n)
-    fruit: Array       # (m, 3, n) r_a,i
-    mask: Array | None  # (m, n)
-    k: Array           # (m,)
-    l0: Array          # (m,)
-    aa: Array          # (m, n) |r_a|^2
-    fa: Array          # (m, n) F . r_a
+    flat: Flat
     fbar: Array        # (m, 3) unit mean force
-    fsum: Array        # (m, 3) sum F
-    fasum: Array       # (m,) sum F . r_a
     nf2sum: Array      # (m,) sum |F|^2
-    n_real: Array      # (m,)
 
 
-def paper_terms(force: Array, fruit: Array, mask: Array | None, k: Array, l0: Array, *,
-                nf2: Array, aa: Array, fa: Array) -> PaperTerms:
-    """The point-independent parts of the paper's residual, (m, 3, n) force and fruit
-    (|F|², |r_a|² and F·r_a given)."""
-    m, _, n = force.shape
-    if mask is None:
-        fsum = force.sum(axis=2)
-        n_real = np.full(m, float(n))
-        fasum, nf2sum = fa.sum(axis=1), nf2.sum(axis=1)
-    else:
-        fsum = (force @ mask[:, :, None])[..., 0]
-        n_real = np.maximum(mask.sum(axis=1), 1.0)
-        fasum = (fa[:, None, :] @ mask[:, :, None])[:, 0, 0]
-        nf2sum = (nf2[:, None, :] @ mask[:, :, None])[:, 0, 0]
+def paper_terms(flat: Flat) -> PaperTerms:
+    """The point-independent parts of the paper's residual over every raw sample."""
+    f = flat.force
+    fsum = flat.sums(f).T
     fbar = fsum / np.maximum(np.sqrt((fsum * fsum).sum(axis=1)), _TINY)[:, None]
-    return PaperTerms(force=force, fruit=fruit, mask=mask, k=k, l0=l0, aa=aa, fa=fa,
-                      fbar=fbar, fsum=fsum, fasum=fasum, nf2sum=nf2sum, n_real=n_real)
+    return PaperTerms(flat=flat, fbar=fbar, nf2sum=flat.sums(f[0] * f[0] + f[1] * f[1]
+                                                             + f[2] * f[2]))
 
 
 def paper_mse(pt: PaperTerms, points: Array, *, taut: int | None = None
               ) -> tuple[Array, Array]:
-    """The paper's MSE (1/n) Σ‖F_i − k(|d_i| − l)d̂_i‖² at q points per pick, (m, q), N².
+    """The paper's MSE (1/n) Σ‖F_i − k(|d_i| − l)d̂_i‖² at q points per pick, (m, q), N²;
+    `points` (m, q, 3) in the flat's centred coordinates.
 
     With ``taut = j``, point j is first moved along the mean force until every sample is
     taut (``|r - r_a,i| >= l``); the (possibly moved) points are returned too.
     """
-    ra = points @ pt.fruit                                            # (m, q, n)
-    fr = points @ pt.force
-    nd2 = (points * points).sum(axis=2)[:, :, None] - 2.0 * ra + pt.aa[:, None]
-    ll = pt.l0[:, None, None]
+    flat = pt.flat
+    cnt = flat.counts
+    single = cnt.size == 1
+
+    def per_sample(a: Array) -> Array:          # (..., m) -> (..., N)
+        return a if single else np.repeat(a, cnt, axis=-1)
+
+    a, f = flat.fruit, flat.force
+    d = per_sample(points.transpose(2, 1, 0)) - a[:, None]            # (3, q, N) r - r_a,i
+    nd2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    ll = per_sample(flat.l0)
     if taut is not None:
-        slack = nd2[:, taut] - ll[:, 0] ** 2
+        slack = nd2[taut] - ll * ll
         neg = slack < 0.0
-        if pt.mask is not None:
-            neg &= pt.mask > 0
         if neg.any():
-            # move t along f: past the larger root of |d + t f|^2 = l^2, d.f = r.f - a.f,
-            # over the slack samples
-            fb = pt.fbar[:, None, :]
-            dfb = (fb @ points[:, taut, :, None])[:, 0] - (fb @ pt.fruit)[:, 0]
+            # move t along f: past the larger root of |d + t f|^2 = l^2 over the slack
+            # samples
+            fb = per_sample(pt.fbar.T)                                # (3, N)
+            dj = d[:, taut]
+            dfb = fb[0] * dj[0] + fb[1] * dj[1] + fb[2] * dj[2]
             root = np.sqrt(np.maximum(dfb * dfb - slack, 0.0)) - dfb
-            t = np.maximum(np.where(neg, root, -np.inf).max(axis=1) + _PUSH_M, 0.0)
+            t = np.maximum(flat.maxima(np.where(neg, root, -np.inf)) + _PUSH_M, 0.0)
             points = points.copy()
             points[:, taut] += t[:, None] * pt.fbar
-            nd2[:, taut] += t[:, None] * (2.0 * dfb + t[:, None])
-            fr[:, taut] += t[:, None] * (fb @ pt.force)[:, 0]
-    # sum_i |e_i|^2 = sum |F|^2 - 2k (sum F.d - l sum F.d / |d|) + k^2 sum (|d| - l)^2, and
-    # sum F.d = r . sum F - sum F.a
+            dj += per_sample(t) * fb
+            nd2[taut] = dj[0] * dj[0] + dj[1] * dj[1] + dj[2] * dj[2]
+    # sum_i |e_i|^2 = sum |F|^2 - 2k sum (1 - l/|d|) F.d + k^2 sum (|d| - l)^2
     nd = np.sqrt(np.maximum(nd2, 1e-18))
-    fd = fr - pt.fa[:, None]
+    fd = f[0] * d[0] + f[1] * d[1] + f[2] * d[2]                    # (q, N)
     ext = nd - ll
-    kk = pt.k[:, None]
-    fd /= nd
+    np.multiply(fd, 1.0 - ll / nd, out=fd)
     ext *= ext
-    if pt.mask is None:
-        s_fd_nd = fd.sum(axis=2)
-        s_ext2 = ext.sum(axis=2)
-    else:
-        s_fd_nd = (fd @ pt.mask[:, :, None])[..., 0]
-        s_ext2 = (ext @ pt.mask[:, :, None])[..., 0]
-    s_fd = (points @ pt.fsum[:, :, None])[..., 0] - pt.fasum[:, None]
-    e2 = pt.nf2sum[:, None] - 2.0 * kk * (s_fd - pt.l0[:, None] * s_fd_nd) + kk * kk * s_ext2
-    return points, np.asarray(np.maximum(e2, 0.0) / pt.n_real[:, None])
+    s_fd, s_ext2 = flat.sums(fd).T, flat.sums(ext).T                  # (m, q)
+    kk = flat.k0[:, None]
+    e2 = pt.nf2sum[:, None] - 2.0 * kk * s_fd + kk * kk * s_ext2
+    return points, np.asarray(np.maximum(e2, 0.0) / cnt[:, None])
