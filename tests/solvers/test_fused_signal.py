@@ -164,7 +164,7 @@ def test_pack_batch_matches_single() -> None:
         flat = flatten(ws, [STEM] * len(ws))
         bins = bin_means(flat, 0)
         means = np.stack((flat.force, flat.torque, flat.fruit, flat.pos))
-        var = np.arange(4 * flat.stamp.size, dtype=float).reshape(4, -1)
+        var = np.arange(3 * flat.stamp.size, dtype=float).reshape(3, -1)
         return pack(flat, bins, means, var, np.ones((len(ws), 2)), range(len(ws)))
 
     both = packed(windows)

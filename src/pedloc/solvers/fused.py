@@ -167,7 +167,7 @@ is off by :math:`L\theta^2/2` where its direction is off by :math:`\theta`). The
 same number, each step's length in :math:`r_O` capped smoothly at ``max_step_m``; the
 last ``model_steps`` (1) take M from the previous linearisation's linear model rather
 than a new pass over the samples (its nonlinearity is small by then). Vectorised across
-picks (grouped by window length so that padding wastes at most 30 %; no Python loop over
+picks (grouped by number of bins so that padding wastes at most 30 %; no Python loop over
 samples or picks in the numeric core).
 
 Uncertainty and quality
@@ -691,8 +691,7 @@ def _noise(flat: Flat, opts: FusedOptions) -> tuple[Bins, Array, Array, Array]:
     sums = bins.sums_t(raw).T
     count = bins.counts
     means = (sums[:12] / count).reshape(4, 3, -1)
-    var = np.empty((4, count.size))
-    var[3] = count
+    var = np.empty((3, count.size))
     np.divide(sums[12], count * count, out=var[0])       # of the mean of the bin's samples
     bp = 0 if single else bins.pick
     np.divide((sig[:, 1] ** 2)[bp], count, out=var[1])
@@ -1216,7 +1215,7 @@ class _Details(Mapping[str, Any]):
 
 
 def _length_groups(lengths: Sequence[int], *, slack: float = 1.3) -> list[list[int]]:
-    """Picks grouped by window length (each group padded to its own longest window).
+    """Picks grouped by length, their numbers of bins (each group padded to its longest).
 
     Sorted by length, a new group starts where a window is `slack` times longer than the
     group's shortest, so padding wastes at most that factor; each group is one vectorised

@@ -439,8 +439,6 @@ class Packed:
         Variance per axis of each bin's mean torque, (N m)².
     white_f : ndarray, shape (m, n)
         The white-noise part of ``var_f`` (unfloored: the errors-in-variables terms), N².
-    count : ndarray, shape (m, n)
-        Raw samples per bin.
     mask : ndarray, shape (m, n), or None
         1 for real bins, 0 for padding.
     n_bins, n_samples : ndarray of int, shape (m,)
@@ -461,7 +459,6 @@ class Packed:
     var_f: Array
     var_t: Array
     white_f: Array
-    count: Array
     mask: Array | None
     n_bins: Index
     n_samples: Index
@@ -486,8 +483,8 @@ def pack(flat: Flat, bins: Bins, means: Array, variances: Array, sigma: Array,
     ----------
     means : ndarray, shape (4, 3, B)
         Force, torque, fruit and pos per bin.
-    variances : ndarray, shape (4, B)
-        ``var_f``, ``var_t``, ``white_f`` and ``count`` per bin.
+    variances : ndarray, shape (3, B)
+        ``var_f``, ``var_t`` and ``white_f`` per bin.
     sigma : ndarray, shape (m_all, 2)
         Floored σ_F, σ_τ per window.
     picks : sequence of int
@@ -509,7 +506,7 @@ def pack(flat: Flat, bins: Bins, means: Array, variances: Array, sigma: Array,
     mask = None if full else (np.arange(n)[None, :] < nb[:, None]).astype(float)
     return Packed(rolled=rolled, force=rolled[:, 0, :3], torque=rolled[:, 1, :3],
                   fruit=rolled[:, 2, :3], pos=rolled[:, 3, :3], var_f=per[0], var_t=per[1],
-                  white_f=per[2], count=per[3], mask=mask, n_bins=nb, n_samples=flat.counts[sel],
+                  white_f=per[2], mask=mask, n_bins=nb, n_samples=flat.counts[sel],
                   sigma=sigma[sel], origin=flat.origin[sel], rot0=flat.rot0[sel],
                   pos0=flat.pos[:, flat.starts[sel]].T, k0=flat.k0[sel], l0=flat.l0[sel])
 
