@@ -272,9 +272,9 @@ def test_spring_part_is_moved_out_of_a_slack_stem() -> None:
     """A start inside the rest length is moved along the force until every sample is taut."""
     window = make_window(angle_deg=30.0)
     flat = flatten([window], [STEM])
-    inside = (R_O - 0.004 * stem_direction() - flat.origin[0])[None, None]
+    inside = (R_O - 0.004 * stem_direction())[None, None]
     moved, _ = paper_mse(paper_terms(flat), inside, taut=0)
-    dist = np.linalg.norm(moved[0, 0] + flat.origin[0] - window.fruit_w, axis=1)
+    dist = np.linalg.norm(moved[0, 0] - window.fruit_w, axis=1)
     assert np.all(dist >= STEM.rest_length)
     assert dist.min() < STEM.rest_length + 1e-3
 
@@ -286,3 +286,10 @@ def test_bad_options_are_refused() -> None:
         FusedOptions(hand_mass_kg=-1.0)
     with pytest.raises(ConfigError, match="max_iterations"):
         FusedOptions(max_iterations=0)
+    with pytest.raises(ConfigError, match=r"max_bins = 96\.5: expected a non-negative integer"):
+        FusedOptions(max_bins=96.5)
+    with pytest.raises(ConfigError, match="scale_iterations"):
+        FusedOptions(scale_iterations=2.0)
+    with pytest.raises(ConfigError, match="hand_mass_kg"):
+        FusedOptions(hand_mass_kg=True)
+    assert FusedOptions(max_bins=np.int64(64), hand_mass_kg=1).max_bins == 64

@@ -27,10 +27,10 @@ def _flat(pos: Sequence[np.ndarray], t: Sequence[np.ndarray]) -> Flat:
     """A Flat of windows given only by their positions (3, n) and stamps (n,)."""
     counts = np.array([p.shape[1] for p in pos], dtype=np.intp)
     starts = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.intp)
-    allpos = np.concatenate(pos, axis=1)
-    zero = np.zeros_like(allpos)
+    samples = np.zeros((4, 3, int(counts.sum())))
+    samples[3] = np.concatenate(pos, axis=1)
     m = counts.size
-    return Flat(force=zero, torque=zero, fruit=zero, pos=allpos, stamp=np.concatenate(t),
+    return Flat(samples=samples, stamp=np.concatenate(t),
                 starts=starts, counts=counts, origin=np.zeros((m, 3)),
                 rot0=np.repeat(np.eye(3)[None], m, axis=0), k0=np.ones(m), l0=np.ones(m))
 

@@ -368,7 +368,12 @@ class FusedOptions:
             if f.name in ("blocks", "gravity_w"):
                 continue
             v = getattr(self, f.name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            if f.type == "int":    # counts: a float would break the bin and step arithmetic
+                if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
+                    raise ConfigError(f"fused: {f.name} = {v!r}: expected a non-negative "
+                                      "integer")
+            elif (isinstance(v, bool) or not isinstance(v, int | float)
+                  or not math.isfinite(v) or v < 0):
                 raise ConfigError(f"fused: {f.name} = {v!r}: expected a non-negative number")
         if self.max_iterations < 1:
             raise ConfigError(f"fused: max_iterations = {self.max_iterations!r}: expected >= 1")
@@ -685,14 +690,10 @@ def _noise(flat: Flat, opts: FusedOptions) -> tuple[Bins, Array, Array, Array]:
     sf2 *= (n_corr * opts.hand_mass_kg**2)[0 if single else pick]
     sf2 += (sig[:, 0] ** 2)[0 if single else pick]
     bins = bin_means(flat, opts.max_bins)
-    raw = np.empty((f.shape[1], 13))                     # sample-major: summed by a matrix
-    raw[:, 0:3], raw[:, 3:6], raw[:, 6:9], raw[:, 9:12] = f.T, tau.T, flat.fruit.T, pos.T
-    raw[:, 12] = sf2
-    sums = bins.sums_t(raw).T
     count = bins.counts
-    means = (sums[:12] / count).reshape(4, 3, -1)
+    means = bins.sums(flat.samples.reshape(12, -1)).reshape(4, 3, -1) / count
     var = np.empty((3, count.size))
-    np.divide(sums[12], count * count, out=var[0])       # of the mean of the bin's samples
+    np.divide(bins.sums(sf2[None])[0], count * count, out=var[0])   # of the bin's mean
     bp = 0 if single else bins.pick
     np.divide((sig[:, 1] ** 2)[bp], count, out=var[1])
     np.divide(s2f[bp], count, out=var[2])
@@ -1044,8 +1045,7 @@ class _Result:
     sigma_f: Array
     sigma_t: Array
     spring_iterations: Array
-    spring_centred: Array   # (m, 3) the spring part before tension, r_a0 the origin
-    x_centred: Array        # (m, 3) r_O, r_a0 the origin
+    spring: Array       # (m, 3) the spring part in {W} before tension (see _Details)
     quality: Array
     radius95_m: Array
     disagreement: Array
@@ -1130,8 +1130,7 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
     k3 = lin0.gram[:, :3, :3] * wb[:, 2, None, None] + ctx.s_d * wb[:, 1, None, None]
     g3 = lin0.gam_m[:, :3] * wb[:, 2, None] + lin0.gam_d * wb[:, 1, None]
     jzt = jz.transpose(0, 2, 1)
-    # (its tension, and the paper's MSE there and at the fused estimate, over the raw
-    # samples: _run)
+    # (its tension and the paper's MSE there, over the pick's raw samples: _Details)
     r_spring = ctx.x0[:, _RO] - solve(jzt @ k3 @ jz + 1e-12 * _EYE3,
                                                  matvec(jzt, g3)[..., None])[..., 0]
 
@@ -1162,28 +1161,31 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
         chi2=lin.chi2, parts={"direction": ctx.x0[:, _RO] + origin, "torque": r_tq + origin,
                               "direction_magnitude": r_dm + origin},
         sigma_f=ctx.sig_f, sigma_t=ctx.sig_t, spring_iterations=np.ones(m, dtype=int),
-        spring_centred=r_spring, x_centred=x[:, _RO], quality=quality, radius95_m=radius95,
+        spring=r_spring + origin, quality=quality, radius95_m=radius95,
         disagreement=np.sqrt(np.maximum(maha, 0.0)),
     )
 
 
 class _Details(Mapping[str, Any]):
     """An estimate's ``details``, built from its batch's arrays on first access (most of a
-    batch's are never read)."""
+    batch's are never read). The spring part's tension and its MSE are then worked out
+    over the pick's own raw samples."""
 
     __slots__ = ("_args", "_items")
 
-    def __init__(self, res: _Result, j: int, spring: list[float], spring_mse: float) -> None:
-        self._args = (res, j, spring, spring_mse)
+    def __init__(self, res: _Result, j: int, window: Window, stem: StemModel) -> None:
+        self._args = (res, j, window, stem)
         self._items: dict[str, Any] | None = None
 
     def _get(self) -> dict[str, Any]:
         if self._items is None:
-            res, j, spring, spring_mse = self._args
+            res, j, window, stem = self._args
+            spring, spring_mse = paper_mse(paper_terms(flatten([window], [stem])),
+                                           res.spring[j][None, None], taut=0)
             x = res.x[j].tolist()
             self._items = {
                 "parts": {**{name: v[j] for name, v in res.parts.items()},
-                          "spring": np.array(spring)},
+                          "spring": spring[0, 0]},
                 "fruit_offset_s": res.x[j, 3:6],
                 "stem_end_offset_m": x[8],
                 "torque_gravity_shift_m": x[9],
@@ -1196,7 +1198,7 @@ class _Details(Mapping[str, Any]):
                 "force_noise_n": float(res.sigma_f[j]),
                 "torque_noise_nm": float(res.sigma_t[j]),
                 "parts_disagreement": float(res.disagreement[j]),
-                "spring_mse": spring_mse,
+                "spring_mse": float(spring_mse[0, 0]),
                 "spring_iterations": int(res.spring_iterations[j]),
             }
         return self._items
@@ -1214,7 +1216,7 @@ class _Details(Mapping[str, Any]):
         return repr(self._get())
 
 
-def _length_groups(lengths: Sequence[int], *, slack: float = 1.3) -> list[list[int]]:
+def _length_groups(lengths: Sequence[int], *, slack: float = 2.0) -> list[list[int]]:
     """Picks grouped by length, their numbers of bins (each group padded to its longest).
 
     Sorted by length, a new group starts where a window is `slack` times longer than the
@@ -1259,17 +1261,14 @@ class FusedMethod:
         bins, means, var, sig = _noise(flat, opts)
         groups = [[0]] if len(windows) == 1 else _length_groups(bins.n_bins.tolist())
         results = [(_solve(pack(flat, bins, means, var, sig, g), opts), g) for g in groups]
-        # the paper's MSE at the estimate (SPEC's final_mse) and the spring part, kept taut,
-        # over every raw sample
-        points = np.empty((len(windows), 2, 3))
+        # the paper's MSE at the estimate (SPEC's final_mse), over every raw sample
+        points = np.empty((len(windows), 1, 3))
         for res, g in results:
-            points[g, 0], points[g, 1] = res.x_centred, res.spring_centred
-        points, mses = paper_mse(paper_terms(flat), points, taut=1)
-        springs = (points[:, 1] + flat.origin).tolist()
+            points[g, 0] = res.x[:, _RO]
+        final_mse = paper_mse(paper_terms(flat), points)[1][:, 0].tolist()
         runtime = (time.perf_counter() - start) / len(windows)
         message_cap = f"{opts.max_iterations} Gauss–Newton steps, the last above tolerance_m"
         out: list[Estimate | None] = [None] * len(windows)
-        final_mse = mses[:, 0].tolist()
         for res, g in results:
             conv = res.converged.tolist()
             quality, r95 = res.quality.tolist(), (100.0 * res.radius95_m).tolist()
@@ -1281,6 +1280,6 @@ class FusedMethod:
                     restarts=0, runtime_s=runtime, converged=converged, window=windows[i],
                     stem=stems[i], message="converged" if converged else message_cap,
                     covariance_w=res.cov[j], radius95_cm=r95[j], quality=quality[j],
-                    details=_Details(res, j, springs[i], float(mses[i, 1])),
+                    details=_Details(res, j, windows[i], stems[i]),
                 )
         return [e for e in out if e is not None]

@@ -124,38 +124,37 @@ if hasattr(np, "matvec"):
 
 @dataclass
 class Flat:
-    """The raw samples of m windows laid end to end, centred on each pick's first fruit
-    centre.
+    """The raw samples of m windows laid end to end, as the windows hold them.
 
-    Positions are relative to ``origin`` (r_a0, per pick) and torques are about it, so that
-    the sums the solver forms stay well conditioned.
+    Nothing is centred here: every pass over the raw samples is either invariant to a
+    constant (noise, acceleration) or takes the pick's point in {W} (the paper's MSE), and
+    centring on r_a0 is linear, so :func:`pack` applies it to the bin means.
 
     Attributes
     ----------
+    samples : ndarray, shape (4, 3, N)
+        Force, torque, fruit and pos below, one buffer (N: the samples of all windows).
     force : ndarray, shape (3, N)
-        Tared force in {W}, N (N: the samples of all windows).
+        Tared force in {W}, N.
     torque : ndarray, shape (3, N)
-        Tared torque about ``origin``, in {W}, N m.
+        Tared torque about {W}'s origin, in {W}, N m.
     fruit : ndarray, shape (3, N)
-        Fruit centre r_a,i − origin, m.
+        Fruit centre r_a,i in {W}, m.
     pos : ndarray, shape (3, N)
-        Sensor origin − origin, m.
+        Sensor origin in {W}, m.
     stamp : ndarray, shape (N,)
         Time, s.
     starts, counts : ndarray of int, shape (m,)
         Each window's first sample and its number of samples.
     origin : ndarray, shape (m, 3)
-        r_a0 in {W}, m.
+        r_a0 in {W} (where :func:`pack` centres), m.
     rot0 : ndarray, shape (m, 3, 3)
         The sensor's orientation at each window's first sample.
     k0, l0 : ndarray, shape (m,)
         Nominal stiffness (N/m) and rest length (m).
     """
 
-    force: Array
-    torque: Array
-    fruit: Array
-    pos: Array
+    samples: Array
     stamp: Array
     starts: Index
     counts: Index
@@ -163,6 +162,22 @@ class Flat:
     rot0: Array
     k0: Array
     l0: Array
+
+    @property
+    def force(self) -> Array:
+        return self.samples[0]  # type: ignore[no-any-return]
+
+    @property
+    def torque(self) -> Array:
+        return self.samples[1]  # type: ignore[no-any-return]
+
+    @property
+    def fruit(self) -> Array:
+        return self.samples[2]  # type: ignore[no-any-return]
+
+    @property
+    def pos(self) -> Array:
+        return self.samples[3]  # type: ignore[no-any-return]
 
     @property
     def ends(self) -> Index:
@@ -188,7 +203,7 @@ class Flat:
 
 
 def flatten(windows: Sequence[Window], stems: Sequence[StemModel]) -> Flat:
-    """The windows' samples end to end, component-major, centred on each one's r_a0."""
+    """The windows' samples end to end, component-major."""
     m = len(windows)
     counts = np.fromiter((w.n_samples for w in windows), dtype=np.intp, count=m)
     if m == 0 or counts.min() < 1:
@@ -207,13 +222,8 @@ def flatten(windows: Sequence[Window], stems: Sequence[StemModel]) -> Flat:
         for k, name in enumerate(names):
             np.concatenate([getattr(w, name).T for w in windows], axis=1, out=cols[k])
         np.concatenate([w.stamp_s for w in windows], out=stamp)
-    origin = np.array([w.fruit_w[0] for w in windows])
-    o = origin.T if m == 1 else np.repeat(origin.T, counts, axis=1)     # (3, N)
-    cols[2] -= o
-    cols[3] -= o
-    cols[1] -= cross(o[None], cols[None, 0])[0]        # torque about r_a0: tau - r_a0 x F
-    return Flat(force=cols[0], torque=cols[1], fruit=cols[2], pos=cols[3], stamp=stamp,
-                starts=starts, counts=counts, origin=origin,
+    return Flat(samples=cols, stamp=stamp, starts=starts, counts=counts,
+                origin=np.array([w.fruit_w[0] for w in windows]),
                 rot0=np.array([w.sensor2world_rot[0] for w in windows]),
                 k0=np.array([float(s.stiffness) for s in stems]),
                 l0=np.array([float(s.rest_length) for s in stems]))
@@ -370,16 +380,17 @@ class Bins:
         return a if self.identity else np.asarray(self.sums(a) / self.counts)
 
     def sums(self, a: Array) -> Array:
-        """Per-bin sums of `a` (k, N), (k, B)."""
-        return a if self.identity else self.sums_t(np.ascontiguousarray(a.T)).T
-
-    def sums_t(self, a: Array) -> Array:
-        """Per-bin sums of sample-major `a` (N, k), (B, k)."""
+        """Per-bin sums of `a` (k, N) along its last axis, (k, B)."""
         if self.identity:
             return a
-        if a.shape[0] < _SPARSE_FROM:     # a few windows: building the matrix costs more
-            return np.asarray(np.add.reduceat(a, self.starts, axis=0))
-        return np.asarray(self._summing @ a)
+        if a.shape[-1] < _SPARSE_FROM:    # a few windows: building the matrix costs more
+            return np.asarray(np.add.reduceat(a, self.starts, axis=-1))
+        # a sparse matrix-vector product per row: contiguous rows, no transposed copy
+        out = np.empty((a.shape[0], self.starts.size))
+        summing = self._summing
+        for k, row in enumerate(a):
+            out[k] = summing @ row
+        return out
 
     @cached_property
     def _summing(self) -> sparse.csr_matrix:
@@ -432,7 +443,8 @@ class Packed:
         product is then two products of shifted rows (:func:`cross_rolled`); the four
         arrays below are views of its first three rows.
     force, torque, fruit, pos : ndarray, shape (m, 3, n)
-        As in :class:`Flat`, per bin.
+        As in :class:`Flat`, per bin, but centred: positions relative to ``origin`` (r_a0)
+        and torques about it.
     var_f : ndarray, shape (m, n)
         Variance per axis of each bin's mean force: white noise and the hand's inertia, N².
     var_t : ndarray, shape (m, n)
@@ -477,12 +489,14 @@ class Packed:
 
 def pack(flat: Flat, bins: Bins, means: Array, variances: Array, sigma: Array,
          picks: Sequence[int] | Index) -> Packed:
-    """Some windows' bins as (m, 3, n) arrays (edge-padded to the longest).
+    """Some windows' bins as (m, 3, n) arrays (edge-padded to the longest), centred on
+    each pick's r_a0 (positions relative to it, torques about it: the sums the solver
+    forms stay well conditioned; linear, so exact for means).
 
     Parameters
     ----------
     means : ndarray, shape (4, 3, B)
-        Force, torque, fruit and pos per bin.
+        Force, torque, fruit and pos per bin, as in :class:`Flat`.
     variances : ndarray, shape (3, B)
         ``var_f``, ``var_t`` and ``white_f`` per bin.
     sigma : ndarray, shape (m_all, 2)
@@ -501,14 +515,18 @@ def pack(flat: Flat, bins: Bins, means: Array, variances: Array, sigma: Array,
         idx = bins.offsets[sel][:, None] + np.minimum(np.arange(n), (nb - 1)[:, None])
         rolled[:, :, :3] = means[:, :, idx].transpose(2, 0, 1, 3)
         per = variances[:, idx]
+    origin = flat.origin[sel]
+    o = origin[:, :, None]
+    rolled[:, 2:, :3] -= o[:, None]
+    rolled[:, 1, :3] -= cross(o, rolled[:, 0, :3])     # torque about r_a0: tau - r_a0 x F
     rolled[:, :, 3:] = rolled[:, :, :2]
     full = bool(np.all(nb == n))
     mask = None if full else (np.arange(n)[None, :] < nb[:, None]).astype(float)
     return Packed(rolled=rolled, force=rolled[:, 0, :3], torque=rolled[:, 1, :3],
                   fruit=rolled[:, 2, :3], pos=rolled[:, 3, :3], var_f=per[0], var_t=per[1],
                   white_f=per[2], mask=mask, n_bins=nb, n_samples=flat.counts[sel],
-                  sigma=sigma[sel], origin=flat.origin[sel], rot0=flat.rot0[sel],
-                  pos0=flat.pos[:, flat.starts[sel]].T, k0=flat.k0[sel], l0=flat.l0[sel])
+                  sigma=sigma[sel], origin=origin, rot0=flat.rot0[sel],
+                  pos0=flat.pos[:, flat.starts[sel]].T - origin, k0=flat.k0[sel], l0=flat.l0[sel])
 
 
 def dot(a: Array, b: Array) -> Array:

@@ -57,7 +57,7 @@ def paper_terms(flat: Flat) -> PaperTerms:
 def paper_mse(pt: PaperTerms, points: Array, *, taut: int | None = None
               ) -> tuple[Array, Array]:
     """The paper's MSE (1/n) Σ‖F_i − k(|d_i| − l)d̂_i‖² at q points per pick, (m, q), N²;
-    `points` (m, q, 3) in the flat's centred coordinates.
+    `points` (m, q, 3) in {W}.
 
     With ``taut = j``, point j is first moved along the mean force until every sample is
     taut (``|r - r_a,i| >= l``); the (possibly moved) points are returned too.
