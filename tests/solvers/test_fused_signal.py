@@ -147,6 +147,11 @@ def test_bins_are_runs_of_consecutive_samples() -> None:
         assert 1 <= counts[0] <= b
         np.testing.assert_array_equal(bins.starts[sl], flat.starts[j] + np.concatenate(
             ([0], np.cumsum(counts)[:-1])))
+        # one window alone is binned as it is among others
+        one = bin_means(_flat([np.zeros((3, n))], [np.zeros(n)]), 128)
+        np.testing.assert_array_equal(one.starts, bins.starts[sl] - flat.starts[j])
+        np.testing.assert_array_equal(one.counts, counts)
+        assert one.identity == (b == 1)
     # means are exact for data linear in the sample index
     line = np.arange(flat.stamp.size, dtype=float)
     mid = bins.starts + (bins.counts - 1) / 2

@@ -672,7 +672,8 @@ def _noise(flat: Flat, opts: FusedOptions) -> tuple[Bins, Array, Array, Array]:
     f, tau, pos = flat.force, flat.torque, flat.pos
     x6 = np.empty((6, f.shape[1]))
     x6[:3] = f
-    np.subtract(tau, cross(pos[None], f[None])[0], out=x6[3:])   # torque about the sensor
+    cross(pos[None], f[None], out=x6[None, 3:])
+    np.subtract(tau, x6[3:], out=x6[3:])                 # torque about the sensor
     sig_raw = robust_sigma(x6, flat)
     s2f = sig_raw[:, 0] ** 2                             # white force noise (unfloored)
     sig = np.maximum(sig_raw, (opts.force_noise_floor_n, opts.torque_noise_floor_nm))
@@ -685,10 +686,10 @@ def _noise(flat: Flat, opts: FusedOptions) -> tuple[Bins, Array, Array, Array]:
     # its per-sample variance counts once per correlated sample
     n_corr = np.maximum(1.0, opts.inertia_correlation_s / dt)
     single = flat.counts.size == 1
-    pick = flat.pick
+    pick = 0 if single else flat.pick
     sf2 = acc * acc
-    sf2 *= (n_corr * opts.hand_mass_kg**2)[0 if single else pick]
-    sf2 += (sig[:, 0] ** 2)[0 if single else pick]
+    sf2 *= (n_corr * opts.hand_mass_kg**2)[pick]
+    sf2 += (sig[:, 0] ** 2)[pick]
     bins = bin_means(flat, opts.max_bins)
     count = bins.counts
     means = bins.sums(flat.samples.reshape(12, -1)).reshape(4, 3, -1) / count

@@ -67,6 +67,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 
+from ..frames import skew
 from ..model import StemModel
 from ..window import Window
 
@@ -209,7 +210,8 @@ def flatten(windows: Sequence[Window], stems: Sequence[StemModel]) -> Flat:
     if m == 0 or counts.min() < 1:
         raise ValueError("flatten: every window needs at least one sample")
     starts = np.zeros(m, dtype=np.intp)
-    np.cumsum(counts[:-1], out=starts[1:])
+    if m > 1:
+        np.cumsum(counts[:-1], out=starts[1:])
     n = int(counts.sum())
     cols = np.empty((4, 3, n))
     stamp = np.empty(n)
@@ -252,17 +254,18 @@ def robust_sigma(x: Array, flat: Flat) -> Array:
         np.subtract(x[:, 2:], x[:, 1:-1], out=body)
         body -= x[:, 1:-1]
         body += x[:, :-2]
-    # those centred on a window's first or last sample straddle two windows
-    bad = np.concatenate((flat.starts[1:] - 1, flat.ends - 2))
-    d2[:, bad[bad >= 0]] = 0.0
+    if flat.counts.size > 1:   # those centred on a window's first or last sample straddle
+        # two windows (the last window's last two columns are never written)
+        bad = np.concatenate((flat.starts[1:] - 1, flat.ends[:-1] - 2))
+        d2[:, bad[bad >= 0]] = 0.0
     per = 1.0 / (3.0 * np.maximum(flat.counts - 2, 1))
-    ad = np.abs(d2).reshape(g, 3, n)
-    s1 = flat.sums(ad[:, 0] + ad[:, 1] + ad[:, 2]) * (per * _L1_TO_SIGMA)
+    # per-window sums of each row first, then over the vector's three components
+    s1 = flat.sums(np.abs(d2)).reshape(g, 3, -1).sum(axis=1) * (per * _L1_TO_SIGMA)
     clip = np.square(_CLIP * s1)                                   # (g, m)
     sq = np.square(d2, out=d2).reshape(g, 3, n)
     np.minimum(sq, (clip if flat.counts.size == 1 else np.repeat(clip, flat.counts, axis=1)
                     )[:, None], out=sq)
-    ms = flat.sums(sq[:, 0] + sq[:, 1] + sq[:, 2]) * per
+    ms = flat.sums(d2).reshape(g, 3, -1).sum(axis=1) * per
     return np.asarray(np.sqrt(ms / (6.0 * _CLIP_MEAN)).T)
 
 
@@ -412,6 +415,8 @@ def bin_means(flat: Flat, max_bins: int) -> Bins:
     keep the bins' weights even (uneven ones beat against a pose stream's period).
     ``max_bins <= 0`` keeps every sample."""
     cnt = flat.counts
+    if cnt.size == 1:
+        return _bins_one(int(cnt[0]), max_bins)
     size = np.ones_like(cnt) if max_bins <= 0 else -(-cnt // max_bins)
     nb = -(-cnt // size)
     offsets = np.zeros(nb.size, dtype=np.intp)
@@ -426,6 +431,20 @@ def bin_means(flat: Flat, max_bins: int) -> Bins:
     hi = flat.starts[pick] + n_p - (nb_p - k - 1) * b_p
     return Bins(starts=lo, counts=(hi - lo).astype(float), offsets=offsets, n_bins=nb,
                 identity=False)
+
+
+def _bins_one(n: int, max_bins: int) -> Bins:
+    """:func:`bin_means` of one window of `n` samples."""
+    size = 1 if max_bins <= 0 else -(-n // max_bins)
+    nb = -(-n // size)
+    if nb == n:
+        return Bins(starts=np.arange(n), counts=np.ones(n), offsets=np.zeros(1, dtype=np.intp),
+                    n_bins=np.array([n]), identity=True)
+    hi = np.arange(n - (nb - 1) * size, n + 1, size)
+    lo = hi - size
+    lo[0] = 0
+    return Bins(starts=lo, counts=(hi - lo).astype(float), offsets=np.zeros(1, dtype=np.intp),
+                n_bins=np.array([nb]), identity=False)
 
 
 @dataclass
@@ -518,9 +537,9 @@ def pack(flat: Flat, bins: Bins, means: Array, variances: Array, sigma: Array,
     origin = flat.origin[sel]
     o = origin[:, :, None]
     rolled[:, 2:, :3] -= o[:, None]
-    rolled[:, 1, :3] -= cross(o, rolled[:, 0, :3])     # torque about r_a0: tau - r_a0 x F
+    rolled[:, 1, :3] -= skew(origin) @ rolled[:, 0, :3]   # torque about r_a0: tau - r_a0 x F
     rolled[:, :, 3:] = rolled[:, :, :2]
-    full = bool(np.all(nb == n))
+    full = m == 1 or bool((nb == n).all())
     mask = None if full else (np.arange(n)[None, :] < nb[:, None]).astype(float)
     return Packed(rolled=rolled, force=rolled[:, 0, :3], torque=rolled[:, 1, :3],
                   fruit=rolled[:, 2, :3], pos=rolled[:, 3, :3], var_f=per[0], var_t=per[1],

@@ -20,6 +20,7 @@ all picks at once: with :math:`\rho_i = l/\lVert d_i\rVert`,
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,17 +42,20 @@ class PaperTerms:
     picks, end to end)."""
 
     flat: Flat
-    fbar: Array        # (m, 3) unit mean force
     nf2sum: Array      # (m,) sum |F|^2
+
+    @cached_property
+    def fbar(self) -> Array:
+        """(m, 3) unit mean force (along which a slack point is moved)."""
+        fsum = self.flat.sums(self.flat.force).T
+        return np.asarray(fsum / np.maximum(np.sqrt((fsum * fsum).sum(axis=1)),
+                                            _TINY)[:, None])
 
 
 def paper_terms(flat: Flat) -> PaperTerms:
     """The point-independent parts of the paper's residual over every raw sample."""
     f = flat.force
-    fsum = flat.sums(f).T
-    fbar = fsum / np.maximum(np.sqrt((fsum * fsum).sum(axis=1)), _TINY)[:, None]
-    return PaperTerms(flat=flat, fbar=fbar, nf2sum=flat.sums(f[0] * f[0] + f[1] * f[1]
-                                                             + f[2] * f[2]))
+    return PaperTerms(flat=flat, nf2sum=flat.sums(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]))
 
 
 def paper_mse(pt: PaperTerms, points: Array, *, taut: int | None = None
