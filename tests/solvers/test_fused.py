@@ -85,8 +85,52 @@ def test_default_covariance_holds_the_priors() -> None:
                                  rng=np.random.default_rng(2)), STEM)
     sigma_along = np.sqrt(stem_direction() @ est.covariance_w @ stem_direction())
     assert 0.002 < sigma_along < 0.02
+    widened = est.details["covariance_widened_w"]
+    assert np.linalg.eigvalsh(widened - est.covariance_w).min() >= -1e-15
     assert est.radius95_cm == pytest.approx(
-        100 * np.sqrt(fused.CHI2_3_95 * np.linalg.eigvalsh(est.covariance_w)[-1]))
+        100 * np.sqrt(fused.CHI2_3_95 * np.linalg.eigvalsh(widened)[-1]))
+    # quality is P(|e| < 5 cm) under the same widened covariance (bound, chi2_3)
+    assert est.quality == pytest.approx(fused.chi2_3_cdf(
+        0.05**2 / np.linalg.eigvalsh(widened)[-1]) * (1 - np.exp(-est.window.n_samples / 20)))
+
+
+def test_parts_that_disagree_widen_the_radius() -> None:
+    """Torque lines through a point 3 cm off the one the force points at: the parts
+    disagree far beyond their noise, and the 95 % radius grows to cover the error."""
+    window = make_window(angle_deg=30.0, force_noise_n=0.05, torque_noise_nm=0.003,
+                         rng=np.random.default_rng(4))
+    est = METHOD.fit(window, STEM)
+    shift = 0.03 * np.cross(stem_direction(), [0.0, 0.0, 1.0])
+    shift *= 0.03 / np.linalg.norm(shift)
+    bent = dataclasses.replace(window, torque_w=window.torque_w + np.cross(shift, window.force_w))
+    off = METHOD.fit(bent, STEM)
+    assert off.details["parts_disagreement"] > 5 * est.details["parts_disagreement"]
+    fit_radius = 100 * np.sqrt(fused.CHI2_3_95 * np.linalg.eigvalsh(off.covariance_w)[-1])
+    error_cm = 100 * np.linalg.norm(off.position_w - R_O)
+    assert off.radius95_cm > max(2 * fit_radius, error_cm)
+    assert off.quality < est.quality
+
+
+def test_converged_says_whether_the_cap_cut_the_fit_short() -> None:
+    """Converged: the last step was small against the estimate's uncertainty. Parts that
+    disagree start the fit far from its optimum; one step is then not enough, a few are."""
+    window = make_window(angle_deg=30.0, force_noise_n=0.05, torque_noise_nm=0.003,
+                         rng=np.random.default_rng(4))
+    est = METHOD.fit(window, STEM)
+    assert est.converged
+    assert est.message == "converged"
+    shift = 0.03 * np.cross(stem_direction(), [0.0, 0.0, 1.0])
+    bent = dataclasses.replace(window, torque_w=window.torque_w + np.cross(
+        0.03 * shift / np.linalg.norm(shift), window.force_w))
+    short = METHOD.fit(bent, STEM, max_iterations=1)
+    sigma = np.sqrt(np.linalg.eigvalsh(short.covariance_w)[-1])
+    assert short.details["last_step_m"] > 0.5 * sigma
+    assert not short.converged
+    assert short.message.startswith("stopped at the cap of 1 Gauss–Newton step;")
+    longer = METHOD.fit(bent, STEM, max_iterations=5)
+    assert longer.converged
+    assert longer.details["last_step_m"] < 0.5 * np.sqrt(
+        np.linalg.eigvalsh(longer.covariance_w)[-1])
 
 
 def test_batch_and_single_agree_to_1e9() -> None:

@@ -167,8 +167,11 @@ is off by :math:`L\theta^2/2` where its direction is off by :math:`\theta`). The
 same number, each step's length in :math:`r_O` capped smoothly at ``max_step_m``; the
 last ``model_steps`` (1) take M from the previous linearisation's linear model rather
 than a new pass over the samples (its nonlinearity is small by then). Vectorised across
-picks (grouped by number of bins so that padding wastes at most 30 %; no Python loop over
-samples or picks in the numeric core).
+picks (grouped by number of bins so that padding wastes at most half; no Python loop
+over samples or picks in the numeric core). ``converged`` says whether the last step was
+short against the estimate's uncertainty (``tolerance_sigma`` of its largest standard
+deviation): where it is not, the cap cut the fit short and the estimate may still be a
+step of that size from the objective's optimum.
 
 Uncertainty and quality
 -----------------------
@@ -179,17 +182,20 @@ l and k uncertainty) and :math:`C` the cross-covariance of the T and D scores, w
 share the force's noise (:math:`\sum_i \lambda_i[P_i; \phi_iP_i]`,
 :math:`\lambda_i = \sigma_F^2 (w_{D,i}|d_i|/|F_i|)\,w_{T,i}\,(F_i\cdot(r_T - p_i))`;
 counted as independent, the two would claim about half the variance they have).
-``radius95_cm`` is :math:`\sqrt{\chi^2_3(0.95)\,\lambda_\max}` — a Monte-Carlo-free
-*upper bound* on the radius of the 95 % sphere, since
-:math:`|e|^2 \le \lambda_\max\,\chi^2_3`. ``quality`` is :math:`P(|e| < 5\,\text{cm})`
-under the (inflated) covariance, from the same bound and the :math:`\chi^2_3` CDF in
-closed form. The covariance used for it is that of the fit scaled by
-:math:`\max(1, D^2/3)` (smoothly) and plus :math:`\tfrac14\Delta\Delta^T`: :math:`\Delta`
-is the difference between the two independent parts (torque lines vs
-direction/magnitude) and :math:`D^2` its Mahalanobis length under their covariances
-(:math:`\chi^2_3`, mean 3, when both hold), so parts that disagree beyond their
-uncertainty widen it. The result is multiplied by :math:`1 - e^{-n/20}` (a window of a
-few samples cannot show the residual structure that would flag a broken assumption).
+That is what noise, the priors and the nuisances leave, right when the model holds (its
+trace against the spread over noise draws is checked in the tests). Where the model
+does not hold, the two independent parts (torque lines vs direction/magnitude)
+disagree beyond it, so ``radius95_cm`` and ``quality`` use a widened covariance
+(``details["covariance_widened_w"]``): the fit's scaled by :math:`\max(1, D^2/3)`
+(smoothly) plus :math:`\tfrac14\Delta\Delta^T`, :math:`\Delta` the difference between the
+parts and :math:`D^2` its Mahalanobis length under their covariances (:math:`\chi^2_3`,
+mean 3, when both hold). ``radius95_cm`` is :math:`\sqrt{\chi^2_3(0.95)\,\lambda_\max}`
+of it — a Monte-Carlo-free *upper bound* on the radius of the 95 % sphere, since
+:math:`|e|^2 \le \lambda_\max\,\chi^2_3` — and ``quality`` is :math:`P(|e| < 5\,\text{cm})`
+from the same bound and the :math:`\chi^2_3` CDF in closed form, so the two never
+contradict each other (a radius of 2 cm with a low quality). ``quality`` is multiplied
+by :math:`1 - e^{-n/20}` (a window of a few samples cannot show the residual structure
+that would flag a broken assumption).
 
 Parts (``details``)
 -------------------
@@ -315,8 +321,10 @@ class FusedOptions:
         direction blocks' normal matrices (their gradients take all of it): 1 is the
         corrected curvature, which noise can make indefinite along the lines; 0 the
         uncorrected one.
-    tolerance_m : float
-        Reported as converged when the last step in r_O is below this, m.
+    tolerance_m, tolerance_sigma : float
+        Reported as converged when the last step in r_O (m) is below ``tolerance_m`` or
+        below ``tolerance_sigma`` times the fit's largest standard deviation of r_O: a
+        step that small moves the estimate by much less than its uncertainty.
     max_step_m : float
         Cap on the step length in r_O, m.
     bad_error_m : float
@@ -354,6 +362,7 @@ class FusedOptions:
     model_steps: int = 1
     eiv_curvature: float = 0.5
     tolerance_m: float = 1e-5
+    tolerance_sigma: float = 0.5
     max_step_m: float = 0.05
     bad_error_m: float = 0.05
     quality_samples_scale: float = 20.0
@@ -1050,6 +1059,8 @@ class _Result:
     quality: Array
     radius95_m: Array
     disagreement: Array
+    cov_widened: Array  # (m, 3, 3) cov widened by the parts' disagreement (radius95, quality)
+    step_m: Array       # (m,) length of the last Gauss–Newton step in r_O (before its cap), m
 
 
 def _solve(p: Packed, opts: FusedOptions) -> _Result:
@@ -1143,11 +1154,15 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
     # covariance is too small: scale it by that excess, smoothly (at least 1)
     excess = maha / 3.0 - 1.0
     inflate = 1.0 + 0.5 * (excess + np.sqrt(excess * excess + _INFLATE_WIDTH**2))
-    lam = eigvalsh(np.concatenate(
-        (cov, cov * inflate[:, None, None] + 0.25 * diff[:, :, None] * diff[:, None, :])))[:, -1]
-    radius95 = np.sqrt(CHI2_3_95 * np.maximum(lam[:m], 0.0))
+    widened = cov * inflate[:, None, None] + 0.25 * diff[:, :, None] * diff[:, None, :]
+    lam_fit, lam = eigvalsh(np.concatenate((cov, widened)))[:, -1].reshape(2, m)
+    radius95 = np.sqrt(CHI2_3_95 * np.maximum(lam, 0.0))
+    # converged: the last step moved r_O by less than a fraction of its own uncertainty
+    # (or less than tolerance_m): another would change it by less still
+    converged = length < np.maximum(opts.tolerance_m,
+                                    opts.tolerance_sigma * np.sqrt(np.maximum(lam_fit, 0.0)))
     # a few samples cannot show the residual structure that flags a broken assumption
-    quality = chi2_3_cdf(opts.bad_error_m**2 / np.maximum(lam[m:], _TINY)) * (
+    quality = chi2_3_cdf(opts.bad_error_m**2 / np.maximum(lam, _TINY)) * (
         1.0 - np.exp(-ctx.n_samples / max(opts.quality_samples_scale, _TINY)))
 
     origin = p.origin
@@ -1156,14 +1171,14 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
     # {S0}: r_O - sensor position at sample 0 (r_a0 is the origin), in the sensor's axes
     x_s0 = matvec(p.rot0.transpose(0, 2, 1), x[:, _RO] - p.pos0)
     return _Result(
-        x=xw, x_s0=x_s0, cov=cov, converged=length < opts.tolerance_m, scales=scales,
+        x=xw, x_s0=x_s0, cov=cov, converged=converged, scales=scales,
         rho=vecdot(matvec(lin.lg6, lin.w6), lin.w6) / np.maximum(lin.chi2[:, 2]
                                                                  + ctx.within[:, 2], _TINY),
         chi2=lin.chi2, parts={"direction": ctx.x0[:, _RO] + origin, "torque": r_tq + origin,
                               "direction_magnitude": r_dm + origin},
         sigma_f=ctx.sig_f, sigma_t=ctx.sig_t, spring_iterations=np.ones(m, dtype=int),
         spring=r_spring + origin, quality=quality, radius95_m=radius95,
-        disagreement=np.sqrt(np.maximum(maha, 0.0)),
+        disagreement=np.sqrt(np.maximum(maha, 0.0)), cov_widened=widened, step_m=length,
     )
 
 
@@ -1201,6 +1216,8 @@ class _Details(Mapping[str, Any]):
                 "parts_disagreement": float(res.disagreement[j]),
                 "spring_mse": float(spring_mse[0, 0]),
                 "spring_iterations": int(res.spring_iterations[j]),
+                "covariance_widened_w": res.cov_widened[j],
+                "last_step_m": float(res.step_m[j]),
             }
         return self._items
 
@@ -1268,18 +1285,24 @@ class FusedMethod:
             points[g, 0] = res.x[:, _RO]
         final_mse = paper_mse(paper_terms(flat), points)[1][:, 0].tolist()
         runtime = (time.perf_counter() - start) / len(windows)
-        message_cap = f"{opts.max_iterations} Gauss–Newton steps, the last above tolerance_m"
+        n_steps = opts.max_iterations
+        steps = (f"stopped at the cap of {n_steps} Gauss–Newton step{'s' * (n_steps != 1)}; "
+                 "the last")
         out: list[Estimate | None] = [None] * len(windows)
         for res, g in results:
             conv = res.converged.tolist()
             quality, r95 = res.quality.tolist(), (100.0 * res.radius95_m).tolist()
+            step_mm = (1e3 * res.step_m).tolist()
             for j, i in enumerate(g):
                 converged = conv[j]
+                message = "converged" if converged else (
+                    f"{steps} moved r_O {step_mm[j]:.1f} mm, over {opts.tolerance_sigma:g} of "
+                    "its standard deviation")
                 out[i] = Estimate(
                     method=self.name, position_w=res.x[j, :3].copy(), position_s0=res.x_s0[j],
                     final_mse=final_mse[i], iterations=opts.max_iterations,
                     restarts=0, runtime_s=runtime, converged=converged, window=windows[i],
-                    stem=stems[i], message="converged" if converged else message_cap,
+                    stem=stems[i], message=message,
                     covariance_w=res.cov[j], radius95_cm=r95[j], quality=quality[j],
                     details=_Details(res, j, windows[i], stems[i]),
                 )
