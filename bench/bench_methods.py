@@ -2,8 +2,9 @@
 
 For every dataset — the simulator's ideal one, its documented default (the reference
 dataset: 70 held + 35 failed grasps, seed 0), the ideal one with each violation of the
-paper's model dialled up alone (to its default value), and the example picks in
-``shared/examples/proxy_picks`` that can be read — it fits every method and prints:
+paper's model dialled up alone (to its default value; friction along the stem, off by
+default, to 0.3–1 N), and the example picks in ``shared/examples/proxy_picks`` that can
+be read — it fits every method and prints:
 
 * fit time per pick: median and p99 of single-pick fits, and per pick in one batch (the
   median of five passes for a vectorised batch; the paper's is a loop of single fits);
@@ -41,8 +42,9 @@ from pedloc.solvers import METHODS
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "shared" / "examples" / "proxy_picks"
 
-#: Each violation of the paper's model, as the fields that switch it on (to their defaults).
-VIOLATIONS: dict[str, tuple[str, ...]] = {
+#: Each violation of the paper's model, as the fields that switch it on: to their defaults,
+#: or, for one that the reference dataset leaves off, to the values given.
+VIOLATIONS: dict[str, tuple[str, ...] | dict[str, object]] = {
     "speed ramp (inertia)": ("ramp_time_s",),
     "slackening pulls": ("min_pull_stem_cosine",),
     "k, l off nominal": ("stiffness_log_sigma", "rest_length_sigma_m"),
@@ -53,6 +55,7 @@ VIOLATIONS: dict[str, tuple[str, ...]] = {
                         "grasp_rot_stiffness_success_nm_rad",
                         "grasp_rot_stiffness_failed_nm_rad"),
     "slipping grasp": ("slip_threshold_success_n", "slip_threshold_failed_n"),
+    "stem friction (energy lost)": {"stem_friction_n": (0.3, 1.0)},
     "sensor noise": ("force_noise_n", "torque_noise_nm"),
     "bias and drift": ("force_bias_sigma_n", "torque_bias_sigma_nm", "force_drift_sigma_n_s",
                        "torque_drift_sigma_nm_s"),
@@ -245,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
     names = {f.name for f in fields(SimParams)}
     for label, switch in VIOLATIONS.items():
         assert set(switch) <= names, switch
-        params = replace(ideal, **{f: getattr(default, f) for f in switch})
+        values = switch if isinstance(switch, dict) else {f: getattr(default, f) for f in switch}
+        params = replace(ideal, **values)
         make(f"+ {label}", f"violation_{len(datasets):02d}", params=params,
              n_success=args.small, n_failed=args.small // 2)
     if EXAMPLES.exists():

@@ -30,6 +30,7 @@ def _plant(rng: np.random.Generator, n: int) -> tuple[PlantBatch, _Grasp]:
         fruit_mass_kg=rng.uniform(0.15, 0.25, n), gripper_mass_kg=np.ones(n),
         grasp_stiffness=rng.uniform(150, 400, n), grasp_rot_stiffness=rng.uniform(0.5, 2, n),
         slip_threshold=rng.uniform(1, 3, n), slip_hardening=rng.uniform(60, 200, n),
+        stem_friction=np.zeros(n), stem_friction_stiffness=np.full(n, 20000.0),
         anchor0_w=rng.normal(size=(n, 3)) * 0.01 + [0.6, 0.0, 0.42],
     )
     grasp = _Grasp(kt=plant.grasp_stiffness, kr=plant.grasp_rot_stiffness,
@@ -62,6 +63,65 @@ def test_jacobian_matches_finite_differences() -> None:
         rm = _residual(xm[:, :3], xm[:, 3:], *args)[0]
         np.testing.assert_allclose(jac[:, :, j], (rp - rm) / (2 * h), rtol=1e-5, atol=1e-4)
     assert np.isfinite(r0).all()
+
+
+def test_jacobian_matches_finite_differences_with_stem_friction() -> None:
+    """With friction along the stem, sticking or sliding, the Jacobian stays exact."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(3)
+    n = 6
+    plant, grasp = _plant(rng, n)
+    plant = replace(plant, stem_friction=np.full(n, 0.8))
+    anchor = plant.anchor0_w + [0.0, 0.0, -0.03]
+    acc = rng.normal(size=(n, 3))
+    w = rng.normal(size=(n, 3)) * 0.02
+    th = rng.normal(size=(n, 3)) * 0.2
+    slip = np.zeros((n, 3))
+    alpha = np.zeros(n)
+    ext = np.linalg.norm(plant.tree_w - anchor - w - _rotate(th, plant.attach_offset_w)[0],
+                         axis=1) - plant.stem_rest_m
+    assert np.all(ext > 0)
+    # half the picks stick (|k_f (e - e_s)| < F_c), half slide
+    slider = ext - np.where(np.arange(n) % 2 == 0, 0.2, 3.0) * 0.8 / 20000.0
+    args = (anchor, acc, slip, alpha, plant, grasp, plant.series_stiffness, slider)
+    r0, jac, force, *_, slider_new = _residual(w, th, *args)
+    np.testing.assert_array_equal(slider_new[::2], slider[::2])          # stuck: unmoved
+    np.testing.assert_allclose(20000.0 * (ext - slider_new)[1::2], 0.8)  # slid: at F_c
+    x0 = np.concatenate([w, th], axis=1)
+    h = 1e-8
+    for j in range(6):
+        xp, xm = x0.copy(), x0.copy()
+        xp[:, j] += h
+        xm[:, j] -= h
+        rp = _residual(xp[:, :3], xp[:, 3:], *args)[0]
+        rm = _residual(xm[:, :3], xm[:, 3:], *args)[0]
+        np.testing.assert_allclose(jac[:, :, j], (rp - rm) / (2 * h), rtol=1e-5, atol=1e-4)
+
+
+def test_stem_friction_adds_a_coulomb_force_along_the_stem() -> None:
+    """Ideal pick but for friction F_c = 1 N along the stem (stick stiffness k_f): the
+    tared force stays along d, with magnitude k (|d| - l) + min(k_f (|d| - l), F_c) while
+    the stem lengthens (hand-computed from the true r_O and the fruit's path)."""
+    from dataclasses import replace
+
+    params = replace(SimParams().idealised(), stem_friction_n=(1.0, 1.0))
+    res = simulate_picks(n_success=3, n_failed=0, seed=11, progress=False, params=params)
+    fis = np.asarray(res.nominal.fruit_in_sensor)
+    for sim in res.picks:
+        tr = sim.truth
+        assert tr.stem_friction_n == 1.0
+        rot = quat_to_matrix(sim.sensor2world_quat)
+        fruit = sim.sensor2world_pos + np.einsum("nij,j->ni", rot, fis)
+        d = np.asarray(tr.r_o_w) - fruit
+        dn = np.linalg.norm(d, axis=1, keepdims=True)
+        ext = np.maximum(dn - tr.rest_length_m, 0.0)
+        assert np.all(np.diff(dn[:, 0]) >= -1e-15)         # a monotone pull
+        magnitude = tr.stiffness_n_m * ext + np.minimum(20000.0 * ext, 1.0)
+        tared = np.einsum("nij,nj->ni", rot, sim.force_s - sim.force_s[0])
+        np.testing.assert_allclose(tared, magnitude * d / dn, atol=1e-8)
+        taut = ext[:, 0] > 1e-9                            # pulling (not still)
+        assert (20000.0 * ext[taut] > 1.0).mean() > 0.9    # mostly sliding: F_c on top
 
 
 @given(theta=st.tuples(*[st.floats(-2, 2)] * 3).map(np.array), v=unit3)

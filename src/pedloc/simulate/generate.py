@@ -56,6 +56,8 @@ def _stack(draws: Sequence[PickDraw]) -> tuple[PlantBatch, PullProfile, Array]:
         grasp_rot_stiffness=col("grasp_rot_stiffness"),
         slip_threshold=col("slip_threshold"),
         slip_hardening=col("slip_hardening"),
+        stem_friction=col("stem_friction"),
+        stem_friction_stiffness=col("stem_friction_stiffness"),
         anchor0_w=col("anchor0_w"),
     )
     profile = PullProfile(
@@ -134,7 +136,7 @@ def _record(
         grasp_stiffness_n_m=draw.grasp_stiffness,
         grasp_rot_stiffness_nm_rad=draw.grasp_rot_stiffness,
         slip_threshold_n=draw.slip_threshold, slip_hardening_n_m=draw.slip_hardening,
-        branch_stiffness_n_m=draw.branch_stiffness,
+        branch_stiffness_n_m=draw.branch_stiffness, stem_friction_n=draw.stem_friction,
         series_stiffness_n_m=float(draw.stiffness / (1 + draw.stiffness
                                                      / draw.branch_stiffness)),
         stem_at_surface=draw.stem_at_surface, attach_offset_w=_vec(draw.attach_offset_w),

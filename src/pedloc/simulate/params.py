@@ -85,6 +85,12 @@ grasp_rot_stiffness_failed_nm_rad   0.5 – 2
 slip_threshold_success_n            20 – 40             extra grasp load at which the fruit
 slip_threshold_failed_n             1 – 3               starts to slip (elastoplastic)
 slip_hardening_n_m                  60 – 200            isotropic hardening of the slip
+stem_friction_n                     0                   Coulomb friction of the spring
+                                                        mechanism along the stem (the
+                                                        paper's third assumption: energy
+                                                        lost); off in the reference
+                                                        dataset, the bench dials it up
+stem_friction_stiffness_n_m         20000               stiffness of its stick phase
 ==================================  ==================  =====================================
 
 Sensor and probe
@@ -253,6 +259,11 @@ class SimParams:
         default=(1.0, 3.0), metadata=_meta("N", "extra grasp load before slipping, failed grasps"))
     slip_hardening_n_m: Range = field(
         default=(60.0, 200.0), metadata=_meta("N/m", "isotropic hardening of the slip"))
+    stem_friction_n: Range = field(
+        default=(0.0, 0.0),
+        metadata=_meta("N", "Coulomb friction along the stem (spring mechanism; 0: none)"))
+    stem_friction_stiffness_n_m: float = field(
+        default=20000.0, metadata=_meta("N/m", "stiffness of the stem friction's stick phase"))
     # --- sensor and probe ----------------------------------------------------------
     force_noise_n: Range = field(
         default=(0.05, 0.1), metadata=_meta("N", "white force noise sigma per axis"))
@@ -290,13 +301,15 @@ class SimParams:
                 raise ConfigError(f"--{option_name(f.name)}: expected a number, found {value!r}")
         positive = ("sample_rate_hz", "time_to_threshold_median_s", "max_acceleration_m_s2",
                     "max_pull_speed_m_s", "pull_distance_m", "tension_threshold_n",
-                    "nominal_stiffness_n_m", "nominal_rest_length_m")
+                    "nominal_stiffness_n_m", "nominal_rest_length_m",
+                    "stem_friction_stiffness_n_m")
         for name in positive:
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ConfigError(f"--{option_name(name)}: expected a positive number, found {v!r}")
         nonneg_ranges = ("still_duration_s", "ramp_time_s", "post_threshold_s", "fruit_mass_kg",
-                         "gripper_mass_kg", "force_noise_n", "torque_noise_nm")
+                         "gripper_mass_kg", "force_noise_n", "torque_noise_nm",
+                         "stem_friction_n")
         for name in nonneg_ranges:
             lo, _ = getattr(self, name)
             if lo < 0:
@@ -350,7 +363,8 @@ class SimParams:
         """These parameters with every violation of the paper's model turned off.
 
         Rigid grasp at exactly the nominal ``fruit_in_sensor``, the stem at the fruit
-        centre, a rigid branch, true k and l equal to the nominal ones, no sensor noise,
+        centre, a rigid branch, no friction along the stem, true k and l equal to the
+        nominal ones, no sensor noise,
         bias, drift or stamp jitter, an exact probe, constant speed from the pull's start
         (no ramp, so no inertia loads) and only pull directions that tension the stem from
         the first moment (``min_pull_stem_cosine >= 0``).
@@ -364,6 +378,7 @@ class SimParams:
             rest_length_sigma_m=0.0,
             branch_stiffness_n_m=rigid,
             stem_at_surface=False,
+            stem_friction_n=(0.0, 0.0),
             fruit_offset_sigma_m=0.0,
             grasp_stiffness_success_n_m=rigid,
             grasp_stiffness_failed_n_m=rigid,

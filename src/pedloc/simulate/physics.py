@@ -23,6 +23,13 @@ faced the tree at rest; zero when the stem is attached at the centre), and
   stiffness :math:`k k_b / (k + k_b)`:
   :math:`F_\text{stem} = k_\text{eff} (|D| - l_s)_+ D/|D|`, :math:`D = r_O - p`; the loaded
   tree-side point is :math:`q = r_O - F_\text{stem}/k_b`;
+* friction in the proxy's spring mechanism (the paper's third assumption: no energy
+  lost), a Coulomb slider of strength :math:`F_c` behind a stick spring :math:`k_f`, in
+  parallel with that spring along the stem: the tension is
+  :math:`k_\text{eff}\,e + \mathrm{clip}(k_f (e - e_s), \pm F_c)` with the extension
+  :math:`e = |D| - l_s > 0` and the slider's position :math:`e_s` (moved where the clip
+  binds, like the grasp's slip); the stem stays a two-force member, its law gains a
+  hysteresis;
 * the grasp, a translational elastoplastic element: the force the fruit exerts on the
   hand :math:`\sigma = K_t (w - w_p)`, with slip :math:`w_p` and accumulated slip
   :math:`\alpha`; yield :math:`|\sigma - \sigma_0| \le f_y + H \alpha` about the settled
@@ -150,6 +157,10 @@ class PlantBatch:
         f_y, N (``inf``: never slips).
     slip_hardening : ndarray, shape (P,)
         H, N/m.
+    stem_friction : ndarray, shape (P,)
+        F_c, the spring mechanism's Coulomb friction along the stem, N (0: none).
+    stem_friction_stiffness : ndarray, shape (P,)
+        k_f, the stiffness of its stick phase, N/m.
     anchor0_w : ndarray, shape (P, 3)
         The grasp anchor (where the fruit centre would sit without load) at t = 0, m.
     """
@@ -165,6 +176,8 @@ class PlantBatch:
     grasp_rot_stiffness: Array
     slip_threshold: Array
     slip_hardening: Array
+    stem_friction: Array
+    stem_friction_stiffness: Array
     anchor0_w: Array
 
     @property
@@ -268,9 +281,10 @@ class _Grasp:
 
 def _residual(
     w: Array, th: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    plant: PlantBatch, grasp: _Grasp, k_eff: Array,
-) -> tuple[Array, Array, Array, Array, Array, Array, Array]:
-    """Equilibrium residual (P, 6), Jacobian (P, 6, 6) and the pieces for the commit."""
+    plant: PlantBatch, grasp: _Grasp, k_eff: Array, slider: Array | None = None,
+) -> tuple[Array, Array, Array, Array, Array, Array, Array, Array]:
+    """Equilibrium residual (P, 6), Jacobian (P, 6, 6) and the pieces for the commit
+    (the last: the friction slider's position e_s after this state, (P,))."""
     n = w.shape[0]
     b, jl = _rotate(th, plant.attach_offset_w)
     p = anchor + w + b
@@ -280,11 +294,28 @@ def _residual(
     taut = dn > rest
     dn_safe = np.where(dn > 0, dn, 1.0)
     coef = np.where(taut, k_eff * (dn - rest) / dn_safe, 0.0)
-    force = coef[:, None] * d
     # Ks = -dF/dp = k_eff [(1 - l/|D|) I + l D D^T / |D|^3] where taut.
-    ks = (coef[:, None, None] * _EYE3
-          + np.where(taut, k_eff * rest / dn_safe**3, 0.0)[:, None, None]
-          * (d[:, :, None] * d[:, None, :]))
+    radial = np.where(taut, k_eff * rest / dn_safe**3, 0.0)
+    slider = np.zeros(n) if slider is None else slider
+    slider_new = slider
+    fc = plant.stem_friction
+    rub = taut & (fc > 0)
+    if rub.any():
+        # the friction element along the stem: tension T = k_eff e + f, f = clip(k_f (e -
+        # e_s), +-F_c); Ks = T/|D| I + (dT/de - T/|D|) D D^T / |D|^2
+        kf = plant.stem_friction_stiffness
+        ext = dn - rest
+        f_tr = kf * (ext - slider)
+        sliding = np.abs(f_tr) > fc
+        fric = np.clip(f_tr, -fc, fc)
+        tension = np.maximum(k_eff * ext + fric, 0.0)
+        d_tension = np.where(tension > 0, k_eff + np.where(sliding, 0.0, kf), 0.0)
+        t_coef = tension / dn_safe
+        coef = np.where(rub, t_coef, coef)
+        radial = np.where(rub, (d_tension - t_coef) / dn_safe**2, radial)
+        slider_new = np.where(rub & sliding, ext - fric / np.where(kf > 0, kf, 1.0), slider)
+    force = coef[:, None] * d
+    ks = (coef[:, None, None] * _EYE3 + radial[:, None, None] * (d[:, :, None] * d[:, None, :]))
     # Elastoplastic grasp, radial return about the settled load.
     sig_tr = grasp.kt[:, None] * (w - slip)
     s_tr = sig_tr - grasp.sigma0
@@ -320,7 +351,7 @@ def _residual(
         r[rr, 3:] = th[rr]
         jac[rr, 3:, :] = 0.0
         jac[rr, 3:, 3:] = _EYE3
-    return r, jac, force, p, dgamma, nhat, b
+    return r, jac, force, p, dgamma, nhat, b, slider_new
 
 
 def grasp_mass_load(plant: PlantBatch, acc_w: Array) -> Array:
@@ -389,6 +420,7 @@ def simulate_batch(
     th = np.zeros((n, 3))
     slip = np.zeros((n, 3))
     alpha = np.zeros(n)
+    slider = np.zeros(n)
     active = np.ones(n, dtype=bool)
     n_samples = np.zeros(n, dtype=np.int64)
     thr_index = np.full(n, -1, dtype=np.int64)
@@ -412,8 +444,8 @@ def simulate_batch(
         todo = active.copy()
         it = 0
         while True:
-            r, jac, force, p, dgamma, nhat, b = _residual(
-                w, th, anchor, acc, slip, alpha, plant, grasp, k_eff)
+            r, jac, force, p, dgamma, nhat, b, slider_new = _residual(
+                w, th, anchor, acc, slip, alpha, plant, grasp, k_eff, slider)
             res_f = np.abs(r[:, :3]).max(axis=1)
             res_m = np.abs(r[:, 3:]).max(axis=1)
             todo &= ~((res_f <= _TOL_FORCE) & (res_m <= _TOL_MOMENT))
@@ -435,6 +467,7 @@ def simulate_batch(
         dgamma = np.where(active, dgamma, 0.0)
         slip = slip + dgamma[:, None] * nhat
         alpha = alpha + dgamma
+        slider = np.where(active, slider_new, slider)
         rec["fruit"].append(anchor + w)
         rec["attach"].append(p)
         rec["force"].append(force)

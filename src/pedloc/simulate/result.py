@@ -132,6 +132,8 @@ class PickTruth:
         The grasp (``inf``: rigid / never slips).
     branch_stiffness_n_m, series_stiffness_n_m : float
         k_b (``inf``: rigid) and k k_b / (k + k_b).
+    stem_friction_n : float
+        Coulomb friction along the stem (the spring mechanism's), N.
     stem_at_surface : bool
     attach_offset_w : 3 floats
         Fruit centre to the stem's fruit-side end at rest, m.
@@ -186,6 +188,7 @@ class PickTruth:
     slip_threshold_n: float
     slip_hardening_n_m: float
     branch_stiffness_n_m: float
+    stem_friction_n: float
     series_stiffness_n_m: float
     stem_at_surface: bool
     attach_offset_w: Vec3

@@ -68,6 +68,8 @@ class PickDraw:
     gripper_com_s : ndarray, shape (3,)
     grasp_stiffness, grasp_rot_stiffness, slip_threshold, slip_hardening : float
     branch_stiffness : float
+    stem_friction, stem_friction_stiffness : float
+        Coulomb friction along the stem (N) and its stick stiffness (N/m).
     stem_at_surface : bool
     pull_start_s, target_time_s, ramp_s, speed_m_s, post_threshold_s : float
     nominal_travel_m : float
@@ -101,6 +103,8 @@ class PickDraw:
     slip_threshold: float
     slip_hardening: float
     branch_stiffness: float
+    stem_friction: float
+    stem_friction_stiffness: float
     stem_at_surface: bool
     pull_start_s: float
     target_time_s: float
@@ -254,6 +258,7 @@ def draw_pick(
     ramp = _uniform(rng, p.ramp_time_s)
     post = _uniform(rng, p.post_threshold_s)
     roll = math.radians(_uniform(rng, p.palm_roll_deg))
+    friction = _uniform(rng, p.stem_friction_n)     # last: earlier draws stay as they were
 
     # Palm direction: uniform on the sphere's area within the elevation/azimuth ranges,
     # rejection-sampled against min_pull_stem_cosine.
@@ -297,7 +302,8 @@ def draw_pick(
         stiffness=stiffness, rest_length=rest, fruit_radius=radius, fruit_mass=fruit_mass,
         fruit_offset_s=offset, gripper_mass=gripper_mass, gripper_com_s=com,
         grasp_stiffness=kt, grasp_rot_stiffness=kr, slip_threshold=fy,
-        slip_hardening=hardening, branch_stiffness=branch, stem_at_surface=p.stem_at_surface,
+        slip_hardening=hardening, branch_stiffness=branch, stem_friction=friction,
+        stem_friction_stiffness=p.stem_friction_stiffness_n_m, stem_at_surface=p.stem_at_surface,
         pull_start_s=still, target_time_s=target, ramp_s=ramp, speed_m_s=speed,
         post_threshold_s=post, nominal_travel_m=travel,
         palm_elevation_deg=math.degrees(elevation), palm_azimuth_deg=math.degrees(azim),
