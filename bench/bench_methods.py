@@ -55,7 +55,7 @@ VIOLATIONS: dict[str, tuple[str, ...] | dict[str, object]] = {
                         "grasp_rot_stiffness_success_nm_rad",
                         "grasp_rot_stiffness_failed_nm_rad"),
     "slipping grasp": ("slip_threshold_success_n", "slip_threshold_failed_n"),
-    "stem friction (energy lost)": {"stem_friction_n": (0.3, 1.0)},
+    "stem friction": {"stem_friction_n": (0.3, 1.0)},
     "sensor noise": ("force_noise_n", "torque_noise_nm"),
     "bias and drift": ("force_bias_sigma_n", "torque_bias_sigma_nm", "force_drift_sigma_n_s",
                        "torque_drift_sigma_nm_s"),

@@ -834,7 +834,7 @@ def _context(p: Packed, opts: FusedOptions) -> _Context:
         inv_hinge=1.0 / (_HINGE_WIDTH * c0 * sig[:, 0])[:, None], tmap=tmap, q_t=q_t,
         g_t=g_t, h_t=h_t, q_d=q_d, g_d=g_d, s_d=s_d, q_u=q_u, g_u=g_u, c_td=c_td, c0=c0,
         prior_w=np.tile(w_tpl, (m, 1)), prior_mean=prior_mean, side=side, use=use,
-        all_used=bool(use.all()),
+        all_used=set(BLOCKS) <= set(opts.blocks),
         counts=n_samples[:, None] * _DIMS, within=(n_samples - n_bins)[:, None] * _DIMS,
         n_samples=n_samples, x0=x0,
         sig_f=sig[:, 0], sig_t=sig[:, 1])
@@ -1055,7 +1055,7 @@ class _Result:
     sigma_f: Array
     sigma_t: Array
     spring_iterations: Array
-    spring: Array       # (m, 3) the spring part in {W} before tension (see _Details)
+    spring_args: tuple[Array, ...]   # what _spring_start needs, per pick (see _Details)
     quality: Array
     radius95_m: Array
     disagreement: Array
@@ -1133,18 +1133,10 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
     r_tq, r_dm = r_parts[0], r_parts[1]
     cov_tq, cov_dm = sol[:m, _RO, 1:], sol[m:, _RO, 1:]
 
-    # ---- the spring part: the paper's model from the closed-form start ------------------
-    # (the direction and magnitude blocks at the start, where the fruit sits at its
-    # nominal place and k, l are nominal: one Gauss-Newton step in r_O, then tension)
+    # ---- the spring part (details only: worked out on first access, _spring_start) ------
     lin0, sc0 = first
-    wb = 1.0 / sc0
-    jz = lin0.e6[:, :3, _RO]
-    k3 = lin0.gram[:, :3, :3] * wb[:, 2, None, None] + ctx.s_d * wb[:, 1, None, None]
-    g3 = lin0.gam_m[:, :3] * wb[:, 2, None] + lin0.gam_d * wb[:, 1, None]
-    jzt = jz.transpose(0, 2, 1)
-    # (its tension and the paper's MSE there, over the pick's raw samples: _Details)
-    r_spring = ctx.x0[:, _RO] - solve(jzt @ k3 @ jz + 1e-12 * _EYE3,
-                                                 matvec(jzt, g3)[..., None])[..., 0]
+    spring_args = (lin0.e6[:, :3, _RO], lin0.gram[:, :3, :3], ctx.s_d, 1.0 / sc0,
+                   lin0.gam_m[:, :3], lin0.gam_d, ctx.x0[:, _RO] + p.origin)
 
     # ---- uncertainty and quality -------------------------------------------------------
     diff = r_tq - r_dm
@@ -1177,9 +1169,21 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
         chi2=lin.chi2, parts={"direction": ctx.x0[:, _RO] + origin, "torque": r_tq + origin,
                               "direction_magnitude": r_dm + origin},
         sigma_f=ctx.sig_f, sigma_t=ctx.sig_t, spring_iterations=np.ones(m, dtype=int),
-        spring=r_spring + origin, quality=quality, radius95_m=radius95,
+        spring_args=spring_args, quality=quality, radius95_m=radius95,
         disagreement=np.sqrt(np.maximum(maha, 0.0)), cov_widened=widened, step_m=length,
     )
+
+
+def _spring_start(jz: Array, gram3: Array, s_d: Array, wb: Array, gam_m3: Array,
+                  gam_d: Array, start_w: Array) -> Array:
+    """The spring part before tension, in {W}, (m, 3): the paper's model from the
+    closed-form start (the direction and magnitude blocks there, where the fruit sits at
+    its nominal place and k, l are nominal), one Gauss-Newton step in r_O."""
+    k3 = gram3 * wb[:, 2, None, None] + s_d * wb[:, 1, None, None]
+    g3 = gam_m3 * wb[:, 2, None] + gam_d * wb[:, 1, None]
+    jzt = jz.transpose(0, 2, 1)
+    return np.asarray(start_w - solve(jzt @ k3 @ jz + 1e-12 * _EYE3,
+                                      matvec(jzt, g3)[..., None])[..., 0])
 
 
 class _Details(Mapping[str, Any]):
@@ -1196,8 +1200,9 @@ class _Details(Mapping[str, Any]):
     def _get(self) -> dict[str, Any]:
         if self._items is None:
             res, j, window, stem = self._args
+            start = _spring_start(*(a[j:j + 1] for a in res.spring_args))
             spring, spring_mse = paper_mse(paper_terms(flatten([window], [stem])),
-                                           res.spring[j][None, None], taut=0)
+                                           start[:, None], taut=0)
             x = res.x[j].tolist()
             self._items = {
                 "parts": {**{name: v[j] for name, v in res.parts.items()},

@@ -59,6 +59,7 @@ controller's clock, while the stamps carry the transport's jitter.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -277,15 +278,20 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
     windows, and 0 for windows of fewer than three samples).
     """
     s, cnt = flat.starts, flat.counts
+    if cnt.size == 1:          # one window: the same arithmetic on plain floats
+        n = int(cnt[0])
+        dt1 = (float(flat.stamp[-1]) - float(flat.stamp[0])) / max(n - 1, 1)
+        dt1 = dt1 if dt1 > 0 else 1.0
+        h1 = min(max(round(span_s / dt1), 1), (n - 1) // 2)
+        tr1 = flat.pos[:, -1] - flat.pos[:, 0]
+        tr1 /= max(math.sqrt(float(tr1 @ tr1)), 1e-12)
+        return _acceleration_one(flat.pos, h1, tr1, dt1), np.array([dt1])
     last = flat.ends - 1
     dt = (flat.stamp[last] - flat.stamp[s]) / np.maximum(cnt - 1, 1)
     dt = np.where(dt > 0, dt, 1.0)
     h = np.minimum(np.maximum(np.rint(span_s / dt).astype(np.intp), 1), (cnt - 1) // 2)
     travel = flat.pos[:, last] - flat.pos[:, s]                       # (3, m)
     travel /= np.maximum(np.sqrt((travel * travel).sum(axis=0)), 1e-12)
-    single = cnt.size == 1
-    if single:
-        return _acceleration_one(flat.pos, int(h[0]), travel[:, 0], float(dt[0])), dt
     tr = np.repeat(travel, cnt, axis=1)
     pos = flat.pos
     # along the travel, 0 at each window's first sample
@@ -550,6 +556,8 @@ def pack(flat: Flat, bins: Bins, means: Array, variances: Array, sigma: Array,
 
 def dot(a: Array, b: Array) -> Array:
     """Per-sample dot products of (m, 3, n) arrays, (m, n)."""
+    if a.size < 4096:       # small: a product and a sum cost less than einsum's set-up
+        return np.asarray((a * b).sum(axis=1))
     return np.asarray(np.einsum("mkn,mkn->mn", a, b))
 
 

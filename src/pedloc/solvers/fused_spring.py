@@ -55,7 +55,7 @@ class PaperTerms:
 def paper_terms(flat: Flat) -> PaperTerms:
     """The point-independent parts of the paper's residual over every raw sample."""
     f = flat.force
-    return PaperTerms(flat=flat, nf2sum=flat.sums(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]))
+    return PaperTerms(flat=flat, nf2sum=flat.sums(np.einsum("kn,kn->n", f, f)))
 
 
 def paper_mse(pt: PaperTerms, points: Array, *, taut: int | None = None
