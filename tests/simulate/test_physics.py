@@ -39,6 +39,19 @@ def _plant(rng: np.random.Generator, n: int) -> tuple[PlantBatch, _Grasp]:
     return plant, grasp
 
 
+def _assert_jacobian(jac: np.ndarray, w: np.ndarray, th: np.ndarray, args: tuple,
+                     h: float) -> None:
+    """`jac` against central differences of the residual in (w, θ)."""
+    x0 = np.concatenate([w, th], axis=1)
+    for j in range(6):
+        xp, xm = x0.copy(), x0.copy()
+        xp[:, j] += h
+        xm[:, j] -= h
+        rp = _residual(xp[:, :3], xp[:, 3:], *args)[0]
+        rm = _residual(xm[:, :3], xm[:, 3:], *args)[0]
+        np.testing.assert_allclose(jac[:, :, j], (rp - rm) / (2 * h), rtol=1e-5, atol=1e-4)
+
+
 def test_jacobian_matches_finite_differences() -> None:
     """Newton's Jacobian is the exact derivative of the residual (taut stem, slipping grasp)."""
     rng = np.random.default_rng(1)
@@ -53,15 +66,7 @@ def test_jacobian_matches_finite_differences() -> None:
     args = (anchor, acc, slip, alpha, plant, grasp, plant.series_stiffness)
     r0, jac, *_ = _residual(w, th, *args)
     assert np.all(np.linalg.norm(plant.tree_w - anchor - w, axis=1) > plant.stem_rest_m)
-    x0 = np.concatenate([w, th], axis=1)
-    h = 1e-7
-    for j in range(6):
-        xp, xm = x0.copy(), x0.copy()
-        xp[:, j] += h
-        xm[:, j] -= h
-        rp = _residual(xp[:, :3], xp[:, 3:], *args)[0]
-        rm = _residual(xm[:, :3], xm[:, 3:], *args)[0]
-        np.testing.assert_allclose(jac[:, :, j], (rp - rm) / (2 * h), rtol=1e-5, atol=1e-4)
+    _assert_jacobian(jac, w, th, args, h=1e-7)
     assert np.isfinite(r0).all()
 
 
@@ -85,18 +90,10 @@ def test_jacobian_matches_finite_differences_with_stem_friction() -> None:
     # half the picks stick (|k_f (e - e_s)| < F_c), half slide
     slider = ext - np.where(np.arange(n) % 2 == 0, 0.2, 3.0) * 0.8 / 20000.0
     args = (anchor, acc, slip, alpha, plant, grasp, plant.series_stiffness, slider)
-    r0, jac, force, *_, slider_new = _residual(w, th, *args)
+    _, jac, *_, slider_new = _residual(w, th, *args)
     np.testing.assert_array_equal(slider_new[::2], slider[::2])          # stuck: unmoved
     np.testing.assert_allclose(20000.0 * (ext - slider_new)[1::2], 0.8)  # slid: at F_c
-    x0 = np.concatenate([w, th], axis=1)
-    h = 1e-8
-    for j in range(6):
-        xp, xm = x0.copy(), x0.copy()
-        xp[:, j] += h
-        xm[:, j] -= h
-        rp = _residual(xp[:, :3], xp[:, 3:], *args)[0]
-        rm = _residual(xm[:, :3], xm[:, 3:], *args)[0]
-        np.testing.assert_allclose(jac[:, :, j], (rp - rm) / (2 * h), rtol=1e-5, atol=1e-4)
+    _assert_jacobian(jac, w, th, args, h=1e-8)
 
 
 def test_stem_friction_adds_a_coulomb_force_along_the_stem() -> None:
