@@ -757,7 +757,6 @@ def _context(p: Packed, opts: FusedOptions) -> _Context:
     length0 = l0[:, None] + nf * c0[:, None]
     w_dir0 = nf2 * inv_sf2 / (length0 * length0)
     w_mag0 = inv_sf2 / (c0[:, None] ** 2 + (length0 * inv_nf2) ** 2 * sf2)
-    w_mag0 = inv_sf2 / (c0[:, None] ** 2 + (length0 * inv_nf2) ** 2 * sf2)
     w0 = np.empty((m, 3, n))
     np.subtract(w_mag0, w_dir0, out=w0[:, 0])
     w0[:, 0] *= inv_nf2
@@ -833,7 +832,7 @@ def _context(p: Packed, opts: FusedOptions) -> _Context:
         p=p, nf=nf, taut=taut, slack=1.0 - taut, sqrt_wm0=sqrt_wm0, nf_w0=sqrt_wm0 * nf,
         inv_hinge=1.0 / (_HINGE_WIDTH * c0 * sig[:, 0])[:, None], tmap=tmap, q_t=q_t,
         g_t=g_t, h_t=h_t, q_d=q_d, g_d=g_d, s_d=s_d, q_u=q_u, g_u=g_u, c_td=c_td, c0=c0,
-        prior_w=np.tile(w_tpl, (m, 1)), prior_mean=prior_mean, side=side, use=use,
+        prior_w=np.repeat(w_tpl[None], m, axis=0), prior_mean=prior_mean, side=side, use=use,
         all_used=set(BLOCKS) <= set(opts.blocks),
         counts=n_samples[:, None] * _DIMS, within=(n_samples - n_bins)[:, None] * _DIMS,
         n_samples=n_samples, x0=x0,
@@ -1031,7 +1030,8 @@ def _rescale(ctx: _Context, opts: FusedOptions, hinv: Array | None, lin: _Lin,
     # structured (autocorrelated) residuals count as fewer samples: kappa = (1+r)/(1-r)
     r1 = np.minimum(np.maximum(vecdot(matvec(lin.lg6, w), w)
                                / np.maximum(chi2[:, 2], _TINY), 0.0), 0.95)
-    kappa = np.ones((r1.shape[0], 3))
+    kappa = np.empty((r1.shape[0], 3))
+    kappa[:, :2] = 1.0
     kappa[:, 2] = (1.0 + r1) / (1.0 - r1)
     nu0, s0 = opts.scale_prior_dof, opts.scale_prior**2
     out = scales.copy()
@@ -1067,7 +1067,8 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
     m, _ = p.shape
     ctx = _context(p, opts)
     x = ctx.x0
-    scales = np.ones((m, 4))
+    scales = np.empty((m, 4))
+    scales[:, :3] = 1.0
     scales[:, 3] = max(opts.rest_sigma_m, 1e-6) ** 2
     use = ctx.use[None, :]
     hinv: Array | None = None      # H^-1 of the last step (its r_O columns at the end)
@@ -1168,7 +1169,7 @@ def _solve(p: Packed, opts: FusedOptions) -> _Result:
                                                                  + ctx.within[:, 2], _TINY),
         chi2=lin.chi2, parts={"direction": ctx.x0[:, _RO] + origin, "torque": r_tq + origin,
                               "direction_magnitude": r_dm + origin},
-        sigma_f=ctx.sig_f, sigma_t=ctx.sig_t, spring_iterations=np.ones(m, dtype=int),
+        sigma_f=ctx.sig_f, sigma_t=ctx.sig_t, spring_iterations=np.full(m, 1),
         spring_args=spring_args, quality=quality, radius95_m=radius95,
         disagreement=np.sqrt(np.maximum(maha, 0.0)), cov_widened=widened, step_m=length,
     )
