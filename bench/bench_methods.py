@@ -9,7 +9,9 @@ be read — it fits every method and prints:
 * fit time per pick: median and p99 of single-pick fits, and per pick in one batch (the
   median of five passes for a vectorised batch; the paper's is a loop of single fits);
   picks per second in a batch, and how many times faster than ``--method paper``'s time
-  per pick that batch is (``xpaper``);
+  per pick that batch is (``xpaper``). The garbage collector runs before each timed
+  section, so that a collection of what the script made earlier (the datasets, the other
+  method's estimates) is not charged to a fit: it once showed as a 5 ms p99;
 * median localisation error (cm) and orientation error (degrees) per outcome, and the
   largest localisation error;
 * how well ``quality`` separates good estimates from bad ones, as ROC AUCs (Mann–Whitney
@@ -26,6 +28,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import gc
 import shlex
 import sys
 import tempfile
@@ -135,6 +138,8 @@ def bench(name: str, root: Path, methods: list[str]) -> list[Row]:
         # the paper's batch is a loop of single fits (one pass); a vectorised batch is timed
         # as the median of a few passes, like the single fits' median
         times = []
+        # a collection of garbage left by earlier work is not this method's pause
+        gc.collect()
         for _ in range(1 if method == "paper" else BATCH_REPEATS):
             t0 = time.perf_counter()
             batch = solver.fit_batch(windows, stems)
@@ -144,6 +149,7 @@ def bench(name: str, root: Path, methods: list[str]) -> list[Row]:
             single = np.array([e.runtime_s for e in batch])
         else:
             single = []
+            gc.collect()
             for w, s in zip(windows, stems, strict=True):
                 t = time.perf_counter()
                 solver.fit(w, s)
