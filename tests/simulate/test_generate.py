@@ -113,6 +113,25 @@ def test_adding_failures_leaves_successes_alone() -> None:
     assert key == sorted((p.truth.r_o_w, p.n_samples) for p in b.outcome("success"))
 
 
+def test_stem_friction_changes_nothing_else_that_is_drawn() -> None:
+    """The friction's draw comes last in a pick's stream: the same seed gives the same
+    geometry with or without it, and with it off the recordings are the same."""
+    off = simulate_picks(n_success=2, n_failed=1, seed=4, progress=False)
+    zero = simulate_picks(n_success=2, n_failed=1, seed=4, progress=False,
+                          params=replace(SimParams(), stem_friction_n=(0.0, 0.0)))
+    on = simulate_picks(n_success=2, n_failed=1, seed=4, progress=False,
+                        params=replace(SimParams(), stem_friction_n=(0.5, 1.0)))
+    for a, b, c in zip(off.picks, zero.picks, on.picks, strict=True):
+        np.testing.assert_array_equal(a.force_s, b.force_s)
+        assert a.truth.r_o_w == c.truth.r_o_w
+        assert a.truth.palm_normal_w == c.truth.palm_normal_w
+        assert a.truth.slip_threshold_n == c.truth.slip_threshold_n
+        assert a.truth.stem_friction_n == 0.0
+        assert 0.5 <= c.truth.stem_friction_n <= 1.0
+        n = min(a.n_samples, c.n_samples)
+        assert np.abs(a.force_s[:n] - c.force_s[:n]).max() > 0.1     # the friction shows
+
+
 def test_picks_that_miss_the_threshold_are_drawn_again() -> None:
     """A short pull makes some picks miss 5 N: they are redrawn; every recording reaches it."""
     res = simulate_picks(n_success=6, n_failed=0, seed=1, progress=False,
@@ -138,6 +157,9 @@ def test_impossible_parameters_are_reported() -> None:
         ({"fruit_mass_kg": (0.3, 0.2)}, r"--fruit-mass-kg: low 0\.3 is above high 0\.2"),
         ({"sample_rate_hz": 0.0}, r"--sample-rate-hz: expected a positive number"),
         ({"probe_noise_sigma_m": -1.0}, r"--probe-noise-sigma-m: expected a non-negative"),
+        ({"stem_friction_n": (-0.5, 1.0)}, r"--stem-friction-n: expected non-negative values"),
+        ({"stem_friction_stiffness_n_m": 0.0},
+         r"--stem-friction-stiffness-n-m: expected a positive number"),
         ({"min_pull_stem_cosine": 1.5}, r"--min-pull-stem-cosine: expected a value in \[-1, 1\)"),
         ({"branch_stiffness_n_m": (0.0, 10.0)}, r"--branch-stiffness-n-m: expected positive"),
         ({"stamp_jitter_sigma_s": 1e-3}, r"--stamp-jitter-sigma-s: .* too large"),
@@ -167,6 +189,7 @@ def test_idealised_turns_every_violation_off() -> None:
     assert math.isinf(p.grasp_stiffness_failed_n_m[0])
     assert math.isinf(p.branch_stiffness_n_m[1])
     assert not p.stem_at_surface
+    assert p.stem_friction_n == (0.0, 0.0)
     assert p.ramp_time_s == (0.0, 0.0)
     assert p.force_noise_n == (0.0, 0.0)
     assert p.probe_noise_sigma_m == 0.0
