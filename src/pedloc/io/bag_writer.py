@@ -384,6 +384,17 @@ def write_bag(
     return path
 
 
+def _write_messages(writer: Any, typestore: Any, msgtypes: Mapping[str, str],
+                    messages: Sequence[_Message], serialize: Any) -> None:
+    """One connection per topic, then every message at its receive time (an open rosbags
+    writer of either ROS version; `serialize` is its typestore's CDR or ROS 1 encoder)."""
+    conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
+             for topic, msgtype in msgtypes.items()}
+    for item in messages:
+        conn = conns[item.topic]
+        writer.write(conn, item.receive_ns, serialize(item.msg, conn.msgtype))
+
+
 def _write_ros2(
     path: Path,
     typestore: Any,
@@ -404,13 +415,7 @@ def _write_ros2(
         mode = CompressionMode.STORAGE if storage == "mcap" else CompressionMode.MESSAGE
         writer.set_compression(mode, CompressionFormat.ZSTD)
     with writer:
-        conns = {
-            topic: writer.add_connection(topic, msgtype, typestore=typestore)
-            for topic, msgtype in msgtypes.items()
-        }
-        for item in messages:
-            conn = conns[item.topic]
-            writer.write(conn, item.receive_ns, typestore.serialize_cdr(item.msg, conn.msgtype))
+        _write_messages(writer, typestore, msgtypes, messages, typestore.serialize_cdr)
 
 
 def _write_ros1(
@@ -427,13 +432,7 @@ def _write_ros1(
     if compress:
         writer.set_compression(Writer.CompressionFormat.LZ4)
     with writer:
-        conns = {
-            topic: writer.add_connection(topic, msgtype, typestore=typestore)
-            for topic, msgtype in msgtypes.items()
-        }
-        for item in messages:
-            conn = conns[item.topic]
-            writer.write(conn, item.receive_ns, typestore.serialize_ros1(item.msg, conn.msgtype))
+        _write_messages(writer, typestore, msgtypes, messages, typestore.serialize_ros1)
 
 
 def write_joint_csv(
