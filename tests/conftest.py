@@ -83,17 +83,24 @@ def write_pose_csv(path: Path, pick: dict) -> Path:
     return path
 
 
-@pytest.fixture
-def tiny_dataset(tmp_path: Path) -> Path:
-    """A dataset folder with two noiseless pose-form picks."""
-    root = tmp_path / "ds"
+def write_noiseless_dataset(root: Path, trials: list[tuple[str, tuple, tuple, str]]) -> Path:
+    """A dataset folder of noiseless pose-form picks, each trial (name, rpy, stem
+    direction, outcome) probed at its true r_O."""
     (root / "picks").mkdir(parents=True)
     (root / "dataset.toml").write_text(DATASET_TOML)
     rows = ["trial,file,outcome,probe_x,probe_y,probe_z"]
-    for i, (rpy, stem) in enumerate([((0.3, -1.2, 0.4), (0.2, 0.0, 1.0)),
-                                     ((0.2, -0.3, 1.0), (0.1, 0.3, 1.0))]):
+    for name, rpy, stem, outcome in trials:
         pick = noiseless_pick(rpy=rpy, stem_dir=stem)
-        write_pose_csv(root / "picks" / f"p{i}.csv", pick)
-        rows.append(f"p{i},picks/p{i}.csv,success," + ",".join(f"{v:.9f}" for v in pick["r_o"]))
+        write_pose_csv(root / "picks" / f"{name}.csv", pick)
+        rows.append(f"{name},picks/{name}.csv,{outcome},"
+                    + ",".join(f"{v:.9f}" for v in pick["r_o"]))
     (root / "trials.csv").write_text("\n".join(rows) + "\n")
     return root
+
+
+@pytest.fixture
+def tiny_dataset(tmp_path: Path) -> Path:
+    """A dataset folder with two noiseless pose-form picks."""
+    return write_noiseless_dataset(tmp_path / "ds", [
+        ("p0", (0.3, -1.2, 0.4), (0.2, 0.0, 1.0), "success"),
+        ("p1", (0.2, -0.3, 1.0), (0.1, 0.3, 1.0), "success")])

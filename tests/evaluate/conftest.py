@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ..conftest import DATASET_TOML, noiseless_pick, write_pose_csv
+from ..conftest import DATASET_TOML, noiseless_pick, write_noiseless_dataset, write_pose_csv
 
 #: The poses and stem directions of the good picks (each tensions the stem from the start).
 GOOD = [((0.0, 0.0, 0.0), (0.1, 0.3, 1.0)),
@@ -22,17 +22,9 @@ def _probe(r_o) -> str:
 @pytest.fixture
 def good_dataset(tmp_path: Path) -> Path:
     """Two successes and one failure, all noiseless and scored."""
-    root = tmp_path / "good"
-    (root / "picks").mkdir(parents=True)
-    (root / "dataset.toml").write_text(DATASET_TOML)
-    rows = ["trial,file,outcome,probe_x,probe_y,probe_z"]
-    for i, (rpy, stem) in enumerate(GOOD):
-        pick = noiseless_pick(rpy=rpy, stem_dir=stem)
-        write_pose_csv(root / "picks" / f"g{i}.csv", pick)
-        outcome = "failed" if i == 2 else "success"
-        rows.append(f"g{i},picks/g{i}.csv,{outcome},{_probe(pick['r_o'])}")
-    (root / "trials.csv").write_text("\n".join(rows) + "\n")
-    return root
+    return write_noiseless_dataset(tmp_path / "good", [
+        (f"g{i}", rpy, stem, "failed" if i == 2 else "success")
+        for i, (rpy, stem) in enumerate(GOOD)])
 
 
 #: trial → the status each pick of :func:`broken_dataset` must get.
