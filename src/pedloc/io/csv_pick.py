@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import io
+import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +20,13 @@ __all__ = ["JOINT_COLUMNS", "POSE_COLUMNS", "read_csv_pick", "read_csv_table"]
 WRENCH_COLUMNS = ("t", "fx", "fy", "fz", "tx", "ty", "tz")
 POSE_COLUMNS = (*WRENCH_COLUMNS, "px", "py", "pz", "qx", "qy", "qz", "qw")
 JOINT_COLUMNS = (*WRENCH_COLUMNS, "q1", "q2", "q3", "q4", "q5", "q6")
+
+#: Bytes of the file checked at a time for NUL bytes and UTF-8.
+_SCAN_BYTES = 16 << 20
+#: Bytes pyarrow parses at a time (a line must fit in one).
+_ARROW_BLOCK_BYTES = 16 << 20
+#: Rows the line-by-line reader gathers before turning them into arrays.
+_CSV_BLOCK_ROWS = 65536
 
 
 def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
@@ -54,50 +63,238 @@ def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
     return header, rows[1:]
 
 
-def _columns(path: Path, header: list[str], rows: list[list[str]], names: tuple[str, ...]) -> np.ndarray:
-    """The named columns as floats, shape (n, len(names)); errors name row and column.
+def _check_text(path: Path) -> None:
+    """Refuse what is not a readable UTF-8 text file, in blocks (the file is never held whole).
 
-    Row numbers are file line numbers (the header is line 1).
+    Raises
+    ------
+    DataError
+        ``unreadable``: missing, a directory, unreadable, binary (a NUL byte anywhere wins over
+        bad UTF-8, as when the file was checked whole), or not UTF-8.
     """
-    index = {name: i for i, name in enumerate(header)}
-    missing = [n for n in names if n not in index]
-    if missing:
-        raise DataError(
-            f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
-            f"(found: {', '.join(header)})",
-            status="missing_stream",
-        )
-    if not rows:
-        raise DataError(f"{path}: no data rows after the header", status="unreadable")
-    width = len(header)
-    for i, row in enumerate(rows):
-        if len(row) != width:
-            raise DataError(
-                f"{path}: row {i + 2}: {len(row)} fields, expected {width} "
-                f"(truncated or malformed line)",
-                status="unreadable",
-            )
-    cols = [index[n] for n in names]
     try:
-        out = np.array([[row[c] for c in cols] for row in rows], dtype=float)
-    except ValueError:
-        for i, row in enumerate(rows):
-            for name, c in zip(names, cols, strict=True):
+        stream = path.open("rb")
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such file", status="unreadable") from None
+    except IsADirectoryError:
+        raise DataError(f"{path}: is a directory, expected a CSV file", status="unreadable") from None
+    except OSError as exc:
+        raise DataError(f"{path}: cannot be read ({exc.strerror})", status="unreadable") from None
+    bad_byte: int | None = None
+    carry = b""  # a UTF-8 sequence cut by the block's end
+    offset = 0  # of the block's first byte in the file
+    with stream:
+        while True:
+            try:
+                block = stream.read(_SCAN_BYTES)
+            except OSError as exc:
+                raise DataError(f"{path}: cannot be read ({exc.strerror})", status="unreadable") from None
+            if not block:
+                break
+            if b"\x00" in block:
+                raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+            if bad_byte is None and not (block.isascii() and not carry):
+                text = carry + block
                 try:
-                    float(row[c])
+                    text.decode("utf-8")
+                    carry = b""
+                except UnicodeDecodeError as exc:
+                    if exc.reason == "unexpected end of data" and exc.end == len(text):
+                        carry = text[exc.start:]
+                    else:
+                        bad_byte = offset - len(carry) + exc.start
+                        carry = b""
+            offset += len(block)
+    if bad_byte is None and carry:
+        bad_byte = offset - len(carry)
+    if bad_byte is not None:
+        raise DataError(f"{path}: byte {bad_byte}: not UTF-8 text, expected a CSV file",
+                        status="unreadable")
+
+
+def _read_header(path: Path) -> tuple[list[str], int]:
+    """The header (the first line that is not blank) and the byte where the data begin.
+
+    Returns
+    -------
+    names, byte_offset
+        ``byte_offset`` is -1 when only the csv module can read on (lines that end in a
+        lone CR).
+    """
+    with path.open("rb") as stream:
+        for line, raw in enumerate(stream, start=1):
+            text = raw.decode("utf-8-sig" if line == 1 else "utf-8")
+            try:
+                row = next(csv.reader([text]), [])
+            except csv.Error as exc:
+                raise DataError(f"{path}: not a valid CSV file ({exc})", status="unreadable") from None
+            if row and any(c.strip() for c in row):
+                lone_cr = b"\r" in raw.rstrip(b"\r\n")
+                return [h.strip() for h in row], -1 if lone_cr else stream.tell()
+    raise DataError(f"{path}: empty file", status="unreadable")
+
+
+class _Retry(Exception):
+    """The fast reader met a problem it cannot name the file line of."""
+
+
+Block = tuple[np.ndarray, np.ndarray | None]
+
+
+def _arrow_blocks(path: Path, byte_offset: int, width: int, cols: list[int]) -> Iterator[Block]:
+    """The `cols` of the data as float64 blocks, parsed by pyarrow from `byte_offset` on.
+
+    Raises :class:`_Retry` for anything pyarrow refuses (a field count, a cell that is not a
+    number, a line of blanks); blank lines are skipped, so no file line is known.
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    names = [f"c{i}" for i in range(width)]
+    wanted = [names[c] for c in cols]
+    read = pacsv.ReadOptions(column_names=names, block_size=_ARROW_BLOCK_BYTES, use_threads=False)
+    convert = pacsv.ConvertOptions(
+        column_types={n: pa.float64() for n in wanted}, include_columns=wanted,
+        null_values=[], strings_can_be_null=False, quoted_strings_can_be_null=False)
+    try:
+        with pa.OSFile(str(path)) as source:
+            source.seek(byte_offset)
+            for batch in pacsv.open_csv(source, read_options=read, convert_options=convert):
+                yield np.column_stack([batch.column(i).to_numpy() for i in range(len(wanted))]), None
+    except (pa.ArrowInvalid, OSError):
+        raise _Retry from None
+
+
+def _csv_blocks(path: Path, width: int, cols: list[int], names: tuple[str, ...]) -> Iterator[Block]:
+    """The `cols` of the data as float64 blocks with their file lines, by Python's csv module.
+
+    Lines of blanks are skipped. The first line with the wrong field count, else the first
+    cell that is not a number, else the first that is not finite, is raised once the whole
+    file has been read (so the error named is the one a whole-file check names); no block
+    is yielded from that line on.
+    """
+    wrong_width: tuple[int, int] | None = None
+    not_number: tuple[int, str, str] | None = None
+    not_finite: tuple[int, str, str] | None = None
+    values: list[list[float]] = []
+    lines: list[int] = []
+    with path.open("r", encoding="utf-8-sig", newline="") as stream:
+        reader = csv.reader(stream)
+        header_seen = False
+        try:
+            for row in reader:
+                if not row or not any(c.strip() for c in row):
+                    continue
+                if not header_seen:
+                    header_seen = True
+                    continue
+                if len(row) != width:
+                    if wrong_width is None:
+                        wrong_width = (reader.line_num, len(row))
+                    continue
+                if wrong_width or not_number:
+                    continue
+                try:
+                    vals = [float(row[c]) for c in cols]
                 except ValueError:
-                    raise DataError(
-                        f"{path}: row {i + 2}: column {name}: expected a number, found {row[c]!r}",
-                        status="unreadable",
-                    ) from None
-        raise  # pragma: no cover
-    bad = ~np.isfinite(out)
-    if bad.any():
-        i, j = map(int, np.argwhere(bad)[0])
-        raise DataError(
-            f"{path}: row {i + 2}: column {names[j]}: not finite ({rows[i][cols[j]].strip()})",
-            status="unreadable",
-        )
+                    name, cell = next((n, row[c]) for n, c in zip(names, cols, strict=True)
+                                      if not _is_float(row[c]))
+                    not_number = (reader.line_num, name, cell)
+                    continue
+                if not_finite:
+                    continue
+                if not all(map(math.isfinite, vals)):
+                    name, cell = next((n, row[c]) for n, c, v in zip(names, cols, vals, strict=True)
+                                      if not math.isfinite(v))
+                    not_finite = (reader.line_num, name, cell.strip())
+                    continue
+                values.append(vals)
+                lines.append(reader.line_num)
+                if len(values) == _CSV_BLOCK_ROWS:
+                    yield np.array(values, dtype=float), np.array(lines)
+                    values, lines = [], []
+        except csv.Error as exc:
+            raise DataError(f"{path}: not a valid CSV file ({exc})", status="unreadable") from None
+    if values:
+        yield np.array(values, dtype=float), np.array(lines)
+    if wrong_width:
+        raise DataError(f"{path}: row {wrong_width[0]}: {wrong_width[1]} fields, expected {width} "
+                        f"(truncated or malformed line)", status="unreadable")
+    if not_number:
+        line, name, cell = not_number
+        raise DataError(f"{path}: row {line}: column {name}: expected a number, found {cell!r}",
+                        status="unreadable")
+    if not_finite:
+        line, name, cell = not_finite
+        raise DataError(f"{path}: row {line}: column {name}: not finite ({cell})", status="unreadable")
+
+
+def _is_float(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Config) -> dict[str, np.ndarray]:
+    """The pick's arrays from the blocks, each block turned into them as it comes.
+
+    A bad quaternion, else the first stamp that does not increase, is raised once every
+    block has been seen (as a whole-file check would); from the block that holds it on,
+    no arrays are kept.
+    """
+    parts: dict[str, list[np.ndarray]] = {"t": [], "force": [], "torque": [], "pos": [], "rot": []}
+    bad_quat: tuple[int, str] | None = None
+    bad_time: tuple[int, float, float] | None = None
+    last_t: float | None = None
+    for values, lines in blocks:
+        if lines is None and not np.isfinite(values).all():
+            raise _Retry
+        t = values[:, 0]
+        prev = np.concatenate(([-np.inf if last_t is None else last_t], t[:-1]))
+        later = np.flatnonzero(t <= prev)
+        if later.size and bad_time is None:
+            if lines is None:
+                raise _Retry
+            i = int(later[0])
+            bad_time = (int(lines[i]), float(t[i]), float(prev[i]))
+        last_t = float(t[-1])
+        if pose_form:
+            try:
+                quats = normalize_quaternions(values[:, 10:14])
+            except QuaternionError as exc:
+                if lines is None:
+                    raise _Retry from None
+                bad_quat = bad_quat or (int(lines[exc.index]), exc.reason)
+            if bad_quat or bad_time:
+                continue
+            rot = quat_to_matrix(quats)
+            pos = values[:, 7:10].copy()
+        else:
+            if bad_time:
+                continue
+            from ..kinematics import sensor_pose_from_joints
+
+            rot, pos = sensor_pose_from_joints(
+                config.robot.model, values[:, 7:13], config.robot.flange_to_sensor)
+        parts["t"].append(t.copy())
+        parts["force"].append(values[:, 1:4].copy())
+        parts["torque"].append(values[:, 4:7].copy())
+        parts["pos"].append(pos)
+        parts["rot"].append(rot)
+    if bad_quat:
+        raise DataError(f"{path}: row {bad_quat[0]}: columns qx,qy,qz,qw: {bad_quat[1]}",
+                        status="unreadable")
+    if bad_time:
+        line, t_now, t_prev = bad_time
+        raise DataError(f"{path}: row {line}: t = {t_now:.9g} s does not increase "
+                        f"(previous {t_prev:.9g} s)", status="unreadable")
+    if not parts["t"]:
+        raise DataError(f"{path}: no data rows after the header", status="unreadable")
+    out = {}
+    for key in list(parts):  # one array at a time, its blocks freed as soon as it is joined
+        out[key] = np.concatenate(parts.pop(key))
     return out
 
 
@@ -108,47 +305,64 @@ def read_csv_pick(path: str | Path, config: Config) -> Pick:
     Joint form: ``t,fx,fy,fz,tx,ty,tz,q1,...,q6`` (UR joint order, rad), turned into the pose
     of {S} by forward kinematics of ``config.robot.model`` and ``flange_to_sensor``.
 
+    The header is the first line that is not blank; its names are stripped and must not
+    repeat; further columns are allowed and only their field count is checked. Blank lines
+    (and lines of blank fields) are skipped; stamps must increase strictly. The data are
+    parsed by pyarrow, column-wise, one block of the file at a time, each block turned at
+    once into the pick's arrays (the file's text is never held whole); a file it refuses, or
+    whose values fail a check, is read again line by line with Python's csv module to name
+    the problem's line.
+
     Raises
     ------
     DataError
-        With the file, the row (file line) and the column.
+        One line with the file, the row (its file line: the header and blank lines count)
+        and the column. A last line cut short is an error like any line with too few fields.
     """
     path = Path(path)
-    header, rows = read_csv_table(path)
-    if "qw" in header or "px" in header:
-        data = _columns(path, header, rows, POSE_COLUMNS)
-        try:
-            quats = normalize_quaternions(data[:, 10:14])
-        except QuaternionError as exc:
-            raise DataError(
-                f"{path}: row {exc.index + 2}: columns qx,qy,qz,qw: {exc.reason}",
-                status="unreadable",
-            ) from None
-        rot = quat_to_matrix(quats)
-        pos = data[:, 7:10]
-        pose_kind = "pose"
-    elif "q1" in header:
-        from ..kinematics import sensor_pose_from_joints
-
-        data = _columns(path, header, rows, JOINT_COLUMNS)
-        rot, pos = sensor_pose_from_joints(
-            config.robot.model, data[:, 7:13], config.robot.flange_to_sensor
-        )
-        pose_kind = "joints"
+    _check_text(path)
+    header, byte_offset = _read_header(path)
+    seen: dict[str, int] = {}
+    for i, name in enumerate(header):
+        if name and name in seen:
+            raise DataError(f"{path}: duplicate column {name} (columns {seen[name] + 1} and {i + 1} "
+                            f"of the header)", status="unreadable")
+        seen[name] = i
+    names: tuple[str, ...]
+    if "qw" in seen or "px" in seen:
+        names, pose_form = POSE_COLUMNS, True
+    elif "q1" in seen:
+        names, pose_form = JOINT_COLUMNS, False
     else:
         raise DataError(
             f"{path}: missing columns: neither pose form (px,py,pz,qx,qy,qz,qw) nor joint form "
             f"(q1..q6) (found: {', '.join(header)})",
             status="missing_stream",
         )
-    stamps = data[:, 0]
+    missing = [n for n in names if n not in seen]
+    if missing:
+        raise DataError(
+            f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+            f"(found: {', '.join(header)})",
+            status="missing_stream",
+        )
+    cols = [seen[n] for n in names]
+    width = len(header)
+    try:
+        if byte_offset < 0:
+            raise _Retry
+        data = _assemble(path, _arrow_blocks(path, byte_offset, width, cols), pose_form, config)
+    except _Retry:
+        data = _assemble(path, _csv_blocks(path, width, cols, names), pose_form, config)
+    stamps = data["t"]
+    pose_kind = "pose" if pose_form else "joints"
     streams = (stream_info("wrench", "csv", stamps), stream_info(pose_kind, "csv", stamps))
     return make_pick(
         stamps,
-        data[:, 1:4],
-        data[:, 4:7],
-        rot,
-        pos,
+        data.pop("force"),
+        data.pop("torque"),
+        data.pop("rot"),
+        data.pop("pos"),
         source=str(path),
         force_sign=config.signal.force_sign,
         row_label="row",
