@@ -7,7 +7,8 @@ import pytest
 
 from pedloc.config import read_config
 from pedloc.errors import DataError
-from pedloc.io import read_dataset, read_pick, read_trials
+from pedloc.io import csv_pick, read_dataset, read_pick, read_trials
+from pedloc.kinematics import sensor_pose_from_joints
 
 from .conftest import EXAMPLES, noiseless_pick, write_pose_csv
 
@@ -176,3 +177,240 @@ def test_lenient_trials_keep_bad_rows_with_their_problem(tmp_path):
     assert trials[0].problem is None
     assert "row 3: column outcome: unknown label 'escaped'" in trials[1].problem
     assert "row 4: column probe_y: expected a number" in trials[2].problem
+
+
+# --- the block-wise reader: file lines, odd but valid files, the line-by-line fallback ---
+
+def _lines(path):
+    return path.read_text().splitlines()
+
+
+def _write_lines(path, lines, ending="\n"):
+    path.write_bytes((ending.join(lines) + ending).encode())
+    return path
+
+
+def _assert_same_pick(a, b):
+    np.testing.assert_array_equal(a.stamp_s, b.stamp_s)
+    np.testing.assert_array_equal(a.force_s, b.force_s)
+    np.testing.assert_array_equal(a.torque_s, b.torque_s)
+    np.testing.assert_array_equal(a.sensor2world_pos, b.sensor2world_pos)
+    np.testing.assert_array_equal(a.sensor2world_rot, b.sensor2world_rot)
+
+
+@pytest.fixture
+def small_blocks(monkeypatch):
+    """Blocks of a few rows, so that every check also runs across a block boundary."""
+    monkeypatch.setattr(csv_pick, "_ARROW_BLOCK_BYTES", 2048)
+    monkeypatch.setattr(csv_pick, "_CSV_BLOCK_ROWS", 7)
+    monkeypatch.setattr(csv_pick, "_SCAN_BYTES", 1000)
+
+
+def test_duplicate_column_is_an_error(tmp_path, config):
+    path = _good_csv(tmp_path)
+    lines = _lines(path)
+    lines = [lines[0] + ",fx"] + [ln + ",0" for ln in lines[1:]]
+    with pytest.raises(DataError, match=r"pick\.csv: duplicate column fx \(columns 2 and 15 "
+                       r"of the header\)") as info:
+        read_pick(_write_lines(path, lines), config)
+    assert info.value.status == "unreadable"
+
+
+def test_unknown_columns_are_allowed_and_not_parsed(tmp_path, config):
+    path = _good_csv(tmp_path)
+    reference = read_pick(path, config)
+    lines = _lines(path)
+    lines = ["note," + lines[0] + ",gripper"] + [f"text {i},{ln},open" for i, ln in enumerate(lines[1:])]
+    _assert_same_pick(read_pick(_write_lines(path, lines), config), reference)
+
+
+def test_row_numbers_are_file_lines_with_blank_lines(tmp_path, config):
+    path = _good_csv(tmp_path)
+    lines = _lines(path)
+    # two blank lines before the header, one after it, one of blank fields before line 11
+    cells = lines[6].split(",")
+    cells[3] = "nan"
+    lines = ["", "", lines[0], "", *lines[1:6], " , ,", ",".join(cells), *lines[7:]]
+    assert lines[10].split(",")[3] == "nan"
+    with pytest.raises(DataError, match=r"pick\.csv: row 11: column fz: not finite \(nan\)$"):
+        read_pick(_write_lines(path, lines), config)
+
+
+def test_blank_lines_shift_time_and_quaternion_rows_too(tmp_path, config):
+    path = _good_csv(tmp_path)
+    lines = _lines(path)
+    swapped = [lines[0], "", "", *lines[1:4], lines[5], lines[4], *lines[6:]]  # lines 7, 8
+    with pytest.raises(DataError, match=r"row 8: t = 0\.006 s does not increase \(previous 0\.008 s\)"):
+        read_pick(_write_lines(path, swapped), config)
+    cells = lines[10].split(",")
+    zero_quat = ",".join([*cells[:-4], "0", "0", "0", "0"])
+    bad = [lines[0], *lines[1:5], "", *lines[5:10], zero_quat, *lines[11:]]
+    with pytest.raises(DataError, match=r"row 12: columns qx,qy,qz,qw: quaternion is zero"):
+        read_pick(_write_lines(path, bad), config)
+
+
+def test_repeated_time_stamp_is_an_error(tmp_path, config):
+    path = _good_csv(tmp_path)
+    lines = _lines(path)
+    repeated = [*lines[:4], lines[3], *lines[4:]]
+    with pytest.raises(DataError, match=r"row 5: t = 0\.004 s does not increase \(previous 0\.004 s\)"):
+        read_pick(_write_lines(path, repeated), config)
+
+
+def test_blank_and_odd_lines_read_like_the_clean_file(tmp_path, config):
+    clean = _good_csv(tmp_path)
+    reference = read_pick(clean, config)
+    lines = _lines(clean)
+    odd = tmp_path / "odd.csv"
+    variants = {
+        "blank lines": (["", lines[0], "", *lines[1:3], "", "", *lines[3:], ""], "\n"),
+        "lines of blanks": ([lines[0], "   ", *lines[1:3], ",,,", *lines[3:]], "\n"),
+        "CRLF": (lines, "\r\n"),
+        "lone CR": (lines, "\r"),
+        "spaces in the header": ([", ".join(lines[0].split(",")), *lines[1:]], "\n"),
+        "quoted cells": ([lines[0], *[",".join(f'"{c}"' for c in ln.split(",")) for ln in lines[1:]]],
+                         "\n"),
+    }
+    for name, (text, ending) in variants.items():
+        pick = read_pick(_write_lines(odd, text, ending), config)
+        assert pick.n_samples == reference.n_samples, name
+        _assert_same_pick(pick, reference)
+    odd.write_bytes(b"\xef\xbb\xbf" + clean.read_bytes())
+    _assert_same_pick(read_pick(odd, config), reference)
+
+
+def test_truncated_last_line_names_its_line(tmp_path, config):
+    path = _good_csv(tmp_path)
+    lines = _lines(path)
+    n = len(lines)
+    cut = [*lines[:-1], lines[-1][: len(lines[-1]) // 2]]  # no newline after it
+    path.write_text("\n".join(cut))
+    fields = cut[-1].count(",") + 1
+    with pytest.raises(DataError, match=rf"pick\.csv: row {n}: {fields} fields, expected 14 "
+                       r"\(truncated or malformed line\)$"):
+        read_pick(path, config)
+    cut_after_comma = [*lines[:-1], lines[-1][: lines[-1].rindex(",") + 1]]
+    path.write_text("\n".join(cut_after_comma))
+    with pytest.raises(DataError, match=rf"row {n}: column qw: expected a number, found ''"):
+        read_pick(path, config)
+
+
+def test_a_short_line_outranks_an_earlier_bad_value(tmp_path, config):
+    path = _good_csv(tmp_path)
+    lines = _lines(path)
+    bad = [*lines[:3], lines[3].replace(lines[3].split(",")[1], "x", 1), *lines[4:-1], "1,2"]
+    with pytest.raises(DataError, match=rf"row {len(lines)}: 2 fields, expected 14"):
+        read_pick(_write_lines(path, bad), config)
+
+
+def test_huge_values_are_read_and_overflow_is_not_finite(tmp_path, config):
+    path = _good_csv(tmp_path)
+    lines = _lines(path)
+    cells = lines[20].split(",")
+    cells[1] = "1e308"
+    huge = [*lines[:20], ",".join(cells), *lines[21:]]
+    pick = read_pick(_write_lines(path, huge), config)
+    assert pick.force_s[19, 0] == 1e308
+    cells[1] = "-1e309"
+    with pytest.raises(DataError, match=r"row 21: column fx: not finite \(-1e309\)"):
+        read_pick(_write_lines(path, [*lines[:20], ",".join(cells), *lines[21:]]), config)
+
+
+def test_bad_bytes_anywhere_are_refused(tmp_path, config):
+    path = _good_csv(tmp_path)
+    text = path.read_bytes()
+    lines = text.split(b"\n")
+    at = len(b"\n".join(lines[:30])) + 1
+    path.write_bytes(text[:at] + b"\xff" + text[at:])
+    with pytest.raises(DataError, match=rf"pick\.csv: byte {at}: not UTF-8 text"):
+        read_pick(path, config)
+    path.write_bytes(text[:at] + b"\xff" + text[at:-10] + b"\x00" + text[-10:])
+    with pytest.raises(DataError, match=r"pick\.csv: binary data"):
+        read_pick(path, config)
+
+
+def test_whitespace_only_file_is_empty(tmp_path, config):
+    path = tmp_path / "pick.csv"
+    path.write_text("\n  \n\n")
+    with pytest.raises(DataError, match=r"pick\.csv: empty file"):
+        read_pick(path, config)
+
+
+def test_joint_form_reads_through_forward_kinematics(tmp_path, config):
+    n = 50
+    t = np.arange(n) / 500.0
+    q = np.array([0.1, -1.2, 1.5, -1.8, -1.6, 0.3]) + np.outer(t, [0.2, 0.1, -0.1, 0.05, 0.0, 0.3])
+    wrench = np.column_stack([np.full((n, 3), [1.0, -2.0, -9.0]), np.full((n, 3), 0.01)])
+    data = np.column_stack([t, wrench, q])
+    path = tmp_path / "joints.csv"
+    np.savetxt(path, data, delimiter=",", header="t,fx,fy,fz,tx,ty,tz,q1,q2,q3,q4,q5,q6",
+               comments="", fmt="%.17g")
+    pick = read_pick(path, config)
+    rot, pos = sensor_pose_from_joints(config.robot.model, q, config.robot.flange_to_sensor)
+    np.testing.assert_allclose(pick.sensor2world_rot, rot, atol=1e-14)
+    np.testing.assert_allclose(pick.sensor2world_pos, pos, atol=1e-14)
+    assert [s.name for s in pick.streams] == ["wrench", "joints"]
+    lines = _lines(path)
+    cells = lines[30].split(",")
+    cells[9] = "elbow"
+    with pytest.raises(DataError, match=r"row 32: column q3: expected a number, found 'elbow'"):
+        read_pick(_write_lines(path, [*lines[:5], "", *lines[5:30], ",".join(cells), *lines[31:]]),
+                  config)
+
+
+@pytest.mark.usefixtures("small_blocks")
+def test_checks_hold_across_blocks(tmp_path, config):
+    path = _good_csv(tmp_path)
+    lines = _lines(path)
+    assert len(lines) > 300  # many blocks of 2 kB
+    reference = read_pick(path, config)
+    # the fast and the line-by-line reader give the same pick, block boundaries and all
+    slow = _write_lines(tmp_path / "slow.csv", [lines[0], "  ", *lines[1:]])
+    _assert_same_pick(read_pick(slow, config), reference)
+    swapped = [*lines[:250], lines[251], lines[250], *lines[252:]]
+    with pytest.raises(DataError, match=r"row 252: t = .* s does not increase"):
+        read_pick(_write_lines(path, swapped), config)
+    cells = lines[280].split(",")
+    cells[-1] = "3.0"
+    nan_cells = lines[290].split(",")
+    nan_cells[5] = "nan"
+    bad = [*lines[:280], ",".join(cells), *lines[281:290], ",".join(nan_cells), *lines[291:]]
+    # as when the whole file is checked at once: a value that is not finite outranks an
+    # earlier bad quaternion
+    with pytest.raises(DataError, match=r"row 291: column ty: not finite \(nan\)"):
+        read_pick(_write_lines(path, bad), config)
+    bad[290] = lines[290]
+    with pytest.raises(DataError, match=r"row 281: columns qx,qy,qz,qw: quaternion norm"):
+        read_pick(_write_lines(path, bad), config)
+
+
+@pytest.mark.usefixtures("small_blocks")
+def test_bad_byte_across_scan_blocks(tmp_path, config):
+    path = _good_csv(tmp_path)
+    text = path.read_bytes()
+    # a valid two-byte character cut by the 1000-byte scan block is fine in a column pedloc
+    # does not read; a lone continuation byte is not
+    lines = text.split(b"\n")
+    prefix = lines[0] + b",note\n" + lines[1] + b","
+    row = prefix[len(lines[0]) + 6:] + b"a" * (999 - len(prefix)) + "é".encode()
+    body = b"\n".join([lines[0] + b",note", row, *[ln + b",x" for ln in lines[2:-1]]]) + b"\n"
+    path.write_bytes(body)
+    assert body[999:1001] == "é".encode()
+    assert read_pick(path, config).n_samples == len(lines) - 2
+    path.write_bytes(body[:1000] + body[1001:])
+    with pytest.raises(DataError, match=r"byte 999: not UTF-8 text"):
+        read_pick(path, config)
+
+
+@pytest.mark.usefixtures("small_blocks")
+def test_a_clean_file_is_read_by_pyarrow_alone(tmp_path, config, monkeypatch):
+    path = _good_csv(tmp_path)
+    reference = read_pick(path, config)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the line-by-line reader was used")
+
+    monkeypatch.setattr(csv_pick, "_csv_blocks", refuse)
+    lines = _lines(path)
+    _assert_same_pick(read_pick(_write_lines(path, ["", lines[0], "", *lines[1:]], "\r\n"), config),
+                      reference)

@@ -125,7 +125,7 @@ def _read_header(path: Path) -> tuple[list[str], int]:
         for line, raw in enumerate(stream, start=1):
             text = raw.decode("utf-8-sig" if line == 1 else "utf-8")
             try:
-                row = next(csv.reader([text]), [])
+                row = next(csv.reader(io.StringIO(text, newline="")), [])
             except csv.Error as exc:
                 raise DataError(f"{path}: not a valid CSV file ({exc})", status="unreadable") from None
             if row and any(c.strip() for c in row):
