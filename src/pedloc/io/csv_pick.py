@@ -7,6 +7,7 @@ import io
 import math
 from collections.abc import Iterator
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -24,7 +25,7 @@ JOINT_COLUMNS = (*WRENCH_COLUMNS, "q1", "q2", "q3", "q4", "q5", "q6")
 #: Bytes of the file checked at a time for NUL bytes and UTF-8.
 _SCAN_BYTES = 16 << 20
 #: Bytes pyarrow parses at a time (a line must fit in one).
-_ARROW_BLOCK_BYTES = 16 << 20
+_ARROW_BLOCK_BYTES = 4 << 20
 #: Rows the line-by-line reader gathers before turning them into arrays.
 _CSV_BLOCK_ROWS = 65536
 
@@ -138,7 +139,9 @@ class _Retry(Exception):
     """The fast reader met a problem it cannot name the file line of."""
 
 
-Block = tuple[np.ndarray, np.ndarray | None]
+#: A block of rows: the needed columns' values, shape (m, k); their file lines (``None``
+#: when not known); an estimate of the rows in the whole file (0 when there is none).
+Block = tuple[np.ndarray, np.ndarray | None, int]
 
 
 def _arrow_blocks(path: Path, byte_offset: int, width: int, cols: list[int]) -> Iterator[Block]:
@@ -156,11 +159,18 @@ def _arrow_blocks(path: Path, byte_offset: int, width: int, cols: list[int]) -> 
     convert = pacsv.ConvertOptions(
         column_types={n: pa.float64() for n in wanted}, include_columns=wanted,
         null_values=[], strings_can_be_null=False, quoted_strings_can_be_null=False)
+    data_bytes = path.stat().st_size - byte_offset
     try:
         with pa.OSFile(str(path)) as source:
             source.seek(byte_offset)
             for batch in pacsv.open_csv(source, read_options=read, convert_options=convert):
-                yield np.column_stack([batch.column(i).to_numpy() for i in range(len(wanted))]), None
+                m = batch.num_rows
+                # a block is close to block_size bytes: guess the rows high, as a buffer's
+                # untouched tail costs no memory
+                rows = m if data_bytes <= _ARROW_BLOCK_BYTES else int(1.2 * m * data_bytes
+                                                                       / _ARROW_BLOCK_BYTES)
+                yield (np.column_stack([batch.column(i).to_numpy() for i in range(len(wanted))]),
+                       None, rows)
     except (pa.ArrowInvalid, OSError):
         raise _Retry from None
 
@@ -211,12 +221,12 @@ def _csv_blocks(path: Path, width: int, cols: list[int], names: tuple[str, ...])
                 values.append(vals)
                 lines.append(reader.line_num)
                 if len(values) == _CSV_BLOCK_ROWS:
-                    yield np.array(values, dtype=float), np.array(lines)
+                    yield np.array(values, dtype=float), np.array(lines), 0
                     values, lines = [], []
         except csv.Error as exc:
             raise DataError(f"{path}: not a valid CSV file ({exc})", status="unreadable") from None
     if values:
-        yield np.array(values, dtype=float), np.array(lines)
+        yield np.array(values, dtype=float), np.array(lines), 0
     if wrong_width:
         raise DataError(f"{path}: row {wrong_width[0]}: {wrong_width[1]} fields, expected {width} "
                         f"(truncated or malformed line)", status="unreadable")
@@ -237,18 +247,47 @@ def _is_float(cell: str) -> bool:
     return True
 
 
-def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Config) -> dict[str, np.ndarray]:
+class _Arrays:
+    """The pick's arrays, filled block by block into buffers sized from an estimate of the
+    rows (grown by half when short), so that no block list is joined at the end."""
+
+    SHAPES: ClassVar[dict[str, tuple[int, ...]]] = {"t": (), "force": (3,), "torque": (3,), "pos": (3,),
+                                          "rot": (3, 3)}
+
+    def __init__(self) -> None:
+        self.buffers: dict[str, np.ndarray] = {}
+        self.n = 0
+
+    def add(self, rows_hint: int, **blocks: np.ndarray) -> None:
+        m = blocks["t"].shape[0]
+        capacity = self.buffers["t"].shape[0] if self.buffers else 0
+        if self.n + m > capacity:
+            size = max(self.n + m, rows_hint, int(1.5 * capacity))
+            for key, shape in self.SHAPES.items():
+                grown = np.empty((size, *shape))
+                if key in self.buffers:
+                    grown[: self.n] = self.buffers[key][: self.n]
+                self.buffers[key] = grown  # the old buffer is freed before the next one is made
+        for key, block in blocks.items():
+            self.buffers[key][self.n : self.n + m] = block
+        self.n += m
+
+    def pop(self, key: str) -> np.ndarray:
+        return self.buffers.pop(key)[: self.n]
+
+
+def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Config) -> _Arrays:
     """The pick's arrays from the blocks, each block turned into them as it comes.
 
     A bad quaternion, else the first stamp that does not increase, is raised once every
     block has been seen (as a whole-file check would); from the block that holds it on,
     no arrays are kept.
     """
-    parts: dict[str, list[np.ndarray]] = {"t": [], "force": [], "torque": [], "pos": [], "rot": []}
+    out = _Arrays()
     bad_quat: tuple[int, str] | None = None
     bad_time: tuple[int, float, float] | None = None
     last_t: float | None = None
-    for values, lines in blocks:
+    for values, lines, rows_hint in blocks:
         if lines is None and not np.isfinite(values).all():
             raise _Retry
         t = values[:, 0]
@@ -270,7 +309,7 @@ def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Conf
             if bad_quat or bad_time:
                 continue
             rot = quat_to_matrix(quats)
-            pos = values[:, 7:10].copy()
+            pos = values[:, 7:10]
         else:
             if bad_time:
                 continue
@@ -278,11 +317,7 @@ def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Conf
 
             rot, pos = sensor_pose_from_joints(
                 config.robot.model, values[:, 7:13], config.robot.flange_to_sensor)
-        parts["t"].append(t.copy())
-        parts["force"].append(values[:, 1:4].copy())
-        parts["torque"].append(values[:, 4:7].copy())
-        parts["pos"].append(pos)
-        parts["rot"].append(rot)
+        out.add(rows_hint, t=t, force=values[:, 1:4], torque=values[:, 4:7], pos=pos, rot=rot)
     if bad_quat:
         raise DataError(f"{path}: row {bad_quat[0]}: columns qx,qy,qz,qw: {bad_quat[1]}",
                         status="unreadable")
@@ -290,11 +325,8 @@ def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Conf
         line, t_now, t_prev = bad_time
         raise DataError(f"{path}: row {line}: t = {t_now:.9g} s does not increase "
                         f"(previous {t_prev:.9g} s)", status="unreadable")
-    if not parts["t"]:
+    if not out.n:
         raise DataError(f"{path}: no data rows after the header", status="unreadable")
-    out = {}
-    for key in list(parts):  # one array at a time, its blocks freed as soon as it is joined
-        out[key] = np.concatenate(parts.pop(key))
     return out
 
 
@@ -354,7 +386,7 @@ def read_csv_pick(path: str | Path, config: Config) -> Pick:
         data = _assemble(path, _arrow_blocks(path, byte_offset, width, cols), pose_form, config)
     except _Retry:
         data = _assemble(path, _csv_blocks(path, width, cols, names), pose_form, config)
-    stamps = data["t"]
+    stamps = data.pop("t")
     pose_kind = "pose" if pose_form else "joints"
     streams = (stream_info("wrench", "csv", stamps), stream_info(pose_kind, "csv", stamps))
     return make_pick(
