@@ -1,7 +1,16 @@
-"""Picks recorded as CSV (SPEC.md): pose form and joint form."""
+"""Picks recorded as CSV (SPEC.md): pose form and joint form.
+
+A pick CSV can be long (hours at 1 kHz), so it is never held whole: pyarrow parses the
+columns the form needs, a block of the file at a time, and each block goes straight into
+the pick's arrays. A file pyarrow refuses, or whose values fail a check, is read again
+with Python's csv module, line by line, so that the error names its file line and field
+(and so that what pedloc always accepted, such as lines of blank fields, still reads).
+``trials.csv`` and other small tables are read whole by :func:`read_csv_table`.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
@@ -380,11 +389,12 @@ def read_csv_pick(path: str | Path, config: Config) -> Pick:
         )
     cols = [seen[n] for n in names]
     width = len(header)
-    try:
-        if byte_offset < 0:
-            raise _Retry
-        data = _assemble(path, _arrow_blocks(path, byte_offset, width, cols), pose_form, config)
-    except _Retry:
+    data = None
+    if byte_offset >= 0:
+        # on _Retry, read again after this block, once the first attempt's arrays are freed
+        with contextlib.suppress(_Retry):
+            data = _assemble(path, _arrow_blocks(path, byte_offset, width, cols), pose_form, config)
+    if data is None:
         data = _assemble(path, _csv_blocks(path, width, cols, names), pose_form, config)
     stamps = data.pop("t")
     pose_kind = "pose" if pose_form else "joints"
