@@ -20,6 +20,7 @@ from .io import Dataset, Trial, read_dataset, read_pick
 from .model import StemModel
 from .pick import Pick
 from .solvers import DEFAULT_METHOD, METHODS, Estimate, get_method
+from .stream import StreamingLocalizer
 from .window import Window, WindowError, extract_window
 
 __version__ = "0.1.0"
@@ -36,6 +37,7 @@ __all__ = [
     "PedlocError",
     "Pick",
     "StemModel",
+    "StreamingLocalizer",
     "Trial",
     "Window",
     "WindowError",

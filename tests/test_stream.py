@@ -1,0 +1,196 @@
+"""The streaming localiser: states, running estimates, the stop, and equality with the batch fit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pedloc
+from pedloc.errors import ConfigError, DataError
+from pedloc.io.bag import read_bag_streams
+from pedloc.simulate import simulate_dataset
+from pedloc.stream import StreamingLocalizer, push_pick, stop_radius_factor
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory: pytest.TempPathFactory) -> pedloc.Dataset:
+    """Three simulated picks: pose CSV, joint CSV, and an mcap bag with a 4x slower pose."""
+    root = tmp_path_factory.mktemp("stream") / "ds"
+    simulate_dataset(root, n_success=3, n_failed=0, seed=0, progress=False,
+                     formats=("csv", "joint-csv", "mcap-pose"), pose_every=4)
+    return pedloc.read_dataset(root)
+
+
+def _csv(ds: pedloc.Dataset, i: int) -> tuple[Path, np.ndarray]:
+    path = ds.pick_path(ds.trials[i])
+    return path, np.loadtxt(path, delimiter=",", skiprows=1)
+
+
+def test_pose_pushes_pass_the_states_and_end_on_the_batch_window(sim: pedloc.Dataset) -> None:
+    path, data = _csv(sim, 0)
+    batch = pedloc.localize(path, sim.config)
+    loc = StreamingLocalizer(sim.config)
+    states, events = [], []
+    for row in data:
+        events.extend(loc.push(row[0], row[1:4], row[4:7], row[7:10], row[10:14]))
+        states.append(loc.state)
+        if loc.state == "done":
+            break
+    seen = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
+    assert seen == ["waiting", "still", "pulling", "done"]
+    kinds = [e.kind for e in events]
+    assert kinds[:2] == ["still", "pull_start"]
+    assert kinds[-1] == "threshold"
+    assert set(kinds[2:-1]) == {"estimate"}
+    w = batch.window
+    assert events[1].index == w.start_index
+    # the final comes on the very sample that crosses the threshold
+    assert len(states) == w.end_index + 1
+    assert events[-1].index == w.end_index
+    assert events[-1].force_n >= sim.config.signal.tension_threshold
+    assert loc.final is events[-1].estimate
+    assert np.linalg.norm(loc.final.position_w - batch.position_w) <= 1e-4
+    assert loc.final.window.n_samples == w.n_samples
+    # running estimates at 20 Hz of stamps, each on the window so far
+    running = [e for e in events if e.kind == "estimate"]
+    assert len(running) == pytest.approx(w.duration_s * 20, abs=2)
+    stamps = np.array([e.stamp_s for e in running])
+    # (the first may come early: when the hand's motion is first seen, some way into the pull)
+    assert np.diff(stamps)[1:] == pytest.approx(0.05, abs=0.005)
+    for e in running:
+        assert e.estimate is not None
+        assert e.estimate.window.end_index == e.index
+        assert e.estimate.radius95_cm is not None
+        assert e.estimate.quality is not None
+    assert running[-1].estimate.radius95_cm < running[0].estimate.radius95_cm
+
+
+def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> None:
+    path, _ = _csv(sim, 0)
+    pick = pedloc.read_pick(path, sim.config)
+    batch = pedloc.localize(pick, sim.config, method="paper")
+    loc = StreamingLocalizer(sim.config, "paper")
+    kinds = [e.kind for e in push_pick(loc, pick)]
+    assert kinds == ["still", "pull_start", "threshold"]
+    assert np.linalg.norm(loc.final.position_w - batch.position_w) <= 1e-4
+
+
+def test_joint_pushes_go_through_the_readers_kinematics(sim: pedloc.Dataset) -> None:
+    path, data = _csv(sim, 1)
+    batch = pedloc.localize(path, sim.config)
+    loc = StreamingLocalizer(sim.config)
+    for row in data:
+        loc.push_joints(row[0], row[1:4], row[4:7], row[7:13])
+        if loc.state == "done":
+            break
+    assert loc.final is not None
+    assert loc.final.window.end_index == batch.window.end_index
+    assert np.linalg.norm(loc.final.position_w - batch.position_w) <= 1e-4
+
+
+def test_a_slower_pose_stream_is_interpolated_as_the_bag_reader_does(sim: pedloc.Dataset) -> None:
+    path = sim.pick_path(sim.trials[2])
+    batch = pedloc.localize(path, sim.config)
+    raw = read_bag_streams(path, sim.config)
+    base = int(raw.wrench_stamp_ns.min())
+    wt = (raw.wrench_stamp_ns - base) / 1e9
+    pt = (raw.pose_stamp_ns - base) / 1e9
+    assert pt.size < wt.size / 3            # the pose really is slower
+    merged = sorted([(t, 0, i) for i, t in enumerate(wt)] + [(t, 1, i) for i, t in enumerate(pt)])
+    loc = StreamingLocalizer(sim.config)
+    for t, kind, i in merged:
+        if kind == 0:
+            loc.push_wrench(t, raw.wrench[i, :3], raw.wrench[i, 3:])
+        else:
+            loc.push_pose(t, raw.pose[i, :3], raw.pose[i, 3:])
+        if loc.state == "done":
+            break
+    assert loc.final is not None
+    w = batch.window
+    assert (loc.final.window.start_index, loc.final.window.end_index) == (w.start_index, w.end_index)
+    np.testing.assert_allclose(loc.final.window.sensor2world_pos, w.sensor2world_pos, atol=1e-12)
+    assert np.linalg.norm(loc.final.position_w - batch.position_w) <= 1e-4
+
+
+def test_a_wrench_waits_for_the_pose_after_it(sim: pedloc.Dataset) -> None:
+    loc = StreamingLocalizer(sim.config)
+    q = (0.0, 0.0, 0.0, 1.0)
+    loc.push_wrench(0.000, (0, 0, 1), (0, 0, 0))     # before any pose: dropped later
+    loc.push_pose(0.001, (0, 0, 0), q)
+    loc.push_wrench(0.002, (0, 0, 1), (0, 0, 0))
+    assert loc.n_samples == 0
+    loc.push_pose(0.004, (0.002, 0, 0), q)
+    assert loc.n_samples == 1
+    assert loc.dropped == 1
+    assert loc.pick().sensor2world_pos[0] == pytest.approx((0.002 / 3, 0, 0))   # linear
+
+
+def test_early_stop_comes_before_the_threshold_on_a_sure_estimate(sim: pedloc.Dataset) -> None:
+    path, _ = _csv(sim, 0)
+    pick = pedloc.read_pick(path, sim.config)
+    batch = pedloc.localize(pick, sim.config)
+    loc = StreamingLocalizer(sim.config, stop_radius_cm=25.0, stop_min_force_n=1.0)
+    events = push_pick(loc, pick)
+    kinds = [e.kind for e in events]
+    assert kinds[-1] == "stop"
+    assert "threshold" not in kinds
+    stop = events[-1]
+    assert loc.stopped
+    assert loc.state == "done"
+    assert loc.final is stop.estimate
+    assert stop.index < batch.window.end_index
+    assert stop.force_n >= 1.0
+    running = [e for e in events if e.kind == "estimate"]
+    # two consecutive running estimates sure enough, the stopping one the second
+    assert running[-1].estimate is stop.estimate
+    for e in running[-2:]:
+        assert e.estimate.radius95_cm * stop_radius_factor() < 25.0
+        assert e.force_n >= 1.0
+    # nothing is taken after the stop
+    assert loc.push(99.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)) == ()
+
+
+def test_no_stop_below_the_minimum_force(sim: pedloc.Dataset) -> None:
+    path, _ = _csv(sim, 0)
+    pick = pedloc.read_pick(path, sim.config)
+    free = [e for e in push_pick(StreamingLocalizer(sim.config), pick) if e.kind == "estimate"]
+    floor = 0.5 * (free[-3].force_n + free[-2].force_n)    # only the last two are above it
+    assert free[-2].force_n > floor > max(e.force_n for e in free[:-2])
+    loc = StreamingLocalizer(sim.config, stop_radius_cm=1000.0, stop_min_force_n=floor)
+    events = push_pick(loc, pick)
+    assert events[-1].kind == "stop"
+    assert events[-1].index == free[-1].index
+    assert events[-1].force_n > floor
+
+
+def test_a_hand_that_never_moves_ends_without_an_estimate(sim: pedloc.Dataset) -> None:
+    loc = StreamingLocalizer(sim.config)
+    kinds = []
+    for i in range(200):
+        kinds += [e.kind for e in loc.push(i * 0.002, (0, 0, 1), (0, 0, 0), (0.5, 0, 0.3),
+                                           (0, 0, 0, 1))]
+    assert kinds == ["still"]
+    assert loc.state == "still"
+    (event,) = loc.finish()
+    assert event.kind == "error"
+    assert event.status == "threshold_not_reached"
+    assert loc.final is None
+
+
+def test_bad_input_is_named(sim: pedloc.Dataset) -> None:
+    loc = StreamingLocalizer(sim.config)
+    with pytest.raises(DataError, match=r"t = 0.0 s: quaternion norm 2, expected 1"):
+        loc.push(0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 2))
+    with pytest.raises(DataError, match=r"t = 0.0 s: stamp, force or torque is not finite"):
+        loc.push(0.0, (float("nan"), 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))
+    loc.push(0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))
+    assert loc.push(0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)) == ()
+    assert loc.dropped == 1
+    with pytest.raises(DataError, match="push_joints after pose pushes"):
+        loc.push_joints(0.1, (0, 0, 0), (0, 0, 0), (0,) * 6)
+    with pytest.raises(ConfigError, match=r"stop_radius_cm = -1\.0: expected a positive number"):
+        StreamingLocalizer(sim.config, stop_radius_cm=-1.0)
+    with pytest.raises(ConfigError, match="unknown method 'nope'"):
+        StreamingLocalizer(sim.config, "nope")
