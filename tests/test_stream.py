@@ -11,7 +11,7 @@ import pedloc
 from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
 from pedloc.simulate import simulate_dataset
-from pedloc.stream import StreamingLocalizer, push_pick, stop_radius_factor
+from pedloc.stream import STOP_CONSECUTIVE, StreamingLocalizer, push_pick
 
 
 @pytest.fixture(scope="module")
@@ -145,8 +145,9 @@ def test_early_stop_comes_before_the_threshold_on_a_sure_estimate(sim: pedloc.Da
     running = [e for e in events if e.kind == "estimate"]
     # two consecutive running estimates sure enough, the stopping one the second
     assert running[-1].estimate is stop.estimate
+    assert STOP_CONSECUTIVE == 2
     for e in running[-2:]:
-        assert e.estimate.radius95_cm * stop_radius_factor() < 25.0
+        assert e.estimate.radius95_cm < 25.0
         assert e.force_n >= 1.0
     # nothing is taken after the stop
     assert loc.push(99.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)) == ()

@@ -52,7 +52,7 @@ from .pick import Pick
 from .solvers import DEFAULT_METHOD, Estimate, get_method
 from .window import _REFERENCE_S, Window, WindowError, extract_window, find_pull_start
 
-__all__ = ["EventKind", "State", "StreamEvent", "StreamingLocalizer", "stop_radius_factor"]
+__all__ = ["STOP_CONSECUTIVE", "EventKind", "State", "StreamEvent", "StreamingLocalizer"]
 
 Array = NDArray[np.float64]
 #: One sample's vector: a sequence of floats or a 1-d array.
@@ -64,19 +64,16 @@ EventKind = Literal["still", "pull_start", "estimate", "stop", "threshold", "err
 _NO_EVENTS: tuple[StreamEvent, ...] = ()
 
 
-def stop_radius_factor() -> float:
-    """How much the 95 % radius is inflated for the stop decision (see ``stop_radius_cm``).
-
-    Stopping at the first running estimate whose radius is below R picks the estimate
-    at a moment chosen by the data: a radius that noise made small is more likely to be
-    the one that stops, so the radius at the stop is optimistic. The decision therefore
-    compares ``factor * radius95_cm`` with R, and requires it on two consecutive running
-    estimates (one noisy dip does not stop the pull). The factor is 1.0: on pedloc's
-    simulated reference picks the two-estimate rule alone held coverage at the stop at
-    or above 90 % (bench/bench_stream.py measures it).
-    """
-    return 1.0
-
+#: Running estimates in a row whose 95 % radius must be below ``stop_radius_cm`` to stop.
+#:
+#: Stopping at the first running estimate whose radius is below R picks the estimate at a
+#: moment the data chose: a radius that noise made small is the likelier to stop the pull,
+#: so coverage at the stop can be optimistic. On ``pedloc simulate``'s reference picks
+#: (seed 0, 105 picks, fused method) the first-below rule still covered the true r_O with
+#: 95 % of the stops at R = 2 cm (98.6 % of the successes); asking for two estimates in a
+#: row covers 98 % (100 %) and lowers the held median error from 0.76 to 0.65 cm, for 50 ms
+#: more of pulling (bench/bench_stream.py measures it).
+STOP_CONSECUTIVE = 2
 
 @dataclass(frozen=True)
 class StreamEvent:
@@ -158,10 +155,9 @@ class StreamingLocalizer:
     estimate_hz : float
         Running estimates per second of stamps during the pull (0: none).
     stop_radius_cm : float, optional
-        Say ``stop`` at the first running estimate whose 95 % radius, times
-        :func:`stop_radius_factor`, is below this on two consecutive running estimates,
-        once the tared |F| is at least `stop_min_force_n`. The localiser is then ``done``
-        and :attr:`final` is that estimate.
+        Say ``stop`` once :data:`STOP_CONSECUTIVE` running estimates in a row have a
+        95 % radius below this (cm) at a tared |F| of at least `stop_min_force_n`. The
+        localiser is then ``done`` and :attr:`final` is that estimate.
     stop_min_force_n : float
         Tared |F| below which no stop is made, N.
     detect_hz : float
@@ -520,11 +516,11 @@ class StreamingLocalizer:
         events = [StreamEvent("estimate", t, i, force_n=force, estimate=est)]
         radius = est.radius95_cm
         if self.stop_radius_cm is not None and radius is not None and math.isfinite(radius):
-            if force >= self.stop_min_force_n and radius * stop_radius_factor() < self.stop_radius_cm:
+            if force >= self.stop_min_force_n and radius < self.stop_radius_cm:
                 self._below += 1
             else:
                 self._below = 0
-            if self._below >= 2:
+            if self._below >= STOP_CONSECUTIVE:
                 self.final, self.stopped, self.state = est, True, "done"
                 events.append(StreamEvent("stop", t, i, force_n=force, estimate=est))
         return tuple(events)
