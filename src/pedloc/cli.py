@@ -253,6 +253,16 @@ def _add_optional_commands(sub: Any) -> None:
     demo.add_arguments(dem)
     dem.set_defaults(func=demo.run)
 
+    from . import replay
+
+    rep = sub.add_parser("replay", help="feed a recording through the streaming localiser",
+                         description="Push a pick's samples through the streaming localiser "
+                                     "as a robot would and print the timeline: the still "
+                                     "hand, the pull's start, running estimates, the stop or "
+                                     "the threshold, the final estimate.")
+    replay.add_arguments(rep)
+    rep.set_defaults(func=replay.run)
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``pedloc`` command; returns the exit code."""
