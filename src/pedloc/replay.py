@@ -218,12 +218,13 @@ def write_annotated_bag(out: str | Path, pick: Pick, events: list[StreamEvent], 
                         *, base_ns: int = 0) -> Path:
     """Write a ROS 2 bag (mcap) of the recording's wrench and pose and the running estimates.
 
-    ``config.ros.wrench_topic`` carries ``WrenchStamped`` (in {S}, untared, in the recording's
-    ``force_sign`` convention, so the bag reads back with the same configuration), ``config.ros.pose_topic`` ``PoseStamped`` ({S} in {W}); ``/pedloc/estimate``
-    a ``PointStamped`` of r_O and ``/pedloc/radius`` a ``Marker`` sphere whose diameter is
-    twice the 95 % radius, at each running estimate, the stop and the final, all stamped
-    ``base_ns`` plus the pick's time and framed in the world frame (``[ros] tf_parent``,
-    ``base`` by default).
+    ``config.ros.wrench_topic`` carries ``WrenchStamped`` (in {S}, untared, in the
+    recording's ``force_sign`` convention, so the bag reads back with the same
+    configuration), ``config.ros.pose_topic`` ``PoseStamped`` ({S} in {W});
+    ``/pedloc/estimate`` a ``PointStamped`` of r_O and ``/pedloc/radius`` a ``Marker``
+    sphere whose diameter is twice the 95 % radius, at each running estimate, the stop and
+    the final; all stamped ``base_ns`` plus the pick's time and framed in the world frame
+    (``[ros] tf_parent``, ``base`` by default).
 
     Raises
     ------
