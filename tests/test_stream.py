@@ -195,3 +195,28 @@ def test_bad_input_is_named(sim: pedloc.Dataset) -> None:
         StreamingLocalizer(sim.config, stop_radius_cm=-1.0)
     with pytest.raises(ConfigError, match="unknown method 'nope'"):
         StreamingLocalizer(sim.config, "nope")
+
+
+def test_evaluate_stream_adds_the_streaming_columns(sim: pedloc.Dataset, tmp_path: Path) -> None:
+    import csv
+
+    from pedloc.cli import main
+    from pedloc.evaluate.stream import STREAM_COLUMNS
+
+    out = tmp_path / "ev"
+    assert main(["evaluate", str(sim.root), "--out", str(out), "--stream", "--no-figures",
+                 "--no-progress", "--stop-radius-cm", "25"]) == 0
+    with (out / "estimates.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 3
+    for row, trial in zip(rows, sim.trials, strict=True):
+        assert row["status"] == "ok"
+        assert all(row[c] != "" for c in STREAM_COLUMNS)
+        batch = pedloc.localize(sim.pick_path(trial), sim.config)
+        assert row["stopped"] == "true"
+        assert float(row["stop_time_s"]) < batch.window.duration_s
+        assert 1.0 <= float(row["stop_force_n"]) < 5.0
+        assert float(row["push_us_median"]) <= float(row["push_us_p99"])
+        assert float(row["final_latency_us"]) > 0
+    assert main(["evaluate", str(sim.root), "--out", str(tmp_path / "x"),
+                 "--stop-radius-cm", "2"]) == 2

@@ -7,6 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from ..errors import ConfigError
 from ..io import read_dataset
 from .report import format_table, summarize
 from .run import PickResult, check_output_dir, evaluate_dataset, write_evaluation
@@ -16,7 +17,7 @@ __all__ = ["add_arguments", "print_problem", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``pedloc evaluate``'s arguments to `parser`."""
-    from ..cli import _method_arg, _topic_args
+    from ..cli import _method_arg, _positive, _topic_args
 
     parser.add_argument("dataset", metavar="DATASET",
                         help="a dataset folder (dataset.toml, trials.csv, picks/)")
@@ -26,6 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "earlier evaluation there")
     _method_arg(parser)
     parser.add_argument("--no-figures", action="store_true", help="write no figures")
+    parser.add_argument("--stream", action="store_true",
+                        help="push every pick sample by sample through the streaming "
+                             "localiser (estimates.csv gains its stop time and costs)")
+    parser.add_argument("--stop-radius-cm", type=_positive, metavar="R",
+                        help="with --stream: stop once two running estimates in a row have a "
+                             "95 %% radius below R")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar (there is none when stderr is not a terminal)")
     _topic_args(parser)
@@ -46,10 +53,20 @@ def run(args: argparse.Namespace) -> int:
     dataset = read_dataset(args.dataset, strict=False)
     dataset = dataclasses.replace(dataset, config=config_with_topics(dataset.config, args))
     out = check_output_dir(Path(args.out), protect=(dataset.root,))
-    evaluation = evaluate_dataset(dataset, method=args.method,
-                                  progress=False if args.no_progress else None,
-                                  on_problem=print_problem)
+    if args.stream:
+        from .stream import evaluate_stream, stream_figure
+
+        evaluation = evaluate_stream(dataset, method=args.method,
+                                     stop_radius_cm=args.stop_radius_cm, on_problem=print_problem)
+    elif args.stop_radius_cm is not None:
+        raise ConfigError("--stop-radius-cm: needs --stream")
+    else:
+        evaluation = evaluate_dataset(dataset, method=args.method,
+                                      progress=False if args.no_progress else None,
+                                      on_problem=print_problem)
     write_evaluation(evaluation, out, figures=not args.no_figures)
+    if args.stream and not args.no_figures:
+        stream_figure(dataset, out / "stream_stop.png", method=args.method)
     print(format_table(summarize(evaluation)))
     print(f"\nwrote {out}/: estimates.csv, summary.json"
           + ("" if args.no_figures else ", figures (*.png)"))

@@ -96,11 +96,21 @@ def estimate_row(result: PickResult) -> dict[str, str]:
 def write_estimates_csv(evaluation: Evaluation, path: str | Path) -> Path:
     """Write ``estimates.csv``: one row per trial, in ``trials.csv`` order."""
     path = Path(path)
+    columns = list(ESTIMATE_COLUMNS)
+    streamed = any(r.estimate is not None and "stream" in r.estimate.details
+                   for r in evaluation.results)
+    if streamed:                         # evaluate --stream: the streaming figures follow
+        from .stream import STREAM_COLUMNS, stream_row
+
+        columns += STREAM_COLUMNS
     with path.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(ESTIMATE_COLUMNS), lineterminator="\n")
+        writer = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
         writer.writeheader()
         for result in evaluation.results:
-            writer.writerow(estimate_row(result))
+            row = estimate_row(result)
+            if streamed:
+                row.update(stream_row(result))
+            writer.writerow(row)
     return path
 
 

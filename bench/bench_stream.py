@@ -1,0 +1,255 @@
+"""Benchmark the streaming localiser (a script, not a test).
+
+For the reference dataset (``pedloc simulate`` defaults, seed 0: 70 held + 35 failed
+grasps, simulated here twice, as pose CSV and as joint CSV) and any dataset given as a
+path (e.g. ``../shared/data/mujoco_orchard``; skipped with a note when absent), every pick
+is pushed sample by sample through :class:`pedloc.StreamingLocalizer` (fused method, 20 Hz
+running estimates) and this one run prints:
+
+* per-sample cost: the median and p99 of single pushes, and the amortised cost (all the
+  pushes' time up to the final estimate, running estimates included, over the samples
+  pushed), each the median over picks, for pose pushes and joint pushes;
+* the final latency (the push of the sample that crosses the threshold, fit included)
+  against one batch fit of the same window (``method.fit`` on it, timed in the same run),
+  and the largest distance between the streamed final and the batch estimate;
+* per ``--stop-radius-cm`` R in 1, 2, 3: how many picks stopped early, the median stop
+  time (from the pull's start to the stopping sample; the time to the threshold for picks
+  that did not stop) against the median time to 5 N, the held median error against the
+  fused and the paper method's at 5 N on the same picks, and the coverage of r_O by the
+  95 % radius at the stop;
+
+then checks the targets. Errors are against the simulator's true r_O (``truth.csv``)
+where there is one, else against the probe.
+
+Run::
+
+    python bench/bench_stream.py [DATASET ...] [--small N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import gc
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import pedloc
+from pedloc.simulate import simulate_dataset
+from pedloc.stream import StreamingLocalizer
+
+RADII_CM = (1.0, 2.0, 3.0)
+
+
+@dataclass
+class PickRun:
+    """One pick pushed through the localiser."""
+
+    name: str
+    outcome: str
+    push_s: np.ndarray            # each push's time up to the final, s
+    final_latency_s: float
+    fit_s: float                  # one batch fit of the same window
+    batch_gap_m: float            # |streamed final - batch estimate|
+    pull_start_s: float
+    threshold_s: float
+    error_cm: float               # of the final at 5 N
+    paper_error_cm: float
+
+
+def truth_points(root: Path, dataset: pedloc.Dataset) -> dict[str, np.ndarray]:
+    """r_O per trial: the simulator's truth where written, else the probe."""
+    out = {t.name: t.probe_w for t in dataset.trials if t.probe_w is not None}
+    path = root / "truth.csv"
+    if path.exists():
+        with path.open() as fh:
+            for row in csv.DictReader(fh):
+                for cols in (("r_o_w_x", "r_o_w_y", "r_o_w_z"), ("exact_x", "exact_y", "exact_z")):
+                    if all(row.get(c) for c in cols):
+                        out[row["trial"]] = np.array([float(row[c]) for c in cols])
+    return out
+
+
+def _rows(pick: pedloc.Pick, sign: int) -> list[tuple]:
+    from pedloc.frames import matrix_to_quat
+
+    quat = matrix_to_quat(pick.sensor2world_rot)
+    return list(zip(pick.stamp_s.tolist(), (pick.force_s * sign).tolist(),
+                    (pick.torque_s * sign).tolist(), pick.sensor2world_pos.tolist(),
+                    quat.tolist(), strict=True))
+
+
+def _joint_rows(path: Path) -> list[tuple]:
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    return list(zip(data[:, 0].tolist(), data[:, 1:4].tolist(), data[:, 4:7].tolist(),
+                    data[:, 7:13].tolist(), strict=True))
+
+
+def _push_all(loc: StreamingLocalizer, rows: list[tuple], joints: bool) -> tuple[np.ndarray, list]:
+    push = loc.push_joints if joints else loc.push
+    times, events = [], []
+    clock = time.perf_counter
+    for row in rows:
+        t0 = clock()
+        ev = push(*row)
+        times.append(clock() - t0)
+        events.extend(ev)
+        if loc.state == "done":
+            break
+    events.extend(loc.finish())
+    return np.array(times), events
+
+
+def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
+    ds = pedloc.read_dataset(root)
+    cfg = ds.config
+    truth = truth_points(root, ds)
+    trials = ds.trials[:small] if small else ds.trials
+    runs: list[PickRun] = []
+    joint_costs: list[tuple[float, float, float]] = []
+    stops: dict[float, list[tuple[float, float, bool, bool]]] = {r: [] for r in RADII_CM}
+    paper = pedloc.get_method("paper")
+    sign = cfg.signal.force_sign
+    for trial in trials:
+        try:
+            pick = pedloc.read_pick(ds.pick_path(trial), cfg)
+            batch = pedloc.localize(pick, cfg)
+        except pedloc.PedlocError:
+            continue
+        r_o = truth.get(trial.name)
+        if r_o is None:
+            continue
+        rows = _rows(pick, sign)
+        gc.collect()
+        loc = StreamingLocalizer(cfg)
+        times, events = _push_all(loc, rows, joints=False)
+        if loc.final is None:
+            continue
+        w = loc.final.window
+        fits = []
+        for _ in range(3):             # one fit of the same window, the median of three
+            t0 = time.perf_counter()
+            pedloc.get_method("fused").fit(w, loc.stem)
+            fits.append(time.perf_counter() - t0)
+        fit_s = float(np.median(fits))
+        paper_est = paper.fit(batch.window, loc.stem)
+        runs.append(PickRun(
+            name=trial.name, outcome=trial.outcome, push_s=times,
+            final_latency_s=float(times[-1]), fit_s=fit_s,
+            batch_gap_m=float(np.linalg.norm(loc.final.position_w - batch.position_w)),
+            pull_start_s=w.start_s, threshold_s=w.end_s,
+            error_cm=float(np.linalg.norm(loc.final.position_w - r_o) * 100),
+            paper_error_cm=float(np.linalg.norm(paper_est.position_w - r_o) * 100)))
+        if joint_root is not None:
+            jpath = joint_root / trial.file
+            jloc = StreamingLocalizer(cfg)
+            gc.collect()
+            jt, _ = _push_all(jloc, _joint_rows(jpath), joints=True)
+            joint_costs.append((float(np.median(jt)), float(np.percentile(jt, 99)),
+                                float(jt.sum() / jt.size)))
+        for radius in RADII_CM:
+            sloc = StreamingLocalizer(cfg, stop_radius_cm=radius)
+            _, sev = _push_all(sloc, rows, joints=False)
+            est = sloc.final
+            assert est is not None
+            err = float(np.linalg.norm(est.position_w - r_o) * 100)
+            stop_s = est.window.end_s - est.window.start_s
+            covered = est.radius95_cm is not None and err <= est.radius95_cm
+            stops[radius].append((stop_s, err, covered, sloc.stopped))
+    return {"runs": runs, "joints": joint_costs, "stops": stops}
+
+
+def _us(x: float) -> str:
+    return f"{x * 1e6:8.1f}"
+
+
+def report(name: str, res: dict) -> list[tuple[str, bool, str]]:
+    runs: list[PickRun] = res["runs"]
+    if not runs:
+        print(f"{name}: no localisable picks")
+        return []
+    med = [float(np.median(r.push_s)) for r in runs]
+    p99 = [float(np.percentile(r.push_s, 99)) for r in runs]
+    amort = [float(r.push_s.sum() / r.push_s.size) for r in runs]
+    fit = float(np.median([r.fit_s for r in runs]))
+    latency = float(np.median([r.final_latency_s for r in runs]))
+    gap_mm = max(r.batch_gap_m for r in runs) * 1000
+    print(f"\n## {name}: {len(runs)} picks\n")
+    print("| per sample (µs, median over picks) | push median | push p99 | amortised |")
+    print("|---|---|---|---|")
+    print(f"| pose pushes | {_us(np.median(med))} | {_us(np.median(p99))} | {_us(np.median(amort))} |")
+    joint_amort = None
+    if res["joints"]:
+        j = np.array(res["joints"])
+        joint_amort = float(np.median(j[:, 2]))
+        print(f"| joint pushes | {_us(np.median(j[:, 0]))} | {_us(np.median(j[:, 1]))} | "
+              f"{_us(joint_amort)} |")
+    print(f"\none fit of the final window {fit * 1e3:.3f} ms (median); final latency "
+          f"{latency * 1e3:.3f} ms (median); streamed final vs batch: at most {gap_mm:.2e} mm\n")
+    t5 = np.array([r.threshold_s - r.pull_start_s for r in runs])
+    fused5 = np.array([r.error_cm for r in runs])
+    paper5 = np.array([r.paper_error_cm for r in runs])
+    print("| stop | stopped early | median stop time (s) | x time to 5 N | median error (cm) "
+          "| coverage at stop |")
+    print("|---|---|---|---|---|---|")
+    print(f"| fused at 5 N | - | {np.median(t5):.3f} | 1.00 | {np.median(fused5):.2f} | - |")
+    print(f"| paper at 5 N | - | {np.median(t5):.3f} | 1.00 | {np.median(paper5):.2f} | - |")
+    checks = [
+        ("amortised pose push <= 1/20 fit", float(np.median(amort)) <= fit / 20,
+         f"{np.median(amort) * 1e6:.1f} µs vs {fit / 20 * 1e6:.1f} µs"),
+        ("final latency <= one fit", latency <= fit, f"{latency * 1e3:.3f} vs {fit * 1e3:.3f} ms"),
+        ("final within 0.1 mm of batch", gap_mm <= 0.1, f"{gap_mm:.2e} mm"),
+    ]
+    if joint_amort is not None:
+        checks.append(("joint pushes <= 2x pose pushes", joint_amort <= 2 * float(np.median(amort)),
+                       f"{joint_amort * 1e6:.1f} vs {np.median(amort) * 1e6:.1f} µs amortised"))
+    for radius, rows in res["stops"].items():
+        a = np.array(rows, dtype=float)
+        ratio = float(np.median(a[:, 0]) / np.median(t5))
+        cov = float(a[:, 2].mean())
+        err = float(np.median(a[:, 1]))
+        print(f"| R = {radius:g} cm | {a[:, 3].mean():.0%} | {np.median(a[:, 0]):.3f} | {ratio:.2f} "
+              f"| {err:.2f} | {cov:.1%} |")
+        if radius == 2.0:
+            checks += [
+                ("R=2: stop time <= 0.55x time to 5 N", ratio <= 0.55, f"{ratio:.2f}x"),
+                ("R=2: held error <= paper's at 5 N", err <= float(np.median(paper5)),
+                 f"{err:.2f} vs {np.median(paper5):.2f} cm"),
+                ("R=2: coverage at stop >= 90 %", cov >= 0.9, f"{cov:.1%}"),
+            ]
+    return checks
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("datasets", nargs="*", type=Path, help="further datasets (paths)")
+    parser.add_argument("--small", type=int, help="only the first N picks of each dataset")
+    args = parser.parse_args(argv)
+    all_checks: list[tuple[str, str, bool, str]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        ref = Path(tmp) / "reference"
+        ref_j = Path(tmp) / "reference_joints"
+        simulate_dataset(ref, seed=0, progress=False)
+        simulate_dataset(ref_j, seed=0, progress=False, formats=("joint-csv",))
+        sets: list[tuple[str, Path, Path | None]] = [("reference (simulate, seed 0)", ref, ref_j)]
+        for path in args.datasets:
+            if not (path / "dataset.toml").exists():
+                print(f"note: {path}: not found, skipped")
+                continue
+            sets.append((str(path), path, None))
+        for name, root, joints in sets:
+            res = run_dataset(root, args.small, joints)
+            all_checks += [(name, *c) for c in report(name, res)]
+    print("\n| dataset | target | met | measured |\n|---|---|---|---|")
+    for name, what, ok, measured in all_checks:
+        print(f"| {name} | {what} | {'yes' if ok else 'NO'} | {measured} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
