@@ -6,11 +6,14 @@ path (e.g. ``../shared/data/mujoco_orchard``; skipped with a note when absent), 
 is pushed sample by sample through :class:`pedloc.StreamingLocalizer` (fused method, 20 Hz
 running estimates) and this one run prints:
 
-* per-sample cost: the median and p99 of single pushes, and the amortised cost (all the
+* per-sample cost (CPU time of the pushing thread, each push timed at its least over
+  three passes of the pick, as the machine is shared): the median and p99 of single
+  pushes, and the amortised cost (all the
   pushes' time up to the final estimate, running estimates included, over the samples
   pushed), each the median over picks, for pose pushes and joint pushes;
 * the final latency (the push of the sample that crosses the threshold, fit included)
-  against one batch fit of the same window (``method.fit`` on it, timed in the same run),
+  against one batch fit of the same window (``method.fit`` on it, timed in the same run,
+  the least of three),
   and the largest distance between the streamed final and the batch estimate;
 * per ``--stop-radius-cm`` R in 1, 2, 3: how many picks stopped early, the median stop
   time (from the pull's start to the stopping sample; the time to the threshold for picks
@@ -44,6 +47,11 @@ from pedloc.simulate import simulate_dataset
 from pedloc.stream import StreamingLocalizer
 
 RADII_CM = (1.0, 2.0, 3.0)
+#: Timed passes per pick (each push and fit timed at its least).
+REPEATS = 3
+#: The CPU time of this thread: time lost to other processes on a shared machine (a fit
+#: preempted mid-way takes tens of milliseconds of wall-clock time) is not counted.
+CLOCK = time.thread_time
 
 
 @dataclass
@@ -93,7 +101,7 @@ def _joint_rows(path: Path) -> list[tuple]:
 def _push_all(loc: StreamingLocalizer, rows: list[tuple], joints: bool) -> tuple[np.ndarray, list]:
     push = loc.push_joints if joints else loc.push
     times, events = [], []
-    clock = time.perf_counter
+    clock = CLOCK
     for row in rows:
         t0 = clock()
         ev = push(*row)
@@ -103,6 +111,25 @@ def _push_all(loc: StreamingLocalizer, rows: list[tuple], joints: bool) -> tuple
             break
     events.extend(loc.finish())
     return np.array(times), events
+
+
+def _timed(cfg: pedloc.Config, rows: list[tuple], *, joints: bool
+           ) -> tuple[StreamingLocalizer, np.ndarray]:
+    """Push a pick REPEATS times; each push's time is its least over the repeats.
+
+    The machine is shared: a fit that loses its time slice to another process takes
+    tens of milliseconds instead of one, and the least of a few repeats (as ``timeit``
+    advises) measures the code rather than the neighbours.
+    """
+    best: np.ndarray | None = None
+    loc = StreamingLocalizer(cfg)
+    for _ in range(REPEATS):
+        gc.collect()
+        loc = StreamingLocalizer(cfg)
+        times, _ = _push_all(loc, rows, joints=joints)
+        best = times if best is None else np.minimum(best, times)
+    assert best is not None
+    return loc, best
 
 
 def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
@@ -125,18 +152,16 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
         if r_o is None:
             continue
         rows = _rows(pick, sign)
-        gc.collect()
-        loc = StreamingLocalizer(cfg)
-        times, events = _push_all(loc, rows, joints=False)
+        loc, times = _timed(cfg, rows, joints=False)
         if loc.final is None:
             continue
         w = loc.final.window
         fits = []
-        for _ in range(3):             # one fit of the same window, the median of three
-            t0 = time.perf_counter()
+        for _ in range(REPEATS):       # one fit of the same window, the least of the repeats
+            t0 = CLOCK()
             pedloc.get_method("fused").fit(w, loc.stem)
-            fits.append(time.perf_counter() - t0)
-        fit_s = float(np.median(fits))
+            fits.append(CLOCK() - t0)
+        fit_s = float(np.min(fits))
         paper_est = paper.fit(batch.window, loc.stem)
         runs.append(PickRun(
             name=trial.name, outcome=trial.outcome, push_s=times,
@@ -147,9 +172,7 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
             paper_error_cm=float(np.linalg.norm(paper_est.position_w - r_o) * 100)))
         if joint_root is not None:
             jpath = joint_root / trial.file
-            jloc = StreamingLocalizer(cfg)
-            gc.collect()
-            jt, _ = _push_all(jloc, _joint_rows(jpath), joints=True)
+            _, jt = _timed(cfg, _joint_rows(jpath), joints=True)
             joint_costs.append((float(np.median(jt)), float(np.percentile(jt, 99)),
                                 float(jt.sum() / jt.size)))
         for radius in RADII_CM:
