@@ -503,8 +503,7 @@ class StreamingLocalizer:
     def _after(self, i: int, t: float, force: float) -> tuple[StreamEvent, ...]:
         if t < self._next_estimate:
             return _NO_EVENTS
-        period = 1.0 / self.estimate_hz
-        self._next_estimate += period * max(1.0, math.floor((t - self._next_estimate) / period) + 1)
+        self._next_estimate = t + 1.0 / self.estimate_hz
         assert self.pull_start_index is not None
         if i - self.pull_start_index + 1 < self._signal.min_window_samples:
             return _NO_EVENTS
