@@ -306,7 +306,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.json:
         for note in pick.notes:
             print(f"note: {note}")
-        print(f"{loc.n_samples} of {pick.n_samples} samples pushed in {result.wall_s:.3f} s "
+        print(f"{loc.n_samples} of {pick.n_samples} samples used, pushed in {result.wall_s:.3f} s "
               f"(recording {pick.stamp_s[-1] - pick.stamp_s[0]:.3f} s)")
     if args.out:
         written = write_annotated_bag(args.out, pick, result.events, config,
