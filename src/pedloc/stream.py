@@ -230,6 +230,8 @@ class StreamingLocalizer:
         self._tare_f = (0.0, 0.0, 0.0)
         self._tare_tau = np.zeros(3)
         self._f0: tuple[float, float, float] | None = None
+        self._t0 = math.nan
+        self._n_still = 0
         self._next_detect = -math.inf
         self._next_estimate = math.inf
         self._below = 0
@@ -315,6 +317,8 @@ class StreamingLocalizer:
         is dropped.
         """
         self._set_mode("aligned")
+        if self.state == "done":
+            return _NO_EVENTS
         f = tuple(float(v) for v in force_s)
         tau = tuple(float(v) for v in torque_s)
         self._pending.append((float(stamp_s), f, tau))
@@ -327,6 +331,8 @@ class StreamingLocalizer:
         """Take a pose sample of {S} in {W} (for :meth:`push_wrench`)."""
         self._set_mode("aligned")
         t = float(stamp_s)
+        if self.state == "done":
+            return _NO_EVENTS
         if self._pose_t and t <= self._pose_t[-1]:
             self.dropped += 1
             return _NO_EVENTS
