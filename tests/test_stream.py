@@ -220,3 +220,13 @@ def test_evaluate_stream_adds_the_streaming_columns(sim: pedloc.Dataset, tmp_pat
         assert float(row["final_latency_us"]) > 0
     assert main(["evaluate", str(sim.root), "--out", str(tmp_path / "x"),
                  "--stop-radius-cm", "2"]) == 2
+
+
+def test_the_stream_figure_is_drawn(sim: pedloc.Dataset, tmp_path: Path) -> None:
+    import dataclasses
+
+    from pedloc.evaluate.stream import stream_figure
+
+    one = dataclasses.replace(sim, trials=sim.trials[:1])     # a few seconds of fits
+    out = stream_figure(one, tmp_path / "stream_stop.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
