@@ -3,7 +3,7 @@
 For every dataset — the simulator's ideal one, its documented default (the reference
 dataset: 70 held + 35 failed grasps, seed 0), the ideal one with each violation of the
 paper's model dialled up alone (to its default value; friction along the stem, off by
-default, to 0.3–1 N), and the example picks in ``shared/examples/proxy_picks`` that can
+default, to 0.3–1 N), and the example picks in ``examples/proxy_picks`` that can
 be read — it fits every method and prints:
 
 * fit time per pick: median and p99 of single-pick fits, and per pick in one batch (the
@@ -43,7 +43,7 @@ from pedloc.io import read_dataset
 from pedloc.simulate import SimParams, simulate_dataset
 from pedloc.solvers import METHODS
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "shared" / "examples" / "proxy_picks"
+from _paths import PROXY_PICKS
 
 #: Each violation of the paper's model, as the fields that switch it on: to their defaults,
 #: or, for one that the reference dataset leaves off, to the values given.
@@ -258,8 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         params = replace(ideal, **values)
         make(f"+ {label}", f"violation_{len(datasets):02d}", params=params,
              n_success=args.small, n_failed=args.small // 2)
-    if EXAMPLES.exists():
-        datasets.append((PROXY, EXAMPLES))
+    datasets.append((PROXY, PROXY_PICKS))
 
     header = (f"{'dataset':27s} {'method':6s} {'n':>4s} {'1-med ms':>8s} {'1-p99 ms':>8s} "
               f"{'batch ms':>8s} {'picks/s':>8s} {'xpaper':>6s}   "

@@ -9,7 +9,13 @@ import pytest
 
 from pedloc.frames import matrix_to_quat, rpy_to_matrix
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "shared" / "examples" / "proxy_picks"
+#: The example recordings kept in the repository (``examples/`` at its root, also used by
+#: the README's examples); every test and bench script finds them through these names.
+EXAMPLES_ROOT = Path(__file__).resolve().parents[1] / "examples"
+#: Nine picks from a proxy orchard, in every recording form pedloc reads.
+EXAMPLES = EXAMPLES_ROOT / "proxy_picks"
+#: One noiseless pick on which the paper method once stopped early.
+EARLY_STOP = EXAMPLES_ROOT / "paper_early_stop"
 
 DATASET_TOML = """\
 [model]

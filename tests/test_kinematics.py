@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,9 +28,9 @@ from pedloc.kinematics import (
     solve_trajectory,
 )
 
-Array = NDArray[np.float64]
+from .conftest import EXAMPLES
 
-EXAMPLES = Path("/work/shared/examples/proxy_picks")
+Array = NDArray[np.float64]
 
 # Universal Robots' published DH values (d1, a2, a3, d4, d5, d6), m, written out again
 # here rather than read from the module under test.
@@ -427,8 +426,6 @@ def test_ik_rejects_malformed_targets() -> None:
 
 
 def load_pick_009() -> tuple[Array, dict, Array]:
-    if not (EXAMPLES / "picks" / "pick_009.csv").is_file():
-        pytest.skip("example dataset not available")
     with (EXAMPLES / "dataset.toml").open("rb") as fh:
         config = tomllib.load(fh)
     with (EXAMPLES / "trials.csv").open(newline="") as fh:

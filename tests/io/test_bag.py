@@ -25,7 +25,7 @@ from pedloc.io.csv_pick import read_csv_pick
 from pedloc.kinematics import UR_JOINT_NAMES, sensor_pose_from_joints
 from pedloc.pick import make_pick
 
-EXAMPLES = Path(__file__).resolve().parents[3] / "shared" / "examples" / "proxy_picks"
+from ..conftest import EXAMPLES
 
 FLANGE = (0.01, -0.02, 0.0375, 0.1, -0.2, 0.3)
 ROS = RosConfig(wrench_topic="/wrench", pose_topic="/tool_pose", joint_states_topic="/joint_states")
@@ -762,8 +762,6 @@ EXAMPLE_BAGS = {
 
 @pytest.fixture(scope="module")
 def example_trials():
-    if not EXAMPLES.exists():
-        pytest.skip("example recordings not available")
     with (EXAMPLES / "trials.csv").open() as f:
         return {row["trial"]: row for row in csv.DictReader(f)}
 
@@ -793,8 +791,6 @@ def test_example_bags(example_trials, trial):
 
 
 def test_example_bag_storage_file_alone(tmp_path):
-    if not EXAMPLES.exists():
-        pytest.skip("example recordings not available")
     config = read_config(EXAMPLES / "dataset.toml")
     bag = EXAMPLES / "picks" / "pick_007"
     shutil.copy(bag / "pick_007.mcap", tmp_path / "pick_007.mcap")
