@@ -7,7 +7,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from numpy.typing import NDArray
@@ -347,7 +347,9 @@ def well_conditioned(model: str, q: Array) -> bool:
 
 
 @pytest.mark.parametrize("model", MODELS)
-@settings(max_examples=25, deadline=None)
+# Most random joint vectors are near a singularity and are filtered out on purpose; older
+# Hypothesis releases call that an unhealthy strategy.
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(q=joint_vectors, nudge=arrays(np.float64, (6,), elements=st.floats(-0.15, 0.15)))
 def test_ik_round_trip_from_a_nearby_seed(model: str, q: Array, nudge: Array) -> None:
     assume(well_conditioned(model, q))
