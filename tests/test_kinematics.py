@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import csv
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from numpy.typing import NDArray
@@ -29,9 +28,9 @@ from pedloc.kinematics import (
     solve_trajectory,
 )
 
-Array = NDArray[np.float64]
+from .conftest import EXAMPLES
 
-EXAMPLES = Path("/work/shared/examples/proxy_picks")
+Array = NDArray[np.float64]
 
 # Universal Robots' published DH values (d1, a2, a3, d4, d5, d6), m, written out again
 # here rather than read from the module under test.
@@ -348,7 +347,9 @@ def well_conditioned(model: str, q: Array) -> bool:
 
 
 @pytest.mark.parametrize("model", MODELS)
-@settings(max_examples=25, deadline=None)
+# Most random joint vectors are near a singularity and are filtered out on purpose; older
+# Hypothesis releases call that an unhealthy strategy.
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(q=joint_vectors, nudge=arrays(np.float64, (6,), elements=st.floats(-0.15, 0.15)))
 def test_ik_round_trip_from_a_nearby_seed(model: str, q: Array, nudge: Array) -> None:
     assume(well_conditioned(model, q))
@@ -427,8 +428,6 @@ def test_ik_rejects_malformed_targets() -> None:
 
 
 def load_pick_009() -> tuple[Array, dict, Array]:
-    if not (EXAMPLES / "picks" / "pick_009.csv").is_file():
-        pytest.skip("example dataset not available")
     with (EXAMPLES / "dataset.toml").open("rb") as fh:
         config = tomllib.load(fh)
     with (EXAMPLES / "trials.csv").open(newline="") as fh:
