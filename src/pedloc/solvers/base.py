@@ -62,6 +62,9 @@ class Estimate:
         The cost at each iterate, N².
     details : mapping
         Method-specific extras (e.g. each part's estimate).
+    objective : float or None
+        The method's own minimised objective where it is not ``final_mse`` (see
+        :attr:`cost`).
     """
 
     method: str
@@ -82,6 +85,7 @@ class Estimate:
     path_w: Array = field(default_factory=lambda: np.zeros((0, 3)))
     cost_path: Array = field(default_factory=lambda: np.zeros(0))
     details: Mapping[str, Any] = field(default_factory=dict)
+    objective: float | None = None
 
     @property
     def success(self) -> bool:
@@ -90,8 +94,9 @@ class Estimate:
 
     @property
     def cost(self) -> float:
-        """The final MSE (scipy's name)."""
-        return self.final_mse
+        """The objective the method minimised, at the estimate (scipy's meaning):
+        ``objective`` where the method has its own, else ``final_mse``."""
+        return self.final_mse if self.objective is None else self.objective
 
     @property
     def fruit0_w(self) -> Array:

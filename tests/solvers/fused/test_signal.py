@@ -8,19 +8,12 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
-from pedloc.solvers.fused_signal import (
-    Flat,
-    bin_means,
-    cross,
-    cross_rolled,
-    dot,
-    flatten,
-    pack,
-    robust_sigma,
-)
-from pedloc.solvers.fused_signal import acceleration as _acceleration
+from pedloc.solvers.fused.arrays import cross, cross_rolled, dot
+from pedloc.solvers.fused.bins import bin_means, pack
+from pedloc.solvers.fused.signal import Flat, flatten, robust_sigma
+from pedloc.solvers.fused.signal import acceleration as _acceleration
 
-from .synthetic import STEM, make_window
+from ..synthetic import STEM, make_window
 
 
 def _flat(pos: Sequence[np.ndarray], t: Sequence[np.ndarray]) -> Flat:

@@ -1,5 +1,5 @@
-"""The fused method: its parts, its uncertainty, its quality flag, its Jacobians, the
-errors-in-variables correction and the smoothness of the answer."""
+"""The fused method through its public API: its parts, its uncertainty, its quality flag,
+its cost and the smoothness of the answer."""
 
 from __future__ import annotations
 
@@ -8,14 +8,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-import pedloc.solvers.fused as fused
+import pedloc
 from pedloc.errors import ConfigError
 from pedloc.model import mse
 from pedloc.solvers import METHODS, FusedOptions
-from pedloc.solvers.fused_signal import flatten
-from pedloc.solvers.fused_spring import paper_mse, paper_terms
+from pedloc.solvers.fused import CHI2_3_95, chi2_3_cdf
+from pedloc.solvers.fused.signal import flatten
+from pedloc.solvers.fused.spring import paper_mse, paper_terms
 
-from .synthetic import R_O, STEM, make_window, stem_direction
+from ..synthetic import R_O, STEM, make_window, stem_direction
 
 METHOD = METHODS["fused"]
 #: Every prior fixed: the covariance then holds the sensor noise alone.
@@ -88,9 +89,9 @@ def test_default_covariance_holds_the_priors() -> None:
     widened = est.details["covariance_widened_w"]
     assert np.linalg.eigvalsh(widened - est.covariance_w).min() >= -1e-15
     assert est.radius95_cm == pytest.approx(
-        100 * np.sqrt(fused.CHI2_3_95 * np.linalg.eigvalsh(widened)[-1]))
+        100 * np.sqrt(CHI2_3_95 * np.linalg.eigvalsh(widened)[-1]))
     # quality is P(|e| < 5 cm) under the same widened covariance (bound, chi2_3)
-    assert est.quality == pytest.approx(fused.chi2_3_cdf(
+    assert est.quality == pytest.approx(chi2_3_cdf(
         0.05**2 / np.linalg.eigvalsh(widened)[-1]) * (1 - np.exp(-est.window.n_samples / 20)))
 
 
@@ -105,7 +106,7 @@ def test_parts_that_disagree_widen_the_radius() -> None:
     bent = dataclasses.replace(window, torque_w=window.torque_w + np.cross(shift, window.force_w))
     off = METHOD.fit(bent, STEM)
     assert off.details["parts_disagreement"] > 5 * est.details["parts_disagreement"]
-    fit_radius = 100 * np.sqrt(fused.CHI2_3_95 * np.linalg.eigvalsh(off.covariance_w)[-1])
+    fit_radius = 100 * np.sqrt(CHI2_3_95 * np.linalg.eigvalsh(off.covariance_w)[-1])
     error_cm = 100 * np.linalg.norm(off.position_w - R_O)
     assert off.radius95_cm > max(2 * fit_radius, error_cm)
     assert off.quality < est.quality
@@ -174,11 +175,16 @@ def test_good_pick_gets_high_quality() -> None:
     assert est.quality > 0.9
 
 
-def test_force_that_barely_changes_is_flagged() -> None:
-    window = make_window(angle_deg=45.0, constant_force_n=0.08, force_noise_n=0.05,
-                         torque_noise_nm=0.003, rng=np.random.default_rng(4))
-    est = METHOD.fit(window, STEM)
-    assert est.quality < 0.5 or np.linalg.norm(est.position_w - R_O) < 0.05
+def test_force_that_barely_changes_is_located_within_its_radius() -> None:
+    """A force that barely changes (constant along the stem): the torque lines and the
+    direction still point at r_O, and the 95 % radius covers the error."""
+    for seed in (4, 5):
+        window = make_window(angle_deg=45.0, constant_force_n=0.08, force_noise_n=0.05,
+                             torque_noise_nm=0.003, rng=np.random.default_rng(seed))
+        est = METHOD.fit(window, STEM)
+        error_cm = 100 * np.linalg.norm(est.position_w - R_O)
+        assert est.radius95_cm is not None
+        assert error_cm < est.radius95_cm < 5.0
 
 
 def test_tiny_window_is_flagged() -> None:
@@ -186,116 +192,6 @@ def test_tiny_window_is_flagged() -> None:
                          rng=np.random.default_rng(4))
     est = METHOD.fit(window, STEM)
     assert est.quality < 0.5
-
-
-def _context(window_kwargs: dict, **options: object) -> tuple[fused._Context, np.ndarray]:
-    opts = FusedOptions(**options)
-    ctx = fused._context(fused._packed([make_window(**window_kwargs)], [STEM], opts), opts)
-    x = np.zeros((1, fused._NX))
-    x[0, :3] = ctx.x0[0, :3] + [0.003, -0.002, 0.001]
-    x[0, 3:6] = [0.002, -0.001, 0.003]
-    x[0, 6:10] = [0.077, 1 / 600, 0.01, 0.004]
-    x[0, 10:14] = [0.001, 0.002, -0.001, 0.002]
-    return ctx, x
-
-
-def _raw_torque_direction(ctx: fused._Context, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The torque and direction blocks' uncorrected J^T W r in x (from their chi2 forms)."""
-    y1 = np.concatenate(([1.0], ctx.tmap[0] @ x[0]))
-    v0 = x[0, :3] - ctx.p.rot0[0] @ x[0, 3:6]                 # the stem's fruit end z
-    z1 = np.concatenate((v0 - x[0, 8] * v0 / np.linalg.norm(v0), [1.0]))
-    g_t = (ctx.q_t[0, 1:] @ y1) @ ctx.tmap[0]
-    g_d = fused._linearise(ctx, x).e6[0, :3].T @ (ctx.q_d[0, :3] @ z1)
-    return g_t, g_d
-
-
-def test_joint_forms_are_the_blocks_forms() -> None:
-    # q_u, g_u: the torque and direction forms over u = (1, y, z) in one
-    ctx, x = _context(dict(angle_deg=40.0, force_noise_n=0.05, torque_noise_nm=0.003))
-    u = np.random.default_rng(7).normal(size=10)
-    u[0] = 1.0
-    y1, z1 = u[:7], np.concatenate((u[7:], [1.0]))
-    np.testing.assert_allclose(u @ ctx.q_u[0, 0] @ u, y1 @ ctx.q_t[0] @ y1, rtol=1e-12)
-    np.testing.assert_allclose(u @ ctx.q_u[0, 1] @ u, z1 @ ctx.q_d[0] @ z1, rtol=1e-12)
-    np.testing.assert_allclose(ctx.g_u[0] @ u, np.concatenate((ctx.g_t[0] @ y1, ctx.g_d[0] @ z1)),
-                               rtol=1e-12)
-
-
-@pytest.mark.parametrize("angle", [10.0, 70.0])
-def test_gradients_match_finite_differences(angle: float) -> None:
-    """J^T W r is half the gradient of each block's chi2 (weights held); the torque and
-    direction blocks' fitted gradients differ from theirs by the errors-in-variables term."""
-    ctx, x = _context(dict(angle_deg=angle, force_noise_n=0.05, torque_noise_nm=0.003,
-                           rng=np.random.default_rng(0)))
-    _, g = fused._blocks(ctx, fused._linearise(ctx, x))
-    g_raw = np.array(g[0])
-    g_raw[0], g_raw[1] = _raw_torque_direction(ctx, x)
-    eps = 1e-7
-    for block in range(4):
-        fd = np.empty(fused._NX)
-        for k in range(fused._NX):
-            xp, xm = x.copy(), x.copy()
-            xp[0, k] += eps
-            xm[0, k] -= eps
-            cp = fused._linearise(ctx, xp, weights_x=x).chi2[0, block]
-            cm = fused._linearise(ctx, xm, weights_x=x).chi2[0, block]
-            fd[k] = (cp - cm) / (4 * eps)
-        scale = max(np.max(np.abs(g_raw[block])), 1e-12)
-        np.testing.assert_allclose(fd, g_raw[block], rtol=0, atol=1e-6 * scale)
-    # the correction is there, and small next to the gradient's scale
-    for block in (0, 1):
-        gap = np.max(np.abs(g[0, block] - g_raw[block]))
-        assert 0 < gap < 0.5 * np.max(np.abs(g_raw[block]))
-
-
-def test_gauss_newton_matrix_matches_finite_differences() -> None:
-    """At an exact solution (zero residuals, no noise) J^T W J is the derivative of J^T W r
-    (every sample: a bin's mean is exact to second order in its motion only)."""
-    opts = FusedOptions(max_bins=0)
-    ctx = fused._context(fused._packed([make_window(angle_deg=50.0, stem_end_m=0.02)], [STEM],
-                                       opts), opts)
-    ctx.taut[:] = 1.0       # (a taut stem: off the tension-only hinge's bend at rest)
-    ctx.slack[:] = 0.0
-    x = np.zeros((1, fused._NX))
-    x[0, :3] = R_O - ctx.p.origin[0]
-    x[0, 6:9] = [STEM.rest_length, 1 / STEM.stiffness, 0.02]
-    h, _ = fused._blocks(ctx, fused._linearise(ctx, x))
-    # zero, but for the rounding of the chi-squares' quadratic forms (sums of ~1e6)
-    scale = np.abs(ctx.q_u[0]).max()
-    assert np.all(fused._linearise(ctx, x).chi2[0] < 1e-13 * scale)
-    eps = 1e-7
-    for block in range(4):
-        fd = np.empty((fused._NX, fused._NX))
-        for k in range(fused._NX):
-            xp, xm = x.copy(), x.copy()
-            xp[0, k] += eps
-            xm[0, k] -= eps
-            gp = fused._blocks(ctx, fused._linearise(ctx, xp, weights_x=x))[1]
-            gm = fused._blocks(ctx, fused._linearise(ctx, xm, weights_x=x))[1]
-            fd[:, k] = (gp[0, block] - gm[0, block]) / (2 * eps)
-        scale = max(np.max(np.abs(h[0, block])), 1e-12)
-        np.testing.assert_allclose(fd, h[0, block], rtol=0, atol=1e-5 * scale)
-
-
-def test_errors_in_variables_correction_removes_the_lines_bias() -> None:
-    """With noisy forces the torque lines' plain least squares pulls r_O along the lines
-    towards the sensor; the corrected gradient has no such mean at the truth."""
-    rng = np.random.default_rng(21)
-    raw, corrected = [], []
-    for _ in range(150):
-        window = make_window(angle_deg=0.0, force_noise_n=0.1, torque_noise_nm=0.003, rng=rng)
-        ctx = fused._context(fused._packed([window], [STEM], FusedOptions()), FusedOptions())
-        x = ctx.x0.copy()
-        x[0, :3] = R_O - ctx.p.origin[0]
-        y1 = np.concatenate(([1.0], ctx.tmap[0] @ x[0]))
-        raw.append(ctx.q_t[0, 1:4] @ y1)
-        corrected.append(ctx.g_t[0, :3] @ y1)
-    u = stem_direction()
-    along_raw, along_cor = np.array(raw) @ u, np.array(corrected) @ u
-    z_raw = abs(along_raw.mean()) / (along_raw.std() / np.sqrt(along_raw.size))
-    z_cor = abs(along_cor.mean()) / (along_cor.std() / np.sqrt(along_cor.size))
-    assert z_raw > 5.0
-    assert z_cor < 3.0
 
 
 def test_final_mse_and_spring_part_are_the_papers() -> None:
@@ -337,3 +233,26 @@ def test_bad_options_are_refused() -> None:
     with pytest.raises(ConfigError, match="hand_mass_kg"):
         FusedOptions(hand_mass_kg=True)
     assert FusedOptions(max_bins=np.int64(64), hand_mass_kg=1).max_bins == 64
+
+
+def test_cost_is_the_minimised_objective() -> None:
+    """``cost`` is the fit's own objective (the last step's), not the paper's MSE, and
+    the same in a batch as alone."""
+    window = make_window(angle_deg=30.0, force_noise_n=0.05, torque_noise_nm=0.003,
+                         rng=np.random.default_rng(6))
+    est = pedloc.localize_many([window], [STEM])[0]
+    assert est.cost != est.final_mse
+    assert est.cost > 0
+    # with every block's noise at its measured level, the objective is about half the
+    # residuals' count (3 + 2 + 1 per sample, scaled to unit variance)
+    assert est.cost < 3 * window.n_samples
+    batch = METHOD.fit_batch([window, make_window(angle_deg=60.0)], [STEM, STEM])
+    assert batch[0].cost == pytest.approx(est.cost, rel=1e-9)
+    assert METHODS["paper"].fit(window, STEM).cost == METHODS["paper"].fit(window, STEM).final_mse
+
+
+def test_the_registry_and_the_package_path_are_one_method() -> None:
+    from pedloc.solvers.fused import FusedMethod
+
+    assert isinstance(METHODS["fused"], FusedMethod)
+    assert FusedOptions is pedloc.solvers.FusedOptions

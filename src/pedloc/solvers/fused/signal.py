@@ -1,6 +1,6 @@
-r"""What ``--method fused`` reads off a window before it fits: the raw samples laid end to
-end, their noise levels and the hand's acceleration, the block means the fit runs on,
-and those packed into arrays.
+r"""What ``--method fused`` reads off the raw samples before it fits: the samples laid end
+to end, their noise levels and the hand's acceleration, and from those each sample's
+force variance (the bins, :mod:`.bins`, average them).
 
 Everything here is a smooth (at worst Lipschitz) function of the samples, so that
 recordings of the same pick that differ by rounding, or whose pose stream was sampled
@@ -13,23 +13,11 @@ The raw samples of every window of a batch are laid end to end, component-major
 levels, the acceleration and the paper's MSE are per-sample passes over that, with
 per-pick sums by ``np.add.reduceat``, no padding and no loop over picks or samples.
 
-Block means
------------
-The fit itself does not need every sample of a long window: the physics is smooth on the
-scale of a few samples and the noise is white, so a window of ``n`` samples is reduced to
-``min(n, max_bins)`` means of consecutive samples (bins of ``n / max_bins`` samples,
-rounded to whole samples; boundaries depend on ``n`` alone). A bin's mean carries the
-noise variance of one sample over its count, its weight is the inverse of its mean's
-variance (inertia included), and every residual of the fit is either linear in the data
-(the torque lines; exact for means) or smooth over a bin (direction, magnitude: second
-order in a bin's motion, micrometres). The fit's cost then no longer grows with the
-sensor's rate, and the picks of a batch, most of them ``max_bins`` long, share one
-packed solve. Packs are component-major, ``(m, 3, n)`` (pick, axis, bin), so that
-numpy's inner loops run over the bins.
-
 Noise levels
 ------------
-:math:`\sigma_F`, :math:`\sigma_\tau` (from the raw samples): white noise of variance
+:math:`\sigma_F` and :math:`\sigma_\tau` are measured in the window itself (every raw
+sample), from the second differences of the force and of the torque about the sensor:
+white noise of variance
 :math:`\sigma^2` gives second differences of variance :math:`6\sigma^2`; a smooth pull has
 nearly none. Their median (MAD) is robust but moves by a whole order statistic when a
 sample is added, so the estimate is the mean square of the second differences clipped at
@@ -54,7 +42,21 @@ ripple far better than a box. The hand is still before the pull's start, so the
 positions are extended back by the first one; near the window's end the stencil would
 leave it and the last samples take the nearest value from inside. Time enters through the
 window's mean sample interval ``dt`` alone: the poses of a recording are sampled on the
-controller's clock, while the stamps carry the transport's jitter.
+controller's clock, while the stamps carry the transport's jitter. Accelerations below
+``accel_resolution_m_s2`` are faded out smoothly (the pose stream's noise).
+
+Per-sample force variance
+-------------------------
+While the hand accelerates (the speed ramp), its inertia adds :math:`-m\,a_i` to the
+force, and
+
+.. math::
+    \sigma_{F,i}^2 = \sigma_F^2 + n_c\,(m_\text{hand}\,a_i)^2
+
+down-weights those samples in every block (:math:`n_c` samples per
+``inertia_correlation_s``: the inertial error does not average down). The floors
+``force_noise_floor_n`` and ``torque_noise_floor_nm`` keep a noiseless recording's
+weights finite; the errors-in-variables terms take the unfloored :math:`\sigma_F^2`.
 """
 
 from __future__ import annotations
@@ -66,62 +68,16 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
 
-from ..frames import skew
-from ..model import StemModel
-from ..window import Window
+from ...model import StemModel
+from ...window import Window
+from .arrays import cross
+from .options import FusedOptions
 
-__all__ = ["Bins", "Flat", "Packed", "acceleration", "bin_means", "cross", "cross_rolled",
-           "dot", "eigvalsh", "flatten", "matvec", "pack", "robust_sigma", "solve", "vecdot"]
+__all__ = ["Flat", "SampleNoise", "acceleration", "flatten", "robust_sigma", "sample_noise"]
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
-
-
-def vecdot(a: Array, b: Array) -> Array:
-    """Dot products along the last axis (``np.vecdot`` where numpy has it)."""
-    return np.asarray(np.einsum("...i,...i->...", a, b))
-
-
-def matvec(a: Array, v: Array) -> Array:
-    """Matrix-vector products over the last two axes of `a` (``np.matvec`` where numpy
-    has it)."""
-    return np.asarray((a @ v[..., None])[..., 0])
-
-
-def solve(a: Array, b: Array) -> Array:
-    """Stacked linear solves, ``np.linalg.solve`` for (..., k, k) and (..., k, r)."""
-    return np.asarray(np.linalg.solve(a, b))
-
-
-def eigvalsh(a: Array) -> Array:
-    """Stacked symmetric eigenvalues, ascending, ``np.linalg.eigvalsh``."""
-    return np.asarray(np.linalg.eigvalsh(a))
-
-
-try:   # numpy.linalg's gufuncs themselves: the wrappers' checks cost more than a 14x14 solve
-    from numpy.linalg import _umath_linalg
-
-    def _solve_gufunc(a: Array, b: Array) -> Array:
-        return np.asarray(_umath_linalg.solve(a, b, signature="dd->d"))
-
-    def _eigvalsh_gufunc(a: Array) -> Array:
-        return np.asarray(_umath_linalg.eigvalsh_lo(a, signature="d->d"))
-
-    _a = np.array([[[2.0, 1.0], [1.0, 3.0]]])
-    if (np.allclose(_solve_gufunc(_a, np.eye(2)[None]), np.linalg.inv(_a))
-            and np.allclose(_eigvalsh_gufunc(_a), np.linalg.eigvalsh(_a))):
-        solve = _solve_gufunc
-        eigvalsh = _eigvalsh_gufunc
-    del _a
-except (ImportError, AttributeError, TypeError):   # pragma: no cover - other numpy builds
-    pass
-
-if hasattr(np, "vecdot"):
-    vecdot = np.vecdot  # type: ignore[assignment]
-if hasattr(np, "matvec"):
-    matvec = np.matvec  # type: ignore[assignment]
 
 
 @dataclass
@@ -329,10 +285,6 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
     return out, dt
 
 
-#: Samples from which bin sums are one sparse matrix product rather than a reduceat.
-_SPARSE_FROM = 8192
-
-
 def _acceleration_one(pos: Array, h: int, travel: Array, dt: float) -> Array:
     """:func:`acceleration` of one window (3, n): one convolution with the stencil."""
     n = pos.shape[1]
@@ -363,222 +315,47 @@ def _accel_kernel(h: int) -> Array:
 
 
 @dataclass
-class Bins:
-    """Each window's samples in at most ``max_bins`` runs of consecutive samples.
+class SampleNoise:
+    """The noise of m windows' raw samples.
 
     Attributes
     ----------
-    starts : ndarray of int, shape (B,)
-        Each bin's first sample in the :class:`Flat` (B: the bins of all windows).
-    counts : ndarray, shape (B,)
-        Samples per bin (float).
-    offsets, n_bins : ndarray of int, shape (m,)
-        Each window's first bin and its number of bins.
-    identity : bool
-        Every bin is one sample (no window longer than ``max_bins``).
-    """
-
-    starts: Index
-    counts: Array
-    offsets: Index
-    n_bins: Index
-    identity: bool
-
-    def means(self, a: Array) -> Array:
-        """Per-bin means of `a` (k, N) along its last axis, (k, B)."""
-        return a if self.identity else np.asarray(self.sums(a) / self.counts)
-
-    def sums(self, a: Array) -> Array:
-        """Per-bin sums of `a` (k, N) along its last axis, (k, B)."""
-        if self.identity:
-            return a
-        if a.shape[-1] < _SPARSE_FROM:    # a few windows: building the matrix costs more
-            return np.asarray(np.add.reduceat(a, self.starts, axis=-1))
-        # a sparse matrix-vector product per row: contiguous rows, no transposed copy
-        out = np.empty((a.shape[0], self.starts.size))
-        summing = self._summing
-        for k, row in enumerate(a):
-            out[k] = summing @ row
-        return out
-
-    @cached_property
-    def _summing(self) -> sparse.csr_matrix:
-        """(B, N) the sparse 0/1 matrix that sums each bin's samples."""
-        n = int(self.counts.sum())
-        return sparse.csr_matrix((np.ones(n), np.arange(n), np.append(self.starts, n)),
-                                 shape=(self.starts.size, n))
-
-    @cached_property
-    def pick(self) -> Index:
-        """(B,) the window each bin belongs to."""
-        return np.repeat(np.arange(self.n_bins.size), self.n_bins)
-
-
-def bin_means(flat: Flat, max_bins: int) -> Bins:
-    """Bins of ``b = ceil(n / max_bins)`` consecutive samples, counted back from each
-    window's last sample (the first bin holds the rest: the pull's start, where the force
-    is smallest); their boundaries a function of the window's length alone. Equal counts
-    keep the bins' weights even (uneven ones beat against a pose stream's period).
-    ``max_bins <= 0`` keeps every sample."""
-    cnt = flat.counts
-    if cnt.size == 1:
-        return _bins_one(int(cnt[0]), max_bins)
-    size = np.ones_like(cnt) if max_bins <= 0 else -(-cnt // max_bins)
-    nb = -(-cnt // size)
-    offsets = np.zeros(nb.size, dtype=np.intp)
-    np.cumsum(nb[:-1], out=offsets[1:])
-    if np.array_equal(nb, cnt):
-        return Bins(starts=np.arange(int(cnt.sum())), counts=np.ones(int(cnt.sum())),
-                    offsets=offsets, n_bins=nb, identity=True)
-    pick = np.repeat(np.arange(nb.size), nb)
-    k = np.arange(int(nb.sum())) - offsets[pick]            # bin index within its window
-    b_p, n_p, nb_p = size[pick], cnt[pick], nb[pick]
-    lo = flat.starts[pick] + np.maximum(n_p - (nb_p - k) * b_p, 0)
-    hi = flat.starts[pick] + n_p - (nb_p - k - 1) * b_p
-    return Bins(starts=lo, counts=(hi - lo).astype(float), offsets=offsets, n_bins=nb,
-                identity=False)
-
-
-def _bins_one(n: int, max_bins: int) -> Bins:
-    """:func:`bin_means` of one window of `n` samples."""
-    size = 1 if max_bins <= 0 else -(-n // max_bins)
-    nb = -(-n // size)
-    if nb == n:
-        return Bins(starts=np.arange(n), counts=np.ones(n), offsets=np.zeros(1, dtype=np.intp),
-                    n_bins=np.array([n]), identity=True)
-    hi = np.arange(n - (nb - 1) * size, n + 1, size)
-    lo = hi - size
-    lo[0] = 0
-    return Bins(starts=lo, counts=(hi - lo).astype(float), offsets=np.zeros(1, dtype=np.intp),
-                n_bins=np.array([nb]), identity=False)
-
-
-@dataclass
-class Packed:
-    """m windows' bins as arrays, component-major, centred on each pick's r_a0.
-
-    A batch of windows with different numbers of bins is padded to the longest by
-    repeating each one's last bin; ``mask`` then marks the real bins (``None``: no padding,
-    as for a single pick). Every weight the fit forms is multiplied by it.
-
-    Attributes
-    ----------
-    rolled : ndarray, shape (m, 4, 5, n)
-        Force, torque, fruit and pos (bin means) with their rows x, y, z, x, y: a cross
-        product is then two products of shifted rows (:func:`cross_rolled`); the four
-        arrays below are views of its first three rows.
-    force, torque, fruit, pos : ndarray, shape (m, 3, n)
-        As in :class:`Flat`, per bin, but centred: positions relative to ``origin`` (r_a0)
-        and torques about it.
-    var_f : ndarray, shape (m, n)
-        Variance per axis of each bin's mean force: white noise and the hand's inertia, N².
-    var_t : ndarray, shape (m, n)
-        Variance per axis of each bin's mean torque, (N m)².
-    white_f : ndarray, shape (m, n)
-        The white-noise part of ``var_f`` (unfloored: the errors-in-variables terms), N².
-    mask : ndarray, shape (m, n), or None
-        1 for real bins, 0 for padding.
-    n_bins, n_samples : ndarray of int, shape (m,)
-        Real bins, and the raw samples behind them.
+    force_var : ndarray, shape (N,)
+        σ_F,i² of each raw sample's force per axis: white noise and the hand's inertia, N².
+    white_force_var : ndarray, shape (m,)
+        σ_F² of each window's white force noise, unfloored (errors in variables), N².
     sigma : ndarray, shape (m, 2)
-        σ_F, σ_τ of one raw sample (floored).
-    origin, rot0, k0, l0
-        As in :class:`Flat`.
-    pos0 : ndarray, shape (m, 3)
-        The sensor's origin at the first raw sample − origin, m.
+        σ_F (N) and σ_τ (N m) per window, floored.
     """
 
-    rolled: Array
-    force: Array
-    torque: Array
-    fruit: Array
-    pos: Array
-    var_f: Array
-    var_t: Array
-    white_f: Array
-    mask: Array | None
-    n_bins: Index
-    n_samples: Index
+    force_var: Array
+    white_force_var: Array
     sigma: Array
-    origin: Array
-    rot0: Array
-    pos0: Array
-    k0: Array
-    l0: Array
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """(m, n): picks and (padded) bins."""
-        return self.force.shape[0], self.force.shape[2]
 
 
-def pack(flat: Flat, bins: Bins, means: Array, variances: Array, sigma: Array,
-         picks: Sequence[int] | Index) -> Packed:
-    """Some windows' bins as (m, 3, n) arrays (edge-padded to the longest), centred on
-    each pick's r_a0 (positions relative to it, torques about it: the sums the solver
-    forms stay well conditioned; linear, so exact for means).
-
-    Parameters
-    ----------
-    means : ndarray, shape (4, 3, B)
-        Force, torque, fruit and pos per bin, as in :class:`Flat`.
-    variances : ndarray, shape (3, B)
-        ``var_f``, ``var_t`` and ``white_f`` per bin.
-    sigma : ndarray, shape (m_all, 2)
-        Floored σ_F, σ_τ per window.
-    picks : sequence of int
-        The windows to pack.
-    """
-    sel = np.asarray(picks, dtype=np.intp)
-    nb = bins.n_bins[sel]
-    m, n = sel.size, int(nb.max())
-    rolled = np.empty((m, 4, 5, n))
-    if m == 1 and means.shape[-1] == n:
-        rolled[0, :, :3] = means
-        per = variances[:, None]
-    else:
-        idx = bins.offsets[sel][:, None] + np.minimum(np.arange(n), (nb - 1)[:, None])
-        rolled[:, :, :3] = means[:, :, idx].transpose(2, 0, 1, 3)
-        per = variances[:, idx]
-    origin = flat.origin[sel]
-    o = origin[:, :, None]
-    rolled[:, 2:, :3] -= o[:, None]
-    rolled[:, 1, :3] -= skew(origin) @ rolled[:, 0, :3]   # torque about r_a0: tau - r_a0 x F
-    rolled[:, :, 3:] = rolled[:, :, :2]
-    full = m == 1 or bool((nb == n).all())
-    mask = None if full else (np.arange(n)[None, :] < nb[:, None]).astype(float)
-    return Packed(rolled=rolled, force=rolled[:, 0, :3], torque=rolled[:, 1, :3],
-                  fruit=rolled[:, 2, :3], pos=rolled[:, 3, :3], var_f=per[0], var_t=per[1],
-                  white_f=per[2], mask=mask, n_bins=nb, n_samples=flat.counts[sel],
-                  sigma=sigma[sel], origin=origin, rot0=flat.rot0[sel],
-                  pos0=flat.pos[:, flat.starts[sel]].T - origin, k0=flat.k0[sel], l0=flat.l0[sel])
-
-
-def dot(a: Array, b: Array) -> Array:
-    """Per-sample dot products of (m, 3, n) arrays, (m, n)."""
-    if a.size < 4096:       # small: a product and a sum cost less than einsum's set-up
-        return np.asarray((a * b).sum(axis=1))
-    return np.asarray(np.einsum("mkn,mkn->mn", a, b))
-
-
-def cross(a: Array, b: Array, out: Array | None = None) -> Array:
-    """Per-sample cross products of (m, 3, n) arrays (either may broadcast), (m, 3, n)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    if out is None:
-        out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    np.multiply(a1, b2, out=out[:, 0])
-    out[:, 0] -= a2 * b1
-    np.multiply(a2, b0, out=out[:, 1])
-    out[:, 1] -= a0 * b2
-    np.multiply(a0, b1, out=out[:, 2])
-    out[:, 2] -= a1 * b0
-    return out
-
-
-def cross_rolled(a: Array, b: Array, out: Array | None = None) -> Array:
-    """Per-sample cross products of (m, 5, n) rolled arrays (rows x, y, z, x, y; see
-    :class:`Packed`), (m, 3, n)."""
-    out = np.multiply(a[:, 1:4], b[:, 2:5], out=out)
-    out -= a[:, 2:5] * b[:, 1:4]
-    return out
+def sample_noise(flat: Flat, opts: FusedOptions) -> SampleNoise:
+    """The windows' noise levels and each raw sample's force variance (inertia included)."""
+    force, torque, pos = flat.force, flat.torque, flat.pos
+    # the force and the torque about the sensor, tau - p x F (the second differences of a
+    # torque about {W}'s origin would carry the moving lever's)
+    wrench = np.empty((6, force.shape[1]))
+    wrench[:3] = force
+    cross(pos[None], force[None], out=wrench[None, 3:])
+    np.subtract(torque, wrench[3:], out=wrench[3:])
+    sigma_raw = robust_sigma(wrench, flat)
+    white_force_var = sigma_raw[:, 0] ** 2
+    sigma = np.maximum(sigma_raw, (opts.force_noise_floor_n, opts.torque_noise_floor_nm))
+    acc, dt = acceleration(flat, opts.accel_span_s)
+    resolution = opts.accel_resolution_m_s2
+    if resolution > 0:   # a smooth dead zone: |a| below the pose stream's resolution ~ 0
+        acc = np.sqrt(acc * acc + (0.1 * resolution) ** 2) - resolution
+        acc = 0.5 * (acc + np.sqrt(acc * acc + (0.25 * resolution) ** 2))
+    # the inertial error is common to the ramp's samples (it does not average down):
+    # its per-sample variance counts once per correlated sample
+    n_correlated = np.maximum(1.0, opts.inertia_correlation_s / dt)
+    pick = 0 if flat.counts.size == 1 else flat.pick
+    # sigma_F,i^2 = sigma_F^2 + n_c (m_hand a_i)^2
+    force_var = acc * acc
+    force_var *= (n_correlated * opts.hand_mass_kg**2)[pick]
+    force_var += (sigma[:, 0] ** 2)[pick]
+    return SampleNoise(force_var=force_var, white_force_var=white_force_var, sigma=sigma)

@@ -6,7 +6,7 @@ subject to the stem's tension :math:`\lVert d_i\rVert \ge l` at every sample. Th
 method's direction and magnitude blocks are that residual split into its components
 across and along the stem; with the fruit at its nominal place and k, l nominal (the
 closed-form start) they *are* the paper's model, so the ``spring`` part is one
-Gauss–Newton step of those blocks in r_O from the start (``fused.py``), a hard cap on
+Gauss–Newton step of those blocks in r_O from the start (:func:`spring_start`), a hard cap on
 work. Tension is then kept by construction: the point moves along the mean force just
 far enough that every sample is taut (the larger root of a quadratic per sample; no move
 where all are taut already).
@@ -25,13 +25,13 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from .fused_signal import Flat
+from .arrays import TINY, matvec, solve
+from .signal import Flat
 
-__all__ = ["PaperTerms", "paper_mse", "paper_terms"]
+__all__ = ["PaperTerms", "paper_mse", "paper_terms", "spring_start"]
 
 Array = NDArray[np.float64]
 
-_TINY = 1e-12
 #: How far past the tension boundary a moved point lands, m.
 _PUSH_M = 1e-4
 
@@ -49,7 +49,7 @@ class PaperTerms:
         """(m, 3) unit mean force (along which a slack point is moved)."""
         fsum = self.flat.sums(self.flat.force).T
         return np.asarray(fsum / np.maximum(np.sqrt((fsum * fsum).sum(axis=1)),
-                                            _TINY)[:, None])
+                                            TINY)[:, None])
 
 
 def paper_terms(flat: Flat) -> PaperTerms:
@@ -102,3 +102,34 @@ def paper_mse(pt: PaperTerms, points: Array, *, taut: int | None = None
     kk = flat.k0[:, None]
     e2 = pt.nf2sum[:, None] - 2.0 * kk * s_fd + kk * kk * s_ext2
     return points, np.asarray(np.maximum(e2, 0.0) / cnt[:, None])
+
+
+def spring_start(stem_end_jacobian: Array, magnitude_gram: Array, direction_normal: Array,
+                 block_weights: Array, magnitude_gradient: Array, direction_gradient: Array,
+                 start_w: Array) -> Array:
+    """The spring part before tension, in {W}, (m, 3): the paper's model from the
+    closed-form start (the direction and magnitude blocks there, where the fruit sits at
+    its nominal place and k, l are nominal), one Gauss–Newton step in r_O.
+
+    Parameters
+    ----------
+    stem_end_jacobian : ndarray, shape (m, 3, 3)
+        ∂z/∂r_O at the start (z the stem's fruit end).
+    magnitude_gram, direction_normal : ndarray, shape (m, 3, 3)
+        The magnitude block's J^T W J and the direction block's normal matrix, in z.
+    block_weights : ndarray, shape (m, 4)
+        1 / scale² per block, at the first step.
+    magnitude_gradient, direction_gradient : ndarray, shape (m, 3)
+        Their J^T W r in z.
+    start_w : ndarray, shape (m, 3)
+        The closed-form start in {W}.
+    """
+    # K = J_M' W_M J_M / s_M^2 + N_D / s_D^2 (in z), g likewise
+    normal = (magnitude_gram * block_weights[:, 2, None, None]
+              + direction_normal * block_weights[:, 1, None, None])
+    gradient = (magnitude_gradient * block_weights[:, 2, None]
+                + direction_gradient * block_weights[:, 1, None])
+    jac_t = stem_end_jacobian.transpose(0, 2, 1)
+    # r_O = r_O,start - (J' K J)^-1 J' g
+    return np.asarray(start_w - solve(jac_t @ normal @ stem_end_jacobian + 1e-12 * np.eye(3),
+                                      matvec(jac_t, gradient)[..., None])[..., 0])

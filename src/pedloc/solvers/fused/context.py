@@ -1,0 +1,435 @@
+r"""What stays fixed over the Gauss–Newton steps of ``--method fused``: the weights held
+at the closed-form start, the start itself, and the torque and direction blocks'
+sufficient statistics.
+
+Closed-form start
+-----------------
+The direction and magnitude blocks with the nominal k and l put r_O, sample by sample,
+at :math:`r_{O,i} \approx r_{a,i} + (l + |F_i|/k)\,u_i`. The start is their weighted
+mean: across :math:`u_i` with the direction's weight
+:math:`|F_i|^2 / (\sigma_{F,i}^2 L_i^2)`, along it with the magnitude's, shrunk by the
+direction's uncertainty (a point is off by :math:`L\theta^2/2` where its direction is off
+by :math:`\theta`); :math:`L_i = l + |F_i|/k`.
+
+Sufficient statistics
+---------------------
+(Per bin.) The per-bin weights (T's lever, D's stem length) are evaluated once, at the
+start, and held. T is then a quadratic in :math:`y = (r_T, o)` and D a quadratic in the
+stem end :math:`z = r_O - R_0\delta - \rho\hat b`: their chi-squares and gradients come
+from small matrices summed over the bins once (one product of a weights-by-bins matrix
+with a bins-by-features one, then one product with a constant map that lays the sums out
+as the blocks' matrices). :mod:`.torque` and :mod:`.direction` write the same blocks as
+the formulas read (their ``residuals``), which is what the tests hold these matrices to.
+
+Errors in variables
+-------------------
+T and D multiply the unknowns by the measured, noisy force, and the plain least squares
+of noisy lines is biased: the noise's own contribution to :math:`E[\chi^2]` grows with
+the lever, so it pulls the lines' meeting point along them (towards the sensor, by
+centimetres), and likewise the direction block's towards the fruit. Those contributions
+are known (``errors_in_variables`` in :mod:`.torque` and :mod:`.direction`; the white
+:math:`\sigma_F` measured, not floored, so a noiseless recording gets none). Their
+gradients are subtracted from the blocks' gradients; their normal matrices take
+``eiv_curvature`` (½) of the correction, since the fully corrected curvature can turn
+indefinite along nearly parallel lines, and the covariance is a sandwich anyway
+(:mod:`.uncertainty`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...model import StemModel
+from ...window import Window
+from .arrays import TINY, cross_rolled, dot, matvec, sigmoid, solve, vecdot
+from .bins import Packed, bin_samples, pack
+from .layout import (
+    BLOCKS,
+    COMPLIANCE,
+    GRAVITY_SHIFT,
+    LINE_DRIFT,
+    LINE_SHIFT,
+    N_PARAMS,
+    R_O,
+    REST_LENGTH,
+)
+from .options import FusedOptions
+from .priors import PriorTemplate, prior_template
+from .signal import flatten, sample_noise
+
+__all__ = ["Context", "build_context", "prepare"]
+
+Array = NDArray[np.float64]
+
+#: Residuals per raw sample of the torque, direction and magnitude blocks.
+_DIMS = np.array([3.0, 2.0, 1.0])
+#: Width of the smooth tension-only hinge, in units of the elongation noise c0 σ_F.
+_HINGE_WIDTH = 1.0
+#: The smooth "taut" gate: |F| / σ_F,i at which a bin counts as half taut, and its slope.
+_TAUT_AT, _TAUT_SLOPE = 3.0, 2.0
+#: Full 3x3 from the 6 upper entries (xx, xy, xz, yy, yz, zz), and each entry's place.
+_SYM6 = [0, 1, 2, 1, 3, 4, 2, 4, 5]
+_SYM6_MAP = np.eye(6)[:, _SYM6]
+_DIAG6 = np.array([1.0, 0.0, 0.0, 1.0, 0.0, 1.0])
+#: y = torque_map x: the constant entries (r_O and o; s and t along up and ubar per pick)
+_TORQUE_MAP = np.zeros((6, N_PARAMS))
+_TORQUE_MAP[:3, R_O] = np.eye(3)
+_TORQUE_MAP[3:, LINE_DRIFT] = np.eye(3)
+
+
+@dataclass
+class Context:
+    """One group of picks, as every Gauss–Newton step sees it (weights held at the start).
+
+    Attributes, per pick (m) and bin (n); "form" is a quadratic form whose value is a
+    block's chi-square, "gradient map" a matrix whose product with the same affine
+    coordinates is its errors-in-variables corrected J^T W r.
+    """
+
+    bins: Packed
+    force_norm: Array          # (m, n) |F|
+    phi: Array                 # (m, n) |F| / max |F|: how far into the pull (line drift)
+    up: Array                  # (3,) unit vector against gravity
+    line_direction: Array      # (m, 3) ubar, the torque lines' mean direction
+    torque_weight: Array       # (m, n) w_T = 1 / (sigma_tau^2 + sigma_F^2 |lever|^2)
+    direction_weight: Array    # (m, n) w_D / |F|^2 = 1 / (sigma_F^2 |d|^2)
+    taut: Array                # (m, n) smooth 0..1: |F| well above noise (cannot be slack)
+    slack: Array               # (m, n) 1 - taut
+    magnitude_sqrt_weight: Array   # (m, n) sqrt(mask / sigma_F,i^2): M's weight times c
+    magnitude_force: Array     # (m, n) magnitude_sqrt_weight |F|
+    inv_hinge_width: Array     # (m, 1) 1 / width of the tension-only hinge, 1/m
+    torque_map: Array          # (m, 6, 14) y = torque_map x = (r_O + s up + t ubar, o)
+    torque_form: Array         # (m, 7, 7) chi2_T = (1, y) . form . (1, y)
+    torque_gradient_map: Array  # (m, 6, 7) its corrected half-gradient in y, of (1, y)
+    torque_normal: Array       # (m, 14, 14) its normal matrix in x
+    direction_form: Array      # (m, 4, 4) chi2_D = (z, 1) . form . (z, 1)
+    direction_gradient_map: Array  # (m, 3, 4) its corrected half-gradient in z, of (z, 1)
+    direction_normal: Array    # (m, 3, 3) its normal matrix in z
+    joint_forms: Array         # (m, 2, 10, 10) both forms over u = (1, y, z)
+    joint_gradient_map: Array  # (m, 9, 10) both gradient maps, of u
+    score_cross: Array         # (m, 6, 3) cross-covariance of the T (y) and D (z) scores
+    nominal_compliance: Array  # (m,) 1/k
+    prior_weight: Array        # (m, 14) the two-sided priors' 1/sigma^2
+    prior_mean: Array          # (m, 14)
+    one_sided: Array           # (m, 3, 2) one-sided priors (c, s), see priors.priors
+    block_use: Array           # (4,) 1 for the blocks in use
+    all_used: bool             # every block in use
+    residual_counts: Array     # (m, 3) residuals per data block (raw samples)
+    within_counts: Array       # (m, 3) of those, the scatter inside the bins
+    n_samples: Array           # (m,) raw samples
+    start: Array               # (m, 14) the closed-form start (centred coordinates)
+    force_sigma: Array         # (m,) sigma_F (floored)
+    torque_sigma: Array        # (m,) sigma_tau (floored)
+
+
+def _sym3(s6: Array) -> Array:
+    """Symmetric 3x3 matrices from their 6 upper entries (xx, xy, xz, yy, yz, zz)."""
+    return np.asarray((s6 @ _SYM6_MAP).reshape(*s6.shape[:-1], 3, 3))
+
+
+def _outer6(a: Array, out: Array) -> None:
+    """The 6 upper entries of a_i a_i^T per bin, a (m, 3, n), into out (m, 6, n)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    np.multiply(a0, a0, out=out[:, 0])
+    np.multiply(a0, a1, out=out[:, 1])
+    np.multiply(a0, a2, out=out[:, 2])
+    np.multiply(a1, a1, out=out[:, 3])
+    np.multiply(a1, a2, out=out[:, 4])
+    np.multiply(a2, a2, out=out[:, 5])
+
+
+@dataclass(frozen=True)
+class _Template:
+    """Per-option constants (cached per options object)."""
+
+    priors: PriorTemplate
+    block_use: Array
+    up: Array
+    stats_rows: NDArray[np.intp]
+    stats_map: Array
+
+
+_TEMPLATES: dict[int, tuple[FusedOptions, _Template]] = {}
+
+
+def _template(opts: FusedOptions) -> _Template:
+    hit = _TEMPLATES.get(id(opts))
+    if hit is not None and hit[0] is opts:
+        return hit[1]
+    if len(_TEMPLATES) > 64:
+        _TEMPLATES.clear()
+    use = np.array([name in opts.blocks for name in BLOCKS], dtype=float)
+    up = -np.asarray(opts.gravity_w, dtype=float)
+    up = up / max(float(np.linalg.norm(up)), TINY)
+    full = _stats_map(opts.eiv_curvature)
+    # only the sums the blocks use: their rows of the map
+    rows = np.flatnonzero(np.any(full != 0, axis=1))
+    out = _Template(priors=prior_template(opts), block_use=use, up=up, stats_rows=rows,
+                    stats_map=full[rows])
+    for a in (use, up, out.stats_rows, out.stats_map):
+        a.setflags(write=False)
+    _TEMPLATES[id(opts)] = (opts, out)
+    return out
+
+
+#: last two are the torque and direction forms again, over u = (1, y, z) together.
+_STATS_SHAPES = ((7, 7), (6, 7), (6, 6), (6, 3), (4, 4), (3, 4), (3, 3), (2, 10, 10), (9, 10))
+_STATS_SIZES = tuple(math.prod(shape) for shape in _STATS_SHAPES)
+_STATS_SLICES = tuple(zip(np.cumsum((0, *_STATS_SIZES))[:-1].tolist(),
+                          np.cumsum(_STATS_SIZES).tolist(), strict=True))
+_STATS_LAYOUT = tuple(zip(_STATS_SLICES, _STATS_SHAPES, strict=True))
+#: Rows of per-sample weights the sums are formed with.
+_WEIGHT_ROWS = 15
+
+
+def _stats_map(beta: float) -> Array:
+    """The constant map from the weighted sums S[row, feature] (15 x 24, flattened) to the
+    blocks' matrices: ``stats = S @ M``.
+
+    Weight rows: 0-2 wp phi^k, 3 wp |tau|^2, 4 w_d, 5 w_d / |F|^2, 6 kappa, 7 kappa / |F|^2,
+    8 lam, 9 lam / |F|^2, 10 lam phi, 11 lam phi / |F|^2, 12-14 wp phi^k sigma_i^2 (the
+    white force noise of bin i: the torque block's errors-in-variables terms). Feature rows: 0 one, 1-6 F F^T,
+    7-9 F, 10-12 a, 13-15 (F.a) F, 16 |a|^2, 17 (F.a)^2, 18-20 p, 21-23 tau x F.
+    Laid out: q_t (torque chi2 form in (1, y)), g_t (its corrected half-gradient), a6h (its
+    normal matrix: uncorrected minus beta times the correction), c_td (torque-direction
+    score cross-covariance), q_d (direction chi2 form in (z, 1)), g_d (its corrected
+    half-gradient), s_d (its normal matrix); then q_t and q_d as two forms in
+    u = (1, y, z) (the direction's affine 1 is u's first entry), and g_t over g_d as one
+    (9, 10) map of u.
+    """
+    size = _STATS_SLICES[-1][1]
+    m0 = np.zeros((_WEIGHT_ROWS * 24, size))
+
+    def at(r: int, c: int) -> int:
+        return 24 * r + c
+
+    def ff(i: int, j: int) -> int:                 # F F^T entry (i, j)
+        return 1 + _SYM6[3 * i + j]
+
+    def put(mat: int, i: int, j: int, r: int, c: int, coef: float) -> None:
+        start = _STATS_SLICES[mat][0]
+        m0[at(r, c), start + i * _STATS_SHAPES[mat][1] + j] += coef
+
+    qt, gt, a6h, ctd, qd, gd, sd = range(7)
+    blk = ((0, 1), (1, 2))                         # phi power of the torque block (a, b)
+    for a, b in np.ndindex(2, 2):
+        k = blk[a][b]
+        for i, j in np.ndindex(3, 3):
+            row, col = 3 * a + i, 3 * b + j
+            # a6: sum wp phi^k (|F|^2 I - F F^T); q6: 2 sigma^2 sum wp phi^k I
+            terms = [(ff(i, j), -1.0)] + ([(ff(d, d), 1.0) for d in range(3)] if i == j else [])
+            for c, coef in terms:
+                put(qt, 1 + row, 1 + col, k, c, coef)
+                put(gt, row, 1 + col, k, c, coef)
+                put(a6h, row, col, k, c, coef)
+            if i == j:                             # errors in variables: rows 12 + k
+                put(gt, row, 1 + col, 12 + k, 0, -2.0)
+                put(a6h, row, col, 12 + k, 0, -2.0 * beta)
+    put(qt, 0, 0, 3, 0, 1.0)
+    for a, i in np.ndindex(2, 3):                  # b6 = sum wp phi^a tau x F; qb6 = 2 s^2 p
+        put(qt, 0, 1 + 3 * a + i, a, 21 + i, 1.0)
+        put(qt, 1 + 3 * a + i, 0, a, 21 + i, 1.0)
+        put(gt, 3 * a + i, 0, a, 21 + i, 1.0)
+        put(gt, 3 * a + i, 0, 12 + a, 18 + i, 2.0)
+    for a, i, j in np.ndindex(2, 3, 3):            # c_td: sum lam phi^a (I - u u^T)
+        if i == j:
+            put(ctd, 3 * a + i, j, 8 + 2 * a, 0, 1.0)
+        put(ctd, 3 * a + i, j, 9 + 2 * a, ff(i, j), -1.0)
+    for i, j in np.ndindex(3, 3):
+        # s_d0 = sum w_d (I - u u^T); aq = sum kappa (I + u u^T)
+        for mat, col in ((qd, j), (gd, j), (sd, j)):
+            if i == j:
+                put(mat, i, col, 4, 0, 1.0)
+            put(mat, i, col, 5, ff(i, j), -1.0)
+        if i == j:
+            put(gd, i, j, 6, 0, -1.0)
+            put(sd, i, j, 6, 0, -beta)
+        put(gd, i, j, 7, ff(i, j), -1.0)
+        put(sd, i, j, 7, ff(i, j), -beta)
+    for i in range(3):
+        # t_d0 = sum w_d (a - (u.a) u); bq = sum kappa (a + (u.a) u)
+        for c, coef in ((at(4, 10 + i), 1.0), (at(5, 13 + i), -1.0)):
+            r, col = divmod(c, 24)
+            put(qd, i, 3, r, col, -coef)
+            put(qd, 3, i, r, col, -coef)
+            put(gd, i, 3, r, col, -coef)
+        put(gd, i, 3, 6, 10 + i, 1.0)
+        put(gd, i, 3, 7, 13 + i, 1.0)
+    put(qd, 3, 3, 4, 16, 1.0)                      # sum w_d (|a|^2 - (u.a)^2)
+    put(qd, 3, 3, 5, 17, -1.0)
+    # the forms over u = (1, y, z): copies of the entries above
+    (q0, _), (g0, _), (d0, _), (h0, _) = (_STATS_SLICES[i] for i in (qt, gt, qd, gd))
+    src, dst = [], []
+    dmap = (7, 8, 9, 0)                            # (z, 1) in u
+    qs0, g0_td = _STATS_SLICES[7][0], _STATS_SLICES[8][0]
+    for i, j in np.ndindex(7, 7):
+        src.append(q0 + 7 * i + j)
+        dst.append(qs0 + 10 * i + j)
+    for i, j in np.ndindex(4, 4):
+        src.append(d0 + 4 * i + j)
+        dst.append(qs0 + 100 + 10 * dmap[i] + dmap[j])
+    for i, j in np.ndindex(6, 7):
+        src.append(g0 + 7 * i + j)
+        dst.append(g0_td + 10 * i + j)
+    for i, j in np.ndindex(3, 4):
+        src.append(h0 + 4 * i + j)
+        dst.append(g0_td + 10 * (6 + i) + dmap[j])
+    m0[:, dst] = m0[:, src]
+    return m0
+
+
+
+def build_context(p: Packed, opts: FusedOptions) -> Context:
+    """Weights (held at the closed-form start), the start, and the torque and direction
+    blocks' sufficient statistics with their errors-in-variables terms."""
+    m, n = p.shape
+    mask = p.mask
+    force, torque, fruit, pos = p.force, p.torque, p.fruit, p.pos
+    nominal_compliance = 1.0 / p.k0
+    rest0 = p.l0
+    force_var, torque_var, white_var = p.var_f, p.var_t, p.white_f
+    inv_force_var = 1.0 / force_var if mask is None else mask / force_var
+
+    force_norm2 = dot(force, force)
+    force_norm = np.sqrt(force_norm2)
+    inv_norm = 1.0 / np.maximum(force_norm, TINY)
+    inv_norm2 = inv_norm * inv_norm
+    # taut = S(2 (|F| / sigma_F,i - 3))
+    taut = sigmoid(_TAUT_SLOPE * (np.sqrt(force_norm2 * inv_force_var) - _TAUT_AT))
+    # phi_i = |F_i| / max |F|
+    phi = force_norm / np.maximum((force_norm if mask is None else force_norm * mask)
+                                  .max(axis=1), TINY)[:, None]
+
+    # ---- per-bin features (rows): one product with the weights gives every sum -------
+    # (the direction u = F / |F| enters through F and weights over |F|, |F|^2)
+    # 0 1, 1-6 F F^T, 7-9 F, 10-12 a, 13-15 (F.a) F, 16 |a|^2, 17 (F.a)^2, 18-20 p,
+    # 21-23 tau x F
+    feats = np.empty((m, 24, n))
+    force_fruit = dot(force, fruit)
+    feats[:, 0] = 1.0
+    _outer6(force, feats[:, 1:7])
+    feats[:, 7:10] = force
+    feats[:, 10:13] = fruit
+    np.multiply(force_fruit[:, None, :], force, out=feats[:, 13:16])
+    feats[:, 16] = dot(fruit, fruit)
+    np.multiply(force_fruit, force_fruit, out=feats[:, 17])
+    feats_t = feats.transpose(0, 2, 1)
+
+    # ---- closed-form start: the per-bin points r_a,i + L_i u_i, weighted ---------------
+    # L_i = l + c |F_i|
+    length0 = rest0[:, None] + force_norm * nominal_compliance[:, None]
+    # across u: |F|^2 / (sigma_F^2 L^2); along u: 1 / (c^2 + L^2 sigma_F^2 / |F|^4)
+    w_across = force_norm2 * inv_force_var / (length0 * length0)
+    w_along = inv_force_var / (nominal_compliance[:, None] ** 2
+                               + (length0 * inv_norm2) ** 2 * force_var)
+    start_weights = np.empty((m, 3, n))
+    np.subtract(w_along, w_across, out=start_weights[:, 0])
+    start_weights[:, 0] *= inv_norm2
+    start_weights[:, 1] = w_across
+    np.multiply(w_along, length0, out=start_weights[:, 2])
+    start_weights[:, 2] *= inv_norm
+    start_sums = start_weights @ feats_t[:, :, :16]
+    # (sum w_across I + (w_along - w_across) u u^T) r = sum ... (a + L u)
+    info0 = start_sums[:, 0, 1:7] + (start_sums[:, 1, 0] + 1e-12)[:, None] * _DIAG6
+    rhs0 = start_sums[:, 1, 10:13] + start_sums[:, 2, 7:10] + start_sums[:, 0, 13:16]
+    r_start = solve(_sym3(info0), rhs0[..., None])[..., 0]
+
+    # ---- torque lines and direction: weights held at the start -------------------------
+    # torque: noise sigma_tau^2 + sigma_F^2 |lever|^2 per axis (isotropic: along the lever
+    # only torque noise would remain, but torque drift and the fruit's shifting weight are
+    # of that size); w_T = 1 / (sigma_tau^2 + sigma_F^2 |r_T - p_i|^2)
+    lever = r_start[:, :, None] - pos
+    lever2 = dot(lever, lever)
+    w_torque = (1.0 / (torque_var + force_var * lever2) if mask is None
+                else mask / (torque_var + force_var * lever2))
+    stem = r_start[:, :, None] - fruit
+    stem2 = np.maximum(dot(stem, stem), 1e-18)
+    # direction: w_D = |F|^2 / (sigma_F^2 |d|^2); with u = F / |F| it enters as w_D / |F|^2
+    w_dir_f = inv_force_var / stem2
+    # errors in variables, direction: its noise (sigma_F / |F| across u) adds
+    # kappa_i (|d_i|^2 + (u_i.d_i)^2) to E[chi2], kappa_i = w_D,i sigma_F^2 / |F_i|^2
+    kappa = white_var * w_dir_f
+    # the torque and direction blocks share the force's noise: their scores' cross-
+    # covariance is sum_i lam_i [P_i; phi_i P_i], lam_i = s^2 (w_D L / |F|) w_T (F.lever)
+    lam = kappa * np.sqrt(stem2) * force_norm * w_torque * dot(force, lever)
+    feats[:, 18:21] = pos
+    cross_rolled(p.rolled[:, 1], p.rolled[:, 0], out=feats[:, 21:24])
+    weights = np.empty((m, _WEIGHT_ROWS, n))
+    weights[:, 0] = w_torque
+    np.multiply(w_torque, phi, out=weights[:, 1])
+    np.multiply(weights[:, 1], phi, out=weights[:, 2])
+    np.multiply(w_torque, dot(torque, torque), out=weights[:, 3])
+    np.multiply(w_dir_f, force_norm2, out=weights[:, 4])
+    weights[:, 5] = w_dir_f
+    weights[:, 6] = kappa
+    np.multiply(kappa, inv_norm2, out=weights[:, 7])
+    weights[:, 8] = lam
+    np.multiply(lam, inv_norm2, out=weights[:, 9])
+    np.multiply(lam, phi, out=weights[:, 10])
+    np.multiply(weights[:, 9], phi, out=weights[:, 11])
+    np.multiply(weights[:, :3], white_var[:, None], out=weights[:, 12:])
+    sums = weights @ feats_t                                           # (m, 15, 24)
+    # every block's matrices are linear in those sums: one product with a constant map
+    tpl = _template(opts)
+    stats = sums.reshape(m, -1)[:, tpl.stats_rows] @ tpl.stats_map
+    (torque_form, torque_gradient_map, torque_normal_y, score_cross, direction_form,
+     direction_gradient_map, direction_normal, joint_forms, joint_gradient_map) = [
+        stats[:, a:b].reshape(m, *shape) for (a, b), shape in _STATS_LAYOUT]
+    # ubar: the |F| / sigma_F^2 weighted mean force direction
+    ubar = matvec(force, force_norm * inv_force_var)
+    ubar /= np.sqrt(vecdot(ubar, ubar) + TINY)[:, None]
+    torque_map = np.empty((m, 6, N_PARAMS))
+    torque_map[:] = _TORQUE_MAP
+    torque_map[:, :3, GRAVITY_SHIFT] = tpl.up
+    torque_map[:, :3, LINE_SHIFT] = ubar
+    # H_T = T' A T
+    torque_normal = torque_map.transpose(0, 2, 1) @ torque_normal_y @ torque_map
+
+    # ---- priors and the start -------------------------------------------------------------
+    prior_mean = np.empty((m, N_PARAMS))
+    prior_mean[:] = tpl.priors.mean
+    prior_mean[:, REST_LENGTH] = rest0
+    prior_mean[:, COMPLIANCE] = nominal_compliance
+    one_sided = np.empty((m, 3, 2))
+    one_sided[:] = tpl.priors.one_sided                 # c's entries per unit c0
+    one_sided[:, :2, 0] *= (1.0 / (nominal_compliance * nominal_compliance))[:, None]
+    one_sided[:, 2, 0] /= nominal_compliance
+    start = prior_mean.copy()
+    start[:, R_O] = r_start
+    sqrt_weight = np.sqrt(inv_force_var)
+    n_bins, n_samples = p.n_bins.astype(float), p.n_samples.astype(float)
+    return Context(
+        bins=p, force_norm=force_norm, phi=phi, up=tpl.up, line_direction=ubar,
+        torque_weight=w_torque, direction_weight=w_dir_f, taut=taut, slack=1.0 - taut,
+        magnitude_sqrt_weight=sqrt_weight, magnitude_force=sqrt_weight * force_norm,
+        inv_hinge_width=1.0 / (_HINGE_WIDTH * nominal_compliance * p.sigma[:, 0])[:, None],
+        torque_map=torque_map, torque_form=torque_form,
+        torque_gradient_map=torque_gradient_map, torque_normal=torque_normal,
+        direction_form=direction_form, direction_gradient_map=direction_gradient_map,
+        direction_normal=direction_normal, joint_forms=joint_forms,
+        joint_gradient_map=joint_gradient_map, score_cross=score_cross,
+        nominal_compliance=nominal_compliance,
+        prior_weight=np.repeat(tpl.priors.weight[None], m, axis=0), prior_mean=prior_mean,
+        one_sided=one_sided, block_use=tpl.block_use,
+        all_used=set(BLOCKS) <= set(opts.blocks),
+        residual_counts=n_samples[:, None] * _DIMS,
+        within_counts=(n_samples - n_bins)[:, None] * _DIMS,
+        n_samples=n_samples, start=start,
+        force_sigma=p.sigma[:, 0], torque_sigma=p.sigma[:, 1])
+
+
+def prepare(windows: Sequence[Window], stems: Sequence[StemModel],
+            opts: FusedOptions | None = None, **options: Any) -> Context:
+    """The context of some windows fitted as one group (their bins in one pack): what the
+    blocks' ``residuals`` and the Gauss–Newton steps read."""
+    opts = FusedOptions(**options) if opts is None else opts
+    flat = flatten(windows, stems)
+    noise = sample_noise(flat, opts)
+    bins, means, var = bin_samples(flat, noise, opts.max_bins)
+    return build_context(pack(flat, bins, means, var, noise.sigma, range(len(windows))), opts)
