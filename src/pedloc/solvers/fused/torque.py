@@ -49,7 +49,7 @@ def meeting_points(x: Array, ctx: Context) -> Array:
     """r_T,i = r_O + s up + t ubar + phi_i o per bin, (m, 3, n) (centred on r_a0)."""
     point = (x[:, R_O] + x[:, GRAVITY_SHIFT, None] * ctx.up
              + x[:, LINE_SHIFT, None] * ctx.line_direction)
-    return np.asarray(point[:, :, None] + ctx.phi[:, None, :] * x[:, LINE_DRIFT, :, None])
+    return np.asarray(point[:, :, None] + ctx.phi[:, None, :] * x[:, LINE_DRIFT, None])
 
 
 def residuals(x: Array, ctx: Context) -> Array:
