@@ -2,10 +2,12 @@
 dot and cross products of component-major arrays, and stacked solves.
 
 The solves use public LAPACK alone: one pick's matrices go straight to
-``scipy.linalg.lapack`` (a 14 x 14 solve costs less than ``np.linalg.solve``'s checks),
-a batch's stacks to ``np.linalg.solve`` / ``np.linalg.eigvalsh`` (their checks paid once
-for the whole stack). A singular matrix gives NaN, not an exception: the pick's estimate
-is then NaN and the rest of the batch is unaffected.
+``scipy.linalg.lapack`` (a 14 x 14 Cholesky solve, ``dposv``, costs less than
+``np.linalg.solve``'s checks; every matrix the fit solves with is a symmetric normal
+matrix, and one that is not positive definite falls back to LU, ``dgesv``), a batch's
+stacks to ``np.linalg.solve`` / ``np.linalg.eigvalsh`` (their checks paid once for the
+whole stack). A singular matrix gives NaN, not an exception: the pick's estimate is then
+NaN and the rest of the batch is unaffected.
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ if hasattr(np, "matvec"):
 
 
 def solve(a: Array, b: Array) -> Array:
-    """Stacked linear solves: `a` (m, k, k), `b` (m, k, r), the solutions (m, k, r)."""
+    """Stacked linear solves with symmetric matrices: `a` (m, k, k), `b` (m, k, r), the
+    solutions (m, k, r)."""
     if a.shape[0] <= _DIRECT_UP_TO:
         return _solve_each(a, b)
     try:
@@ -56,7 +59,9 @@ def solve(a: Array, b: Array) -> Array:
 def _solve_each(a: Array, b: Array) -> Array:
     out = np.empty((a.shape[0], *b.shape[1:]))
     for j in range(out.shape[0]):
-        _, _, x, info = lapack.dgesv(a[j], b[j])
+        _, x, info = lapack.dposv(a[j], b[j])
+        if info != 0:        # not positive definite: LU with partial pivoting
+            _, _, x, info = lapack.dgesv(a[j], b[j])
         out[j] = x if info == 0 else np.nan
     return out
 
