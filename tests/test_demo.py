@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import pytest
 
 from pedloc.cli import main
 from pedloc.demo import demo_methods, run_demo
 from pedloc.errors import ConfigError
-
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("pedloc.simulate") is None,
-                                reason="the simulator has not landed")
-
 
 def test_small_demo_writes_and_compares(tmp_path):
     lines: list[str] = []
