@@ -8,6 +8,7 @@ from pedloc.cli import main
 from pedloc.demo import demo_methods, run_demo
 from pedloc.errors import ConfigError
 
+
 def test_small_demo_writes_and_compares(tmp_path):
     lines: list[str] = []
     result = run_demo(tmp_path / "demo", seed=3, n_success=6, n_failed=3, progress=False,
