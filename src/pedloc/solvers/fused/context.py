@@ -184,105 +184,113 @@ _STATS_SIZES = tuple(math.prod(shape) for shape in _STATS_SHAPES)
 _STATS_SLICES = tuple(zip(np.cumsum((0, *_STATS_SIZES))[:-1].tolist(),
                           np.cumsum(_STATS_SIZES).tolist(), strict=True))
 _STATS_LAYOUT = tuple(zip(_STATS_SLICES, _STATS_SHAPES, strict=True))
-#: Rows of per-sample weights the sums are formed with.
+#: Rows of per-bin weights the sums are formed with: w_T phi^k (k = 0, 1, 2), w_T |tau|^2,
+#: w_D, w_D / |F|^2, kappa, kappa / |F|^2, lam, lam / |F|^2, lam phi, lam phi / |F|^2,
+#: w_T phi^k sigma_i^2 (k = 0, 1, 2; sigma_i^2 the bin's white force noise).
+(_W_T, _W_T_TAU2, _W_D, _W_D_F2, _KAPPA, _KAPPA_F2, _LAM, _LAM_F2, _LAM_PHI, _LAM_PHI_F2,
+ _W_T_NOISE) = (0, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
 _WEIGHT_ROWS = 15
+#: Columns of per-bin features: 1, F F^T (6 upper entries), F, a (the fruit centre),
+#: (F.a) F, |a|^2, (F.a)^2, p (the sensor), tau x F.
+_ONE, _FF, _F, _A, _FA_F, _AA, _FA2, _P, _TAU_X_F = 0, 1, 7, 10, 13, 16, 17, 18, 21
+_FEATURES = 24
+#: The blocks' matrices in the order _STATS_SHAPES lays them out.
+(_TORQUE_FORM, _TORQUE_GRADIENT, _TORQUE_NORMAL, _SCORE_CROSS, _DIRECTION_FORM,
+ _DIRECTION_GRADIENT, _DIRECTION_NORMAL, _JOINT_FORMS, _JOINT_GRADIENT) = range(9)
 
 
 def _stats_map(beta: float) -> Array:
     """The constant map from the weighted sums S[row, feature] (15 x 24, flattened) to the
     blocks' matrices: ``stats = S @ M``.
 
-    Weight rows: 0-2 wp phi^k, 3 wp |tau|^2, 4 w_d, 5 w_d / |F|^2, 6 kappa, 7 kappa / |F|^2,
-    8 lam, 9 lam / |F|^2, 10 lam phi, 11 lam phi / |F|^2, 12-14 wp phi^k sigma_i^2 (the
-    white force noise of bin i: the torque block's errors-in-variables terms). Feature rows: 0 one, 1-6 F F^T,
-    7-9 F, 10-12 a, 13-15 (F.a) F, 16 |a|^2, 17 (F.a)^2, 18-20 p, 21-23 tau x F.
-    Laid out: q_t (torque chi2 form in (1, y)), g_t (its corrected half-gradient), a6h (its
-    normal matrix: uncorrected minus beta times the correction), c_td (torque-direction
-    score cross-covariance), q_d (direction chi2 form in (z, 1)), g_d (its corrected
-    half-gradient), s_d (its normal matrix); then q_t and q_d as two forms in
-    u = (1, y, z) (the direction's affine 1 is u's first entry), and g_t over g_d as one
-    (9, 10) map of u.
+    Laid out: the torque chi2 form in (1, y), its corrected half-gradient, its normal
+    matrix (uncorrected minus `beta` times the correction), the torque-direction score
+    cross-covariance, the direction chi2 form in (z, 1), its corrected half-gradient, its
+    normal matrix; then both forms over u = (1, y, z) (the direction's affine 1 is u's
+    first entry), and both gradients as one (9, 10) map of u. y = (r_T, o): the torque
+    residual of a bin is tau - (r + phi o) x F, so its blocks (a, b) over (r, o) carry
+    phi^(a + b).
     """
-    size = _STATS_SLICES[-1][1]
-    m0 = np.zeros((_WEIGHT_ROWS * 24, size))
+    coef = np.zeros((_WEIGHT_ROWS * _FEATURES, _STATS_SLICES[-1][1]))
 
-    def at(r: int, c: int) -> int:
-        return 24 * r + c
+    def ff(i: int, j: int) -> int:                 # the F F^T entry (i, j)
+        return _FF + _SYM6[3 * i + j]
 
-    def ff(i: int, j: int) -> int:                 # F F^T entry (i, j)
-        return 1 + _SYM6[3 * i + j]
-
-    def put(mat: int, i: int, j: int, r: int, c: int, coef: float) -> None:
+    def put(mat: int, i: int, j: int, weight: int, feature: int, value: float) -> None:
         start = _STATS_SLICES[mat][0]
-        m0[at(r, c), start + i * _STATS_SHAPES[mat][1] + j] += coef
+        coef[_FEATURES * weight + feature, start + i * _STATS_SHAPES[mat][1] + j] += value
 
-    qt, gt, a6h, ctd, qd, gd, sd = range(7)
-    blk = ((0, 1), (1, 2))                         # phi power of the torque block (a, b)
     for a, b in np.ndindex(2, 2):
-        k = blk[a][b]
+        power = a + b                              # phi's power of the (r, o) block (a, b)
         for i, j in np.ndindex(3, 3):
             row, col = 3 * a + i, 3 * b + j
-            # a6: sum wp phi^k (|F|^2 I - F F^T); q6: 2 sigma^2 sum wp phi^k I
+            # |y x F|^2 = y' (|F|^2 I - F F') y: sum w_T phi^k (|F|^2 I - F F')
             terms = [(ff(i, j), -1.0)] + ([(ff(d, d), 1.0) for d in range(3)] if i == j else [])
-            for c, coef in terms:
-                put(qt, 1 + row, 1 + col, k, c, coef)
-                put(gt, row, 1 + col, k, c, coef)
-                put(a6h, row, col, k, c, coef)
-            if i == j:                             # errors in variables: rows 12 + k
-                put(gt, row, 1 + col, 12 + k, 0, -2.0)
-                put(a6h, row, col, 12 + k, 0, -2.0 * beta)
-    put(qt, 0, 0, 3, 0, 1.0)
-    for a, i in np.ndindex(2, 3):                  # b6 = sum wp phi^a tau x F; qb6 = 2 s^2 p
-        put(qt, 0, 1 + 3 * a + i, a, 21 + i, 1.0)
-        put(qt, 1 + 3 * a + i, 0, a, 21 + i, 1.0)
-        put(gt, 3 * a + i, 0, a, 21 + i, 1.0)
-        put(gt, 3 * a + i, 0, 12 + a, 18 + i, 2.0)
-    for a, i, j in np.ndindex(2, 3, 3):            # c_td: sum lam phi^a (I - u u^T)
-        if i == j:
-            put(ctd, 3 * a + i, j, 8 + 2 * a, 0, 1.0)
-        put(ctd, 3 * a + i, j, 9 + 2 * a, ff(i, j), -1.0)
-    for i, j in np.ndindex(3, 3):
-        # s_d0 = sum w_d (I - u u^T); aq = sum kappa (I + u u^T)
-        for mat, col in ((qd, j), (gd, j), (sd, j)):
+            for feature, value in terms:
+                put(_TORQUE_FORM, 1 + row, 1 + col, _W_T + power, feature, value)
+                put(_TORQUE_GRADIENT, row, 1 + col, _W_T + power, feature, value)
+                put(_TORQUE_NORMAL, row, col, _W_T + power, feature, value)
             if i == j:
-                put(mat, i, col, 4, 0, 1.0)
-            put(mat, i, col, 5, ff(i, j), -1.0)
+                # errors in variables: 1/2 grad E_T = 2 sum w_T sigma^2 phi^k (r_T - p)
+                put(_TORQUE_GRADIENT, row, 1 + col, _W_T_NOISE + power, _ONE, -2.0)
+                put(_TORQUE_NORMAL, row, col, _W_T_NOISE + power, _ONE, -2.0 * beta)
+    # sum w_T |tau|^2
+    put(_TORQUE_FORM, 0, 0, _W_T_TAU2, _ONE, 1.0)
+    for a, i in np.ndindex(2, 3):
+        # -2 tau.(y x F) = 2 y.(tau x F): sum w_T phi^a tau x F, and its EIV term
+        # -2 sum w_T sigma^2 phi^a p
+        put(_TORQUE_FORM, 0, 1 + 3 * a + i, _W_T + a, _TAU_X_F + i, 1.0)
+        put(_TORQUE_FORM, 1 + 3 * a + i, 0, _W_T + a, _TAU_X_F + i, 1.0)
+        put(_TORQUE_GRADIENT, 3 * a + i, 0, _W_T + a, _TAU_X_F + i, 1.0)
+        put(_TORQUE_GRADIENT, 3 * a + i, 0, _W_T_NOISE + a, _P + i, 2.0)
+    for a, i, j in np.ndindex(2, 3, 3):
+        # score cross-covariance: sum lam phi^a (I - u u')
         if i == j:
-            put(gd, i, j, 6, 0, -1.0)
-            put(sd, i, j, 6, 0, -beta)
-        put(gd, i, j, 7, ff(i, j), -1.0)
-        put(sd, i, j, 7, ff(i, j), -beta)
+            put(_SCORE_CROSS, 3 * a + i, j, _LAM + 2 * a, _ONE, 1.0)
+        put(_SCORE_CROSS, 3 * a + i, j, _LAM_F2 + 2 * a, ff(i, j), -1.0)
+    for i, j in np.ndindex(3, 3):
+        # |(I - u u') (z - a)|^2: sum w_D (I - u u') in z; EIV: sum kappa (I + u u')
+        for mat in (_DIRECTION_FORM, _DIRECTION_GRADIENT, _DIRECTION_NORMAL):
+            if i == j:
+                put(mat, i, j, _W_D, _ONE, 1.0)
+            put(mat, i, j, _W_D_F2, ff(i, j), -1.0)
+        if i == j:
+            put(_DIRECTION_GRADIENT, i, j, _KAPPA, _ONE, -1.0)
+            put(_DIRECTION_NORMAL, i, j, _KAPPA, _ONE, -beta)
+        put(_DIRECTION_GRADIENT, i, j, _KAPPA_F2, ff(i, j), -1.0)
+        put(_DIRECTION_NORMAL, i, j, _KAPPA_F2, ff(i, j), -beta)
     for i in range(3):
-        # t_d0 = sum w_d (a - (u.a) u); bq = sum kappa (a + (u.a) u)
-        for c, coef in ((at(4, 10 + i), 1.0), (at(5, 13 + i), -1.0)):
-            r, col = divmod(c, 24)
-            put(qd, i, 3, r, col, -coef)
-            put(qd, 3, i, r, col, -coef)
-            put(gd, i, 3, r, col, -coef)
-        put(gd, i, 3, 6, 10 + i, 1.0)
-        put(gd, i, 3, 7, 13 + i, 1.0)
-    put(qd, 3, 3, 4, 16, 1.0)                      # sum w_d (|a|^2 - (u.a)^2)
-    put(qd, 3, 3, 5, 17, -1.0)
+        # the cross term: -sum w_D (a - (u.a) u); EIV: sum kappa (a + (u.a) u)
+        for weight, feature, value in ((_W_D, _A + i, 1.0), (_W_D_F2, _FA_F + i, -1.0)):
+            put(_DIRECTION_FORM, i, 3, weight, feature, -value)
+            put(_DIRECTION_FORM, 3, i, weight, feature, -value)
+            put(_DIRECTION_GRADIENT, i, 3, weight, feature, -value)
+        put(_DIRECTION_GRADIENT, i, 3, _KAPPA, _A + i, 1.0)
+        put(_DIRECTION_GRADIENT, i, 3, _KAPPA_F2, _FA_F + i, 1.0)
+    # sum w_D (|a|^2 - (u.a)^2)
+    put(_DIRECTION_FORM, 3, 3, _W_D, _AA, 1.0)
+    put(_DIRECTION_FORM, 3, 3, _W_D_F2, _FA2, -1.0)
     # the forms over u = (1, y, z): copies of the entries above
-    (q0, _), (g0, _), (d0, _), (h0, _) = (_STATS_SLICES[i] for i in (qt, gt, qd, gd))
+    torque_form, torque_gradient, direction_form, direction_gradient = (
+        _STATS_SLICES[i][0] for i in (_TORQUE_FORM, _TORQUE_GRADIENT, _DIRECTION_FORM,
+                                      _DIRECTION_GRADIENT))
+    joint_forms, joint_gradient = _STATS_SLICES[_JOINT_FORMS][0], _STATS_SLICES[_JOINT_GRADIENT][0]
+    in_u = (7, 8, 9, 0)                            # where (z, 1) sits in u
     src, dst = [], []
-    dmap = (7, 8, 9, 0)                            # (z, 1) in u
-    qs0, g0_td = _STATS_SLICES[7][0], _STATS_SLICES[8][0]
     for i, j in np.ndindex(7, 7):
-        src.append(q0 + 7 * i + j)
-        dst.append(qs0 + 10 * i + j)
+        src.append(torque_form + 7 * i + j)
+        dst.append(joint_forms + 10 * i + j)
     for i, j in np.ndindex(4, 4):
-        src.append(d0 + 4 * i + j)
-        dst.append(qs0 + 100 + 10 * dmap[i] + dmap[j])
+        src.append(direction_form + 4 * i + j)
+        dst.append(joint_forms + 100 + 10 * in_u[i] + in_u[j])
     for i, j in np.ndindex(6, 7):
-        src.append(g0 + 7 * i + j)
-        dst.append(g0_td + 10 * i + j)
+        src.append(torque_gradient + 7 * i + j)
+        dst.append(joint_gradient + 10 * i + j)
     for i, j in np.ndindex(3, 4):
-        src.append(h0 + 4 * i + j)
-        dst.append(g0_td + 10 * (6 + i) + dmap[j])
-    m0[:, dst] = m0[:, src]
-    return m0
-
+        src.append(direction_gradient + 4 * i + j)
+        dst.append(joint_gradient + 10 * (6 + i) + in_u[j])
+    coef[:, dst] = coef[:, src]
+    return coef
 
 
 def build_context(p: Packed, opts: FusedOptions) -> Context:
@@ -310,7 +318,7 @@ def build_context(p: Packed, opts: FusedOptions) -> Context:
     # (the direction u = F / |F| enters through F and weights over |F|, |F|^2)
     # 0 1, 1-6 F F^T, 7-9 F, 10-12 a, 13-15 (F.a) F, 16 |a|^2, 17 (F.a)^2, 18-20 p,
     # 21-23 tau x F
-    feats = np.empty((m, 24, n))
+    feats = np.empty((m, _FEATURES, n))
     force_fruit = dot(force, fruit)
     feats[:, 0] = 1.0
     _outer6(force, feats[:, 1:7])
@@ -360,7 +368,7 @@ def build_context(p: Packed, opts: FusedOptions) -> Context:
     lam = kappa * np.sqrt(stem2) * force_norm * w_torque * dot(force, lever)
     feats[:, 18:21] = pos
     cross_rolled(p.rolled[:, 1], p.rolled[:, 0], out=feats[:, 21:24])
-    weights = np.empty((m, _WEIGHT_ROWS, n))
+    weights = np.empty((m, _WEIGHT_ROWS, n))    # the rows _stats_map names
     weights[:, 0] = w_torque
     np.multiply(w_torque, phi, out=weights[:, 1])
     np.multiply(weights[:, 1], phi, out=weights[:, 2])

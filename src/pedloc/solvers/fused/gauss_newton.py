@@ -180,13 +180,15 @@ def linearise(ctx: Context, x: Array, *, weights_x: Array | None = None,
 def block_normals(ctx: Context, lin: Linearisation) -> tuple[Array, Array]:
     """Each block's normal matrix and J^T W r in x, (m, 4, 14, 14) and (m, 4, 14)."""
     map_t = lin.stem_map.transpose(0, 2, 1)
-    geo, geo_t, e5, e5t = lin.stem_map[:, :3], map_t[..., :3], lin.stem_map[:, :5], map_t[..., :5]
-    jr = lin.stem_map[:, 5]
-    h = np.stack((ctx.torque_normal, geo_t @ ctx.direction_normal @ geo, e5t @ lin.gram @ e5,
-                  jr[:, :, None] * jr[:, None, :]), axis=1)
+    stem_end_map, stem_end_t = lin.stem_map[:, :3], map_t[..., :3]
+    stem_map5, stem_map5_t = lin.stem_map[:, :5], map_t[..., :5]
+    rest_row = lin.stem_map[:, 5]
+    h = np.stack((ctx.torque_normal, stem_end_t @ ctx.direction_normal @ stem_end_map,
+                  stem_map5_t @ lin.gram @ stem_map5, rest_row[:, :, None] * rest_row[:, None, :]),
+                 axis=1)
     g = np.stack(((lin.grad_torque[:, None, :] @ ctx.torque_map)[:, 0],
-                  matvec(geo_t, lin.grad_direction), matvec(e5t, lin.grad_magnitude),
-                  jr * lin.rest_residual[:, None]), axis=1)
+                  matvec(stem_end_t, lin.grad_direction), matvec(stem_map5_t, lin.grad_magnitude),
+                  rest_row * lin.rest_residual[:, None]), axis=1)
     return h, g
 
 
@@ -198,24 +200,24 @@ def normal_equations(ctx: Context, lin: Linearisation, block_weights: Array,
     direction, magnitude and rest blocks' together."""
     m = block_weights.shape[0]
     # K = blockdiag(N_M / s_M^2 + N_D / s_D^2, 1 / s_R^2) over (z, -(l - rho), -c, rest)
-    k6 = np.zeros((m, 6, 6))
-    k6[:, :5, :5] = lin.gram * block_weights[:, MAGNITUDE, None, None]
-    k6[:, :3, :3] += ctx.direction_normal * block_weights[:, DIRECTION, None, None]
-    k6[:, 5, 5] = block_weights[:, REST]
-    gam6 = np.empty((m, 6))
-    gam6[:, :5] = lin.grad_magnitude * block_weights[:, MAGNITUDE, None]
-    gam6[:, :3] += lin.grad_direction * block_weights[:, DIRECTION, None]
-    gam6[:, 5] = lin.rest_residual * block_weights[:, REST]
+    normal6 = np.zeros((m, 6, 6))
+    normal6[:, :5, :5] = lin.gram * block_weights[:, MAGNITUDE, None, None]
+    normal6[:, :3, :3] += ctx.direction_normal * block_weights[:, DIRECTION, None, None]
+    normal6[:, 5, 5] = block_weights[:, REST]
+    gradient6 = np.empty((m, 6))
+    gradient6[:, :5] = lin.grad_magnitude * block_weights[:, MAGNITUDE, None]
+    gradient6[:, :3] += lin.grad_direction * block_weights[:, DIRECTION, None]
+    gradient6[:, 5] = lin.rest_residual * block_weights[:, REST]
     map_t = lin.stem_map.transpose(0, 2, 1)
     # H_DMR = E' K E, g_DMR = E' gamma
-    h_dmr = map_t @ k6 @ lin.stem_map
-    g_dmr = matvec(map_t, gam6)
+    h_dmr = map_t @ normal6 @ lin.stem_map
+    g_dmr = matvec(map_t, gradient6)
     h_t = ctx.torque_normal * block_weights[:, TORQUE, None, None]
     g_t = ((lin.grad_torque * block_weights[:, TORQUE, None])[:, None, :] @ ctx.torque_map)[:, 0]
     # H = H_T + H_DMR + diag(w_prior)
-    hh = h_dmr + h_t
-    diagonal(hh)[:] += prior_weights
-    return hh, g_dmr + g_t + prior_gradient, (h_t, g_t, h_dmr, g_dmr)
+    normal = h_dmr + h_t
+    diagonal(normal)[:] += prior_weights
+    return normal, g_dmr + g_t + prior_gradient, (h_t, g_t, h_dmr, g_dmr)
 
 
 def rescale(ctx: Context, opts: FusedOptions, hinv: Array | None, lin: Linearisation,
@@ -225,24 +227,25 @@ def rescale(ctx: Context, opts: FusedOptions, hinv: Array | None, lin: Linearisa
     dof = ctx.residual_counts
     if hinv is not None:
         m = hinv.shape[0]
-        e5 = lin.stem_map[:, :5]
-        p5 = e5 @ hinv @ e5.transpose(0, 2, 1)
+        stem_map5 = lin.stem_map[:, :5]
+        hinv_v = stem_map5 @ hinv @ stem_map5.transpose(0, 2, 1)
         share = np.empty((m, 3))
         # tr(H^-1 H_b) per block
         share[:, 0] = vecdot(hinv.reshape(m, -1), ctx.torque_normal.reshape(m, -1))
-        share[:, 1] = vecdot(p5[:, :3, :3].reshape(m, -1), ctx.direction_normal.reshape(m, -1))
-        share[:, 2] = vecdot(p5.reshape(m, -1), lin.gram.reshape(m, -1))
+        share[:, 1] = vecdot(hinv_v[:, :3, :3].reshape(m, -1), ctx.direction_normal.reshape(m, -1))
+        share[:, 2] = vecdot(hinv_v.reshape(m, -1), lin.gram.reshape(m, -1))
         share *= ctx.block_use[:3] / scales[:, :3]
         dof = np.maximum(dof - share, 1.0)
     # the magnitude block at its own best (l - rho, c), the rest of x held: nominal k and l
     # are priors, and a residual they alone cause is no evidence of a noisy block
     # (the 2x2 normal equations of those two, with a relative ridge of TINY)
-    g6 = lin.gram6
-    g22 = g6[:, 3:5, 3:5] + (TINY * (g6[:, 3, 3] + g6[:, 4, 4] + TINY))[:, None, None] * _EYE2
+    gram6 = lin.gram6
+    ridge = TINY * (gram6[:, 3, 3] + gram6[:, 4, 4] + TINY)
+    profiled_normal = gram6[:, 3:5, 3:5] + ridge[:, None, None] * _EYE2
     w = lin.model_coords.copy()
-    w[:, 3:5] -= solve(g22, lin.grad_magnitude[:, 3:5, None])[..., 0]
+    w[:, 3:5] -= solve(profiled_normal, lin.grad_magnitude[:, 3:5, None])[..., 0]
     chi2 = lin.chi2[:, :3].copy()
-    chi2[:, 2] = vecdot(matvec(g6, w), w)
+    chi2[:, 2] = vecdot(matvec(gram6, w), w)
     # as the raw samples' would be: the scatter of the samples about their bin's mean is
     # white noise at the level measured from those samples
     chi2 += ctx.within_counts
@@ -328,11 +331,11 @@ def steps(ctx: Context, opts: FusedOptions) -> Step:
         # only its r_O columns, for the covariance)
         rhs = np.empty((m, N_PARAMS, 4 if it == last else N_PARAMS + 1))
         rhs[:, :, 1:] = _EYE_X[:, :3] if it == last else _EYE_X
-        hh, rhs[:, :, 0], pieces = normal_equations(ctx, lin, use / scales, prior_w, prior_g)
+        normal, rhs[:, :, 0], pieces = normal_equations(ctx, lin, use / scales, prior_w, prior_g)
         if first is None:
             first = (lin, scales)
         # H [dx, H^-1] = [-g, I]
-        sol = solve(hh, rhs)
+        sol = solve(normal, rhs)
         hinv = sol[:, :, 1:]
         step = -sol[:, :, 0]
         length = np.sqrt(vecdot(step[:, R_O], step[:, R_O]))

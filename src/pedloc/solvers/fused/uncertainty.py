@@ -98,18 +98,18 @@ def uncertainty(ctx: Context, step: Step, opts: FusedOptions) -> Uncertainty:
         pieces = normal_equations(ctx, lin, 1.0 / scales, step.prior_weights,
                                   step.prior_gradient)[2]
     h_t, g_t, h_dmr, g_dmr = pieces
-    jr = lin.stem_map[:, 5]
-    jw = jr / scales[:, REST, None]
+    rest_row = lin.stem_map[:, 5]
+    rest_row_w = rest_row / scales[:, REST, None]
     h_parts = np.empty((2 * m, N_PARAMS, N_PARAMS))
     # H_T + J_R' J_R / s_R^2; H_DMR
-    np.add(h_t, jw[:, :, None] * jr[:, None, :], out=h_parts[:m])
+    np.add(h_t, rest_row_w[:, :, None] * rest_row[:, None, :], out=h_parts[:m])
     h_parts[m:] = h_dmr
     diag = diagonal(h_parts)
     diag[:m] += step.prior_weights
     diag[m:] += step.prior_weights
     diag *= 1.0 + _PART_RIDGE
     rhs = np.empty((2 * m, N_PARAMS, 4))
-    rhs[:m, :, 0] = g_t + jw * lin.rest_residual[:, None] + step.prior_gradient
+    rhs[:m, :, 0] = g_t + rest_row_w * lin.rest_residual[:, None] + step.prior_gradient
     rhs[m:, :, 0] = g_dmr + step.prior_gradient
     rhs[:, :, 1:] = _RHS_RO
     sol = solve(h_parts, rhs)
