@@ -74,26 +74,33 @@ def diff(a: str, b: str) -> None:
 
 
 def _time_child(roots: list[str], method: str, repeats: int) -> dict[str, float]:
+    """Per pick in a batch (the fastest of `repeats` passes) and the median over the picks
+    of each one's fastest single fit: on a shared machine the fastest run is the one the
+    scheduler left alone."""
     from pedloc.solvers import get_method
 
     solver = get_method(method)
     out = {}
     for root in roots:
         windows, stems = load(root)
+        solver.fit_batch(windows, stems)          # warm the caches
         gc.collect()
+        gc.disable()
         batch = []
         for _ in range(repeats):
             t0 = time.perf_counter()
             solver.fit_batch(windows, stems)
             batch.append((time.perf_counter() - t0) / len(windows))
-        gc.collect()
         single = []
-        for _ in range(max(repeats // 5, 1)):
-            for w, s in zip(windows, stems, strict=True):
+        for w, s in zip(windows, stems, strict=True):
+            times = []
+            for _ in range(max(repeats // 2, 3)):
                 t0 = time.perf_counter()
                 solver.fit(w, s)
-                single.append(time.perf_counter() - t0)
-        out[f"{Path(root).name} batch ms/pick"] = 1e3 * float(np.median(batch))
+                times.append(time.perf_counter() - t0)
+            single.append(min(times))
+        gc.enable()
+        out[f"{Path(root).name} batch ms/pick"] = 1e3 * min(batch)
         out[f"{Path(root).name} single ms"] = 1e3 * float(np.median(single))
     return out
 
@@ -108,7 +115,7 @@ def timing(trees: list[str], roots: list[str], method: str, rounds: int, repeats
                 env=env, check=True, capture_output=True, text=True)
             results[tree].append(json.loads(proc.stdout.strip().splitlines()[-1]))
     keys = list(results[trees[0]][0])
-    print(f"{'median over ' + str(rounds) + ' rounds':32s}" + "".join(f"{t[-28:]:>30s}"
+    print(f"{'median of ' + str(rounds) + ' rounds':32s}" + "".join(f"{t[-28:]:>30s}"
                                                                        for t in trees) + "   ratio")
     for key in keys:
         meds = [float(np.median([r[key] for r in results[t]])) for t in trees]

@@ -265,25 +265,27 @@ def rescale(ctx: Context, opts: FusedOptions, hinv: Array | None, lin: Linearisa
     return out
 
 
-def objective(ctx: Context, lin: Linearisation, x: Array, scales: Array) -> Array:
-    """The objective the steps descend, at `x`, (m,):
-    ½ (Σ_b chi2_b / s_b² + Σ_k w_k (x_k − μ_k)²), the blocks in use with the scales and
-    held weights of the last step, the magnitude block from `lin`'s linear model and the
-    torque and direction blocks without their errors-in-variables terms (which shift only
-    their gradients)."""
+def objective(ctx: Context, lin: Linearisation, x: Array, scales: Array,
+              prior_weights: Array) -> Array:
+    """The objective the last step minimised, at `x`, (m,):
+    ½ (Σ_b chi2_b / s_b² + Σ_k w_k (x_k − μ_k)²), the blocks in use with the block scales,
+    held weights and prior weights of the last step, the magnitude block from `lin`'s
+    linear model and the torque and direction blocks without their errors-in-variables
+    terms (which shift only their gradients)."""
     coords, _, len0, _ = _coordinates(ctx, x)
     u = coords[:, None, :10]
     chi2 = np.empty((x.shape[0], 4))
+    # chi2_T, chi2_D = u' Q u
     chi2[:, :2] = vecdot(matvec(ctx.joint_forms, u), u)
-    w = coords[:, 7:13].copy()
-    w[:, :5] -= lin.model_point
-    chi2[:, MAGNITUDE] = vecdot(matvec(lin.gram6, w), w)
+    # chi2_M = w' V V' w, w = (v - v0, 1)
+    model_coords = coords[:, 7:13]
+    model_coords[:, :5] -= lin.model_point
+    chi2[:, MAGNITUDE] = vecdot(matvec(lin.gram6, model_coords), model_coords)
     rest = len0 - x[:, REST_LENGTH]
     chi2[:, REST] = rest * rest
-    # the priors' sum w (x - mu)^2 = (w r) . r
-    _, prior_g = priors(ctx.prior_weight, ctx.prior_mean, ctx.one_sided, x)
     prior_r = x - ctx.prior_mean
-    return np.asarray(0.5 * (vecdot(chi2, ctx.block_use / scales) + vecdot(prior_g, prior_r)))
+    return np.asarray(0.5 * (vecdot(chi2, ctx.block_use / scales)
+                             + vecdot(prior_weights * prior_r, prior_r)))
 
 
 @dataclass

@@ -71,7 +71,7 @@ def _fit_group(p: Packed, opts: FusedOptions) -> _Group:
     # the magnitude block's lag-1 autocorrelation at the last linearisation
     lag1 = vecdot(matvec(lin.lag6, lin.model_coords), lin.model_coords) / np.maximum(
         lin.chi2[:, MAGNITUDE] + ctx.within_counts[:, MAGNITUDE], TINY)
-    return _Group(x=xw, x_s0=x_s0, cost=objective(ctx, lin, x, step.scales), lag1=lag1,
+    return _Group(x=xw, x_s0=x_s0, cost=objective(ctx, lin, x, step.scales, step.prior_weights), lag1=lag1,
                   step=step, unc=unc, start_w=ctx.start[:, R_O] + origin, origin=origin,
                   sigma=p.sigma, direction_normal=ctx.direction_normal)
 
