@@ -86,7 +86,7 @@ class Flat:
 
     Nothing is centred here: every pass over the raw samples is either invariant to a
     constant (noise, acceleration) or takes the pick's point in {W} (the paper's MSE), and
-    centring on r_a0 is linear, so :func:`pack` applies it to the bin means.
+    centring on r_a0 is linear, so :func:`.bins.pack` applies it to the bin means.
 
     Attributes
     ----------
@@ -105,7 +105,7 @@ class Flat:
     starts, counts : ndarray of int, shape (m,)
         Each window's first sample and its number of samples.
     origin : ndarray, shape (m, 3)
-        r_a0 in {W} (where :func:`pack` centres), m.
+        r_a0 in {W} (where :func:`.bins.pack` centres), m.
     rot0 : ndarray, shape (m, 3, 3)
         The sensor's orientation at each window's first sample.
     k0, l0 : ndarray, shape (m,)
