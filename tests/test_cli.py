@@ -79,7 +79,7 @@ def test_fit_bad_inputs_one_line(capsys, tmp_path, tiny_dataset):
 
 def test_fit_threshold_not_reached_json(capsys, tmp_path, tiny_dataset):
     text = (tiny_dataset / "dataset.toml").read_text().replace("tension_threshold = 5.0",
-                                                               "tension_threshold = 500.0")
+                                                               "tension_threshold = 200.0")
     (tmp_path / "high.toml").write_text(text)
     code = main(["fit", str(tiny_dataset / "picks" / "p0.csv"), "--config",
                  str(tmp_path / "high.toml"), "--json"])

@@ -22,14 +22,14 @@ def test_example_config_reads():
 @pytest.mark.parametrize(
     ("replace", "match"),
     [
-        (("stiffness = 632.0", "stiffness = -1.0"), r"\[model\] stiffness: expected a positive number"),
+        (("stiffness = 632.0", "stiffness = -1.0"), r"\[model\] stiffness: expected a number from 10 to"),
         (("stiffness = 632.0", 'stiffness = "stiff"'), r"\[model\] stiffness: expected a number"),
-        (("rest_length = 0.08", "rest_length = 0"), r"\[model\] rest_length: expected a positive"),
+        (("rest_length = 0.08", "rest_length = 0"), r"\[model\] rest_length: expected a number from 0.005"),
         (("fruit_in_sensor = [0.0, 0.0, 0.12]", "fruit_in_sensor = [0.0, 0.12]"),
          r"\[model\] fruit_in_sensor: expected a list of 3 numbers"),
         (("force_sign = 1", "force_sign = 2"), r"\[signal\] force_sign: expected 1 or -1"),
         (("tension_threshold = 5.0", "tension_threshold = nan"),
-         r"\[signal\] tension_threshold: expected a finite number"),
+         r"\[signal\] tension_threshold: expected a number from 0.1 to 200 N"),
         (("rest_length = 0.08\n", ""), r"\[model\] rest_length: missing \(required\)"),
         (("[signal]", "[signal"), "not valid TOML"),
     ],

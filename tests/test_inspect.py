@@ -22,7 +22,7 @@ def test_inspect_csv_pick(tmp_path, capsys):
 
 def test_inspect_reports_missing_window(tmp_path, tiny_dataset):
     cfg_text = (tiny_dataset / "dataset.toml").read_text().replace("tension_threshold = 5.0",
-                                                                   "tension_threshold = 900.0")
+                                                                   "tension_threshold = 200.0")
     (tmp_path / "d.toml").write_text(cfg_text)
     report = describe_pick(tiny_dataset / "picks" / "p0.csv", read_config(tmp_path / "d.toml"))
     assert report.window is None

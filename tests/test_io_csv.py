@@ -131,7 +131,7 @@ HEADER = "trial,file,outcome,probe_x,probe_y,probe_z"
         (HEADER + "\np0,a.csv,success,0,0,0\np0,b.csv,failed,0,0,0\n",
          r"row 3: column trial: 'p0' repeats row 2"),
         (HEADER + ",stiffness\np0,a.csv,success,0,0,0,-3\n",
-         r"row 2: column stiffness: expected a positive number"),
+         r"row 2: column stiffness: expected a number from 10 to 100000 N/m"),
         ("", "empty file"),
     ],
     ids=["unknown-outcome", "missing-column", "bad-probe", "partial-probe", "duplicate",

@@ -9,7 +9,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError
+from .errors import ConfigError, describe_os_error
+from .limits import FRUIT_IN_SENSOR_MAX_M, check_in_range, check_vector_norm
 
 __all__ = [
     "Config",
@@ -58,6 +59,10 @@ class SignalConfig:
         A window with fewer samples is ``window_too_short``.
     min_still_samples : int
         Fewer still samples before the pull than this is ``no_still_segment``.
+    force_range_n, torque_range_nm : float or None
+        The sensor's rated range, N and N m: a sample with a force (torque) component
+        beyond it is saturated (see :func:`pedloc.window.saturated_samples`). ``None``:
+        unknown, and a sample far above the window's median tension counts as saturated.
     """
 
     tension_threshold: float = 5.0
@@ -66,21 +71,27 @@ class SignalConfig:
     tare_duration: float = 0.2
     min_window_samples: int = 10
     min_still_samples: int = 5
+    force_range_n: float | None = None
+    torque_range_nm: float | None = None
 
 
 @dataclass(frozen=True)
 class RobotConfig:
     """The arm, for picks that record joint angles.
 
+    There is no default arm: without a ``[robot]`` section ``model`` is empty, and a pick
+    that needs the arm is refused (:meth:`Config.require_robot`).
+
     Attributes
     ----------
     model : str
-        ``ur3e``, ``ur5e``, ``ur10e`` or ``ur16e``.
+        ``ur3e``, ``ur5e``, ``ur10e`` or ``ur16e``; empty when ``dataset.toml`` has no
+        ``[robot]`` section.
     flange_to_sensor : tuple of 6 floats
         {S} in ``tool0``: x, y, z (m), roll, pitch, yaw (rad), ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
     """
 
-    model: str = "ur5e"
+    model: str = ""
     flange_to_sensor: tuple[float, float, float, float, float, float] = (0.0,) * 6
 
 
@@ -128,6 +139,21 @@ class Config:
     ros: RosConfig = field(default_factory=RosConfig)
     path: Path | None = None
 
+    def require_robot(self, needed_by: str) -> RobotConfig:
+        """The ``[robot]`` section, for a pick that needs the arm (`needed_by` says which).
+
+        Raises
+        ------
+        ConfigError
+            If ``dataset.toml`` has no ``[robot]`` section (pedloc assumes no arm).
+        """
+        if not self.robot.model:
+            where = self.path if self.path is not None else "dataset.toml"
+            raise ConfigError(
+                f"{where}: [robot]: missing; {needed_by} needs the arm's model and "
+                f"flange_to_sensor")
+        return self.robot
+
     def with_ros(self, **topics: str | None) -> Config:
         """A copy with some ROS names replaced (``None`` values are ignored)."""
         given = {k: v for k, v in topics.items() if v is not None}
@@ -142,6 +168,8 @@ _SECTIONS: dict[str, type[Any]] = {
 }
 
 _REQUIRED = {("model", "stiffness"), ("model", "rest_length"), ("model", "fruit_in_sensor")}
+#: Keys required once their section is given at all.
+_REQUIRED_IN_SECTION = {("robot", "model"), ("robot", "flange_to_sensor")}
 
 
 def _number(where: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -166,11 +194,12 @@ def _vector(where: str, value: Any, n: int) -> tuple[float, ...]:
 def _validate(src: str, section: str, key: str, value: Any) -> Any:
     where = f"{src}: [{section}] {key}"
     match (section, key):
-        case ("model", "stiffness") | ("model", "rest_length"):
-            return _number(where, value, positive=True)
+        case ("model", "stiffness") | ("model", "rest_length") | ("signal", "tension_threshold") \
+                | ("signal", "force_range_n") | ("signal", "torque_range_nm"):
+            return check_in_range(where, key, value)
         case ("model", "fruit_in_sensor"):
-            return _vector(where, value, 3)
-        case ("signal", "tension_threshold") | ("signal", "motion_threshold"):
+            return check_vector_norm(where, _vector(where, value, 3), FRUIT_IN_SENSOR_MAX_M, "m")
+        case ("signal", "motion_threshold"):
             return _number(where, value, positive=True)
         case ("signal", "tare_duration"):
             return _number(where, value, positive=True)
@@ -183,7 +212,7 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
                 raise ConfigError(f"{where}: expected a positive integer, found {value!r}")
             return value
         case ("robot", "model"):
-            if not isinstance(value, str):
+            if not isinstance(value, str) or not value.strip():
                 raise ConfigError(f"{where}: expected a robot model name, found {value!r}")
             return value.lower()
         case ("robot", "flange_to_sensor"):
@@ -217,6 +246,10 @@ def config_from_mapping(data: dict[str, Any], *, source: str = "dataset.toml") -
     for section, key in sorted(_REQUIRED):
         if key not in data.get(section, {}):
             raise ConfigError(f"{source}: [{section}] {key}: missing (required)")
+    for section, key in sorted(_REQUIRED_IN_SECTION):
+        if section in data and key not in data[section]:
+            raise ConfigError(f"{source}: [{section}] {key}: missing (required once "
+                              f"[{section}] is given)")
     for name in data:
         if name not in _SECTIONS:
             warnings.warn(f"{source}: [{name}]: unknown section, ignored", stacklevel=2)
@@ -233,13 +266,21 @@ def read_config(path: str | Path) -> Config:
     """
     path = Path(path)
     try:
+        if path.is_dir():
+            raise ConfigError(f"{path}: is a directory, expected dataset.toml")
+        if path.exists() and not path.is_file():  # a FIFO or a device would block or never end
+            raise ConfigError(f"{path}: not a regular file, expected dataset.toml")
         text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise ConfigError(f"{path}: is a directory, expected dataset.toml") from None
+    except PermissionError:
+        raise ConfigError(f"{path}: permission denied (cannot read dataset.toml)") from None
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a UTF-8 text file") from None
+    except OSError as exc:  # a symlink loop, an I/O error
+        raise ConfigError(f"{path}: cannot be read ({describe_os_error(exc)})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

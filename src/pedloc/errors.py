@@ -6,7 +6,10 @@ message that names the file, the row or topic, and the field.
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "DataError", "FitError", "PedlocError"]
+import errno
+import os
+
+__all__ = ["ConfigError", "DataError", "FitError", "PedlocError", "UsageError", "describe_os_error"]
 
 
 class PedlocError(Exception):
@@ -43,3 +46,33 @@ class FitError(PedlocError, RuntimeError):
     """A pick was read but cannot be localised (e.g. the tension threshold is never reached)."""
 
     status = "fit_failed"
+
+
+class UsageError(PedlocError, TypeError, ValueError):
+    """The Python API was called wrongly: a wrong type, ``None``, or sequences of different
+    lengths (a ``TypeError`` and a ``ValueError``, so either ``except`` catches it)."""
+
+    status = "bad_input"
+
+
+def describe_os_error(exc: OSError) -> str:
+    """An operating-system error in words, without Python's ``[Errno N]`` or the path.
+
+    ``PermissionError(13, ...)`` becomes ``"permission denied"``; a symlink loop
+    ``"a loop of symbolic links"``; anything else the system's own text, lower-cased.
+    """
+    code = exc.errno
+    if isinstance(exc, PermissionError) or code in (errno.EACCES, errno.EPERM):
+        return "permission denied"
+    if code == errno.ELOOP or "symlink loop" in str(exc).lower():
+        return "a loop of symbolic links"
+    if isinstance(exc, FileNotFoundError):
+        return "no such file"
+    if isinstance(exc, IsADirectoryError):
+        return "is a directory"
+    if isinstance(exc, NotADirectoryError):
+        return "a part of the path is not a directory"
+    if code is not None:
+        return os.strerror(code).lower()
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__

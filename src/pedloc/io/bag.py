@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import Config, RosConfig
-from ..errors import ConfigError, DataError, PedlocError
+from ..errors import ConfigError, DataError, PedlocError, describe_os_error
 from ..frames import QuaternionError, compose, normalize_quaternions, rpy_to_matrix
 from ..pick import Pick, StreamInfo, make_pick, stream_info
 from .align import AlignError, AlignReport, align_joints_to_wrench, align_pose_to_wrench
@@ -152,8 +152,19 @@ def _listing(names: Sequence[str]) -> str:
 
 
 def _reason(exc: BaseException) -> str:
-    """One line saying why a bag cannot be read: rosbags' own text, else the error's type."""
-    lines = str(exc).strip().splitlines()
+    """One line saying why a bag cannot be read: rosbags' own text, else the error's type
+    (an operating-system error, even one rosbags wrapped, in words, not ``[Errno N]``)."""
+    inner: BaseException | None = exc
+    while inner is not None:
+        if isinstance(inner, OSError):
+            return describe_os_error(inner)
+        inner = inner.__cause__ or inner.__context__
+    text = str(exc)
+    if "[Errno 13]" in text or "Permission denied" in text:
+        return "permission denied"
+    if "symlink loop" in text.lower():
+        return "a loop of symbolic links"
+    lines = text.strip().splitlines()
     first = lines[0].strip() if lines else ""
     if len(first) > 200:
         first = first[:197] + "..."
@@ -515,6 +526,7 @@ def read_bag_pick(path: str | Path, config: Config) -> Pick:
         if raw.pose_source == "joints":
             from ..kinematics import get_robot_model, sensor_pose_from_joints
 
+            config.require_robot(f"{path} (joint states on {raw.pose_topic})")
             try:
                 model = get_robot_model(config.robot.model)
             except ConfigError as exc:
@@ -525,6 +537,7 @@ def read_bag_pick(path: str | Path, config: Config) -> Pick:
         else:
             _, rot, pos, report = align_pose_to_wrench(wrench_t, pose_t, raw.pose[:, :3], raw.pose[:, 3:])
             if raw.pose_source == "tf":
+                config.require_robot(f"{path} (the flange pose on {raw.pose_topic})")
                 offset = np.asarray(config.robot.flange_to_sensor, dtype=float)
                 rot, pos = compose(rot, pos, rpy_to_matrix(offset[3:]), offset[:3])
     except AlignError as exc:

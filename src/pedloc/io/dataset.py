@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,8 +13,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import Config, read_config
-from ..errors import DataError
-from .csv_pick import read_csv_table
+from ..errors import DataError, describe_os_error
+from ..limits import check_in_range
 
 __all__ = ["OUTCOMES", "Dataset", "Trial", "read_dataset", "read_trials"]
 
@@ -116,7 +118,10 @@ def resolve_pick_path(root: Path, trial: Trial) -> Path:
     return root / rel
 
 
-def _optional_float(src: Path, row: int, name: str, text: str, *, positive: bool) -> float | None:
+def _optional_float(src: Path, row: int, name: str, text: str, *,
+                    checked: bool = False) -> float | None:
+    """A cell as a finite float (None when empty); `checked` cells (a physical parameter
+    overriding ``dataset.toml``) must also lie in :mod:`pedloc.limits`' range."""
     text = text.strip()
     if not text:
         return None
@@ -124,12 +129,67 @@ def _optional_float(src: Path, row: int, name: str, text: str, *, positive: bool
         value = float(text)
     except ValueError:
         raise DataError(f"{src}: row {row}: column {name}: expected a number, found {text!r}") from None
-    if not math.isfinite(value) or (positive and value <= 0):
-        raise DataError(
-            f"{src}: row {row}: column {name}: expected a {'positive' if positive else 'finite'} "
-            f"number, found {text!r}"
-        )
+    if checked:
+        return check_in_range(f"{src}: row {row}: column {name}", name, value, error=DataError)
+    if not math.isfinite(value):
+        raise DataError(f"{src}: row {row}: column {name}: expected a finite number, "
+                        f"found {text!r}")
     return value
+
+
+def _read_table(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
+    """Header and non-blank rows of a CSV file, each row with its file line (header = its own).
+
+    Raises
+    ------
+    DataError
+        ``unreadable`` for a missing, unreadable, binary, empty or malformed file, and for
+        a header that names a column twice.
+    """
+    try:
+        if path.exists() and not path.is_file() and not path.is_dir():
+            raise DataError(f"{path}: not a regular file, expected a CSV file",
+                            status="unreadable")
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such file", status="unreadable") from None
+    except IsADirectoryError:
+        raise DataError(f"{path}: is a directory, expected a CSV file", status="unreadable") from None
+    except OSError as exc:
+        raise DataError(f"{path}: cannot be read ({describe_os_error(exc)})",
+                        status="unreadable") from None
+    if b"\x00" in raw:
+        raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: byte {exc.start}: not UTF-8 text, expected a CSV file",
+                        status="unreadable") from None
+    rows: list[tuple[int, list[str]]] = []
+    reader = csv.reader(io.StringIO(text))
+    try:
+        while True:
+            first_line = reader.line_num + 1
+            try:
+                record = next(reader)
+            except StopIteration:
+                break
+            if record and any(c.strip() for c in record):
+                rows.append((first_line, record))
+    except csv.Error as exc:
+        raise DataError(f"{path}: line {reader.line_num}: not valid CSV ({exc})",
+                        status="unreadable") from None
+    if not rows:
+        raise DataError(f"{path}: empty file", status="unreadable")
+    header_line, header_cells = rows[0]
+    header = [h.strip() for h in header_cells]
+    seen: set[str] = set()
+    for name in header:
+        if name in seen:
+            raise DataError(f"{path}: row {header_line}: column {name!r} appears twice in the "
+                            f"header", status="unreadable")
+        seen.add(name)
+    return header, rows[1:]
 
 
 def _trial_row(path: Path, header: list[str], index: dict[str, int], raw: list[str], line: int,
@@ -158,7 +218,7 @@ def _trial_row(path: Path, header: list[str], index: dict[str, int], raw: list[s
     else:
         vals = []
         for col, txt in zip(("probe_x", "probe_y", "probe_z"), probe_txt, strict=True):
-            v = _optional_float(path, line, col, txt, positive=False)
+            v = _optional_float(path, line, col, txt)
             if v is None:
                 raise DataError(f"{path}: row {line}: column {col}: empty while the other "
                                 f"probe columns are given")
@@ -169,12 +229,11 @@ def _trial_row(path: Path, header: list[str], index: dict[str, int], raw: list[s
         file=file,
         outcome=outcome,  # type: ignore[arg-type]
         probe_w=probe,
-        pull_start_s=_optional_float(path, line, "pull_start", row.get("pull_start", ""),
-                                     positive=False),
+        pull_start_s=_optional_float(path, line, "pull_start", row.get("pull_start", "")),
         stiffness=_optional_float(path, line, "stiffness", row.get("stiffness", ""),
-                                  positive=True),
+                                  checked=True),
         rest_length=_optional_float(path, line, "rest_length", row.get("rest_length", ""),
-                                    positive=True),
+                                    checked=True),
         row=line,
     )
 
@@ -197,7 +256,7 @@ def read_trials(path: str | Path, *, strict: bool = True) -> tuple[Trial, ...]:
         `strict`).
     """
     path = Path(path)
-    header, rows = read_csv_table(path)
+    header, rows = _read_table(path)
     index = {name: i for i, name in enumerate(header)}
     missing = [c for c in TRIAL_COLUMNS if c not in index]
     if missing:
@@ -206,8 +265,7 @@ def read_trials(path: str | Path, *, strict: bool = True) -> tuple[Trial, ...]:
                         status="missing_stream")
     trials = []
     seen: dict[str, int] = {}
-    for i, raw in enumerate(rows):
-        line = i + 2
+    for line, raw in rows:
         try:
             trials.append(_trial_row(path, header, index, raw, line, seen))
         except DataError as exc:
@@ -241,4 +299,6 @@ def read_dataset(path: str | Path, *, strict: bool = True) -> Dataset:
     trials_path = root / "trials.csv"
     if not trials_path.exists():
         raise DataError(f"{trials_path}: no such file")
+    if not trials_path.is_file():
+        raise DataError(f"{trials_path}: not a regular file, expected trials.csv")
     return Dataset(root=root, config=config, trials=read_trials(trials_path, strict=strict))

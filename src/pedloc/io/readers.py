@@ -7,17 +7,36 @@ path: ``*.csv`` (pose or joint form), a ROS 2 bag directory (``metadata.yaml`` w
 
 from __future__ import annotations
 
+import os
+import stat
 from collections.abc import Callable
 from pathlib import Path
 
 from ..config import Config
-from ..errors import DataError
+from ..errors import DataError, PedlocError, describe_os_error
 from ..pick import Pick
 from .csv_pick import read_csv_pick
 
 __all__ = ["Reader", "read_pick", "reader_for"]
 
 Reader = Callable[[Path, Config], Pick]
+
+
+def _read_csv(path: Path, config: Config) -> Pick:
+    if _is_joint_form(path):
+        config.require_robot(f"{path} (a joint-form pick)")
+    return read_csv_pick(path, config)
+
+
+def _is_joint_form(path: Path) -> bool:
+    """Whether a pick CSV's header names joint angles and no pose (read from its first line)."""
+    try:
+        with path.open("rb") as fh:
+            first = fh.readline(65536).decode("utf-8", errors="replace")
+    except OSError:
+        return False  # the reader says why the file cannot be read
+    columns = {c.strip().lstrip("\ufeff") for c in first.split(",")}
+    return "q1" in columns and not columns & {"px", "qw"}
 
 
 def _read_bag(path: Path, config: Config) -> Pick:
@@ -35,14 +54,20 @@ def reader_for(path: str | Path) -> tuple[str, Reader]:
         ``unreadable`` when the path is none of the known forms.
     """
     p = Path(path)
-    if p.is_dir():
+    kind = _kind(p)
+    if kind == "other":
+        raise DataError(f"{p}: not a regular file or a ROS 2 bag folder (a FIFO, socket or "
+                        f"device is not read)", status="unreadable")
+    if kind == "dir":
+        if not os.access(p, os.R_OK | os.X_OK):
+            raise DataError(f"{p}: cannot be read (permission denied)", status="unreadable")
         if (p / "metadata.yaml").exists():
             return "ros2 bag", _read_bag
         raise DataError(f"{p}: a directory without metadata.yaml is not a ROS 2 bag",
                         status="unreadable")
     suffix = p.suffix.lower()
     if suffix == ".csv":
-        return "csv", read_csv_pick
+        return "csv", _read_csv
     if suffix == ".bag":
         return "ros1 bag", _read_bag
     if suffix in (".db3", ".mcap"):
@@ -70,7 +95,29 @@ def read_pick(path: str | Path, config: Config) -> Pick:
         ``estimates.csv`` status (``unreadable``, ``missing_stream``).
     """
     p = Path(path)
-    if not p.exists():
+    if _kind(p) == "missing":
         raise DataError(f"{p}: no such file", status="unreadable")
     _, reader = reader_for(p)
-    return reader(p, config)
+    try:
+        return reader(p, config)
+    except PedlocError:
+        raise
+    except OSError as exc:  # permission denied, a symlink loop, an I/O error
+        raise DataError(f"{p}: cannot be read ({describe_os_error(exc)})",
+                        status="unreadable") from None
+
+
+def _kind(path: Path) -> str:
+    """``file``, ``dir``, ``missing`` or ``other`` (FIFO, socket, device), without opening it."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        return "missing"
+    except OSError as exc:
+        raise DataError(f"{path}: cannot be read ({describe_os_error(exc)})",
+                        status="unreadable") from None
+    if stat.S_ISDIR(mode):
+        return "dir"
+    if stat.S_ISREG(mode):
+        return "file"
+    return "other"
