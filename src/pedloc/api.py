@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -9,7 +10,9 @@ from typing import Any
 import numpy as np
 
 from .config import Config
+from .errors import UsageError
 from .io import Dataset, Trial, read_pick
+from .limits import FRUIT_IN_SENSOR_MAX_M, check_in_range, check_vector_norm
 from .model import StemModel
 from .pick import Pick
 from .solvers import DEFAULT_METHOD, Estimate, get_method
@@ -20,21 +23,69 @@ __all__ = ["localize", "localize_many", "stem_for", "window_for"]
 
 def stem_for(config: Config, *, stiffness: float | None = None,
              rest_length: float | None = None) -> StemModel:
-    """The stem model from the configuration, with optional per-pick overrides."""
+    """The stem model from the configuration, with optional per-pick overrides.
+
+    Raises
+    ------
+    ConfigError
+        If k or l lies outside :mod:`pedloc.limits`' plausible range.
+    UsageError
+        If `config` is not a :class:`Config`.
+    """
+    _check_config(config)
+    k = config.model.stiffness if stiffness is None else stiffness
+    l = config.model.rest_length if rest_length is None else rest_length
     return StemModel(
-        stiffness=config.model.stiffness if stiffness is None else float(stiffness),
-        rest_length=config.model.rest_length if rest_length is None else float(rest_length),
+        stiffness=check_in_range("stiffness" if stiffness is not None else
+                                 f"{_source(config)}: [model] stiffness", "stiffness", k),
+        rest_length=check_in_range("rest_length" if rest_length is not None else
+                                   f"{_source(config)}: [model] rest_length", "rest_length", l),
     )
+
+
+def _source(config: Config) -> str:
+    return str(config.path) if config.path is not None else "config"
+
+
+def _check_config(config: Any) -> Config:
+    if not isinstance(config, Config):
+        raise UsageError(f"config: expected a pedloc Config (pedloc.read_config(path)), found "
+                         f"{'None' if config is None else 'a ' + type(config).__name__}")
+    return config
 
 
 def window_for(pick: Pick, config: Config, *, pull_start_s: float | None = None) -> Window:
-    """The pull window of `pick` under `config` (see :func:`pedloc.window.extract_window`)."""
-    return extract_window(
-        pick,
-        fruit_in_sensor=np.asarray(config.model.fruit_in_sensor, dtype=float),
-        signal=config.signal,
-        pull_start_s=pull_start_s,
-    )
+    """The pull window of `pick` under `config` (see :func:`pedloc.window.extract_window`).
+
+    Raises
+    ------
+    UsageError
+        If `pick` is not a :class:`Pick` or `config` not a :class:`Config`.
+    ConfigError
+        If ``fruit_in_sensor`` or ``tension_threshold`` is out of range.
+    """
+    _check_config(config)
+    if not isinstance(pick, Pick):
+        raise UsageError(f"pick: expected a pedloc Pick (pedloc.read_pick(path, config)), found "
+                         f"{'None' if pick is None else 'a ' + type(pick).__name__}")
+    if pull_start_s is not None and (isinstance(pull_start_s, bool)
+                                     or not isinstance(pull_start_s, int | float | np.number)):
+        raise UsageError(f"pull_start_s: expected a number of seconds or None, found "
+                         f"a {type(pull_start_s).__name__}")
+    src = _source(config)
+    fruit = tuple(float(v) for v in np.asarray(config.model.fruit_in_sensor, dtype=float).ravel())
+    if len(fruit) != 3:
+        raise UsageError(f"{src}: [model] fruit_in_sensor: expected 3 numbers, found {len(fruit)}")
+    check_vector_norm(f"{src}: [model] fruit_in_sensor", fruit, FRUIT_IN_SENSOR_MAX_M, "m")
+    check_in_range(f"{src}: [signal] tension_threshold", "tension_threshold",
+                   config.signal.tension_threshold)
+    with np.errstate(all="ignore"):  # a garbage sample overflows; the window leaves it out
+        return extract_window(
+            pick,
+            fruit_in_sensor=np.asarray(fruit, dtype=float),
+            signal=config.signal,
+            pull_start_s=pull_start_s,
+        )
 
 
 def localize(
@@ -75,7 +126,11 @@ def localize(
     WindowError
         The pick has no usable window (its ``status`` says why).
     """
+    _check_config(config)
     if not isinstance(pick, Pick):
+        if not isinstance(pick, str | os.PathLike) or (isinstance(pick, str) and not pick):
+            raise UsageError(f"pick: expected a pedloc Pick or the path of a recording, found "
+                             f"{'None' if pick is None else 'a ' + type(pick).__name__}")
         pick = read_pick(pick, config)
     window = window_for(pick, config, pull_start_s=pull_start_s)
     stem = stem_for(config, stiffness=stiffness, rest_length=rest_length)

@@ -19,7 +19,17 @@ from .errors import DataError, FitError
 from .frames import invert, transform_points, wrench_world_from_sensor
 from .pick import Pick
 
-__all__ = ["Window", "WindowError", "extract_window", "find_pull_start"]
+__all__ = [
+    "MAX_SATURATED_FRACTION",
+    "SPIKE_RATIO",
+    "Window",
+    "WindowError",
+    "extract_window",
+    "find_pull_start",
+    "robust_tare",
+    "saturated_samples",
+    "window_end",
+]
 
 Array = NDArray[np.float64]
 
@@ -58,6 +68,9 @@ class Window:
         Whether the start came from ``pull_start`` rather than the hand's motion.
     fruit_in_sensor : ndarray, shape (3,)
         r_a in {S}, m.
+    saturated_index : tuple of int
+        Pick indices between ``start_index`` and ``end_index`` left out of the window as
+        saturated (:func:`saturated_samples`); empty for a clean pull.
     """
 
     stamp_s: Array
@@ -73,6 +86,7 @@ class Window:
     n_still: int
     pull_start_given: bool
     fruit_in_sensor: Array
+    saturated_index: tuple[int, ...] = ()
 
     @property
     def n_samples(self) -> int:
@@ -205,12 +219,15 @@ def extract_window(
         raise WindowError(
             f"{where}: {n_still} still sample(s) before the pull at t = {t[start]:.4g} s, need "
             f"{signal.min_still_samples} to tare on", status="no_still_segment")
-    tare_f = pick.force_s[tare_from:start].mean(axis=0)
-    tare_tau = pick.torque_s[tare_from:start].mean(axis=0)
+    tare_f, tare_tau = robust_tare(pick.force_s[tare_from:start], pick.torque_s[tare_from:start],
+                                   signal, where=f"{where}: the still hand before t = "
+                                                 f"{t[start]:.4g} s")
     force_s = pick.force_s[start:] - tare_f
-    magnitude = np.linalg.norm(force_s, axis=1)
-    reached = np.flatnonzero(magnitude >= signal.tension_threshold)
-    if reached.size == 0:
+    end_rel, saturated = window_end(force_s, pick.torque_s[start:] - tare_tau,
+                                    pick.force_s[start:], pick.torque_s[start:], signal)
+    if end_rel is None:
+        with np.errstate(over="ignore", invalid="ignore"):
+            magnitude = np.where(saturated, 0.0, np.linalg.norm(force_s, axis=1))
         if pick.pose_end_s is not None:
             raise DataError(
                 f"{where}: the pose stream ends at t = {pick.pose_end_s:.4g} s, before the "
@@ -220,16 +237,23 @@ def extract_window(
             f"{where}: tared |F| peaks at {magnitude.max():.3g} N after the pull's start at "
             f"t = {t[start]:.4g} s, never reaching {signal.tension_threshold:g} N",
             status="threshold_not_reached")
-    end = start + int(reached[0])
-    n = end - start + 1
+    end = start + end_rel
+    kept = np.flatnonzero(~saturated[: end - start + 1])
+    n_saturated = end - start + 1 - kept.size
+    if n_saturated > (end - start + 1) * MAX_SATURATED_FRACTION:
+        raise WindowError(
+            f"{where}: {n_saturated} of the window's {end - start + 1} samples (t = "
+            f"{t[start]:.4g}–{t[end]:.4g} s) are saturated, more than "
+            f"{MAX_SATURATED_FRACTION:.0%} can be left out", status="saturated")
+    n = kept.size
     if n < signal.min_window_samples:
         raise WindowError(
             f"{where}: the window holds {n} sample(s) (t = {t[start]:.4g}–{t[end]:.4g} s), need "
             f"{signal.min_window_samples}", status="window_too_short")
-    sl = slice(start, end + 1)
+    sl = start + kept
     rot = pick.sensor2world_rot[sl]
     pos = pick.sensor2world_pos[sl]
-    force_w, torque_w = wrench_world_from_sensor(rot, pos, force_s[:n], pick.torque_s[sl] - tare_tau)
+    force_w, torque_w = wrench_world_from_sensor(rot, pos, force_s[kept], pick.torque_s[sl] - tare_tau)
     r_a = np.asarray(fruit_in_sensor, dtype=float)
     return Window(
         stamp_s=t[sl].copy(),
@@ -245,4 +269,134 @@ def extract_window(
         n_still=n_still,
         pull_start_given=pull_start_s is not None,
         fruit_in_sensor=r_a.copy(),
+        saturated_index=tuple(int(i) for i in start + np.flatnonzero(saturated[: end - start + 1])),
     )
+
+
+# --- saturation: samples beyond the sensor's range, or lone spikes, are left out ---------
+
+#: Without a rated range, a tared |F| (|τ|) above this many times the window's median is saturated.
+SPIKE_RATIO = 100.0
+#: A window with more saturated samples than this fraction is ``saturated`` rather than thinned.
+MAX_SATURATED_FRACTION = 0.25
+#: Lever arm (m) that turns a force scale into a torque scale: the fruit is held within
+#: 0.5 m of the sensor (:data:`pedloc.limits.FRUIT_IN_SENSOR_MAX_M`).
+_LEVER_M = 0.5
+
+
+def _rated_saturation(force_s: Array, torque_s: Array, signal: SignalConfig) -> NDArray[np.bool_]:
+    """Samples with a recorded force or torque component at or beyond the sensor's rated range."""
+    out = np.zeros(force_s.shape[0], dtype=bool)
+    if signal.force_range_n is not None:
+        out |= (np.abs(force_s) >= signal.force_range_n).any(axis=1)
+    if signal.torque_range_nm is not None:
+        out |= (np.abs(torque_s) >= signal.torque_range_nm).any(axis=1)
+    return out
+
+
+def saturated_samples(force_tared_s: ArrayLike, torque_tared_s: ArrayLike,
+                      force_s: ArrayLike, torque_s: ArrayLike, signal: SignalConfig,
+                      *, end: int | None = None) -> NDArray[np.bool_]:
+    """Which samples are saturated.
+
+    With ``[signal] force_range_n`` / ``torque_range_nm`` (the sensor's rated range): a
+    sample whose recorded force (torque) has a component at or beyond it. Without them:
+    a sample among the first ``end + 1`` whose tared |F| is more than :data:`SPIKE_RATIO`
+    (100) times the median tared |F| of those samples, or whose tared |τ| is more than 100
+    times their median |τ|. The medians are taken at least half the tension threshold
+    (and that times 0.5 m for torque), the median of a steady ramp up to the threshold,
+    so that a pull whose early samples are near zero does not call its own last sample a
+    spike.
+
+    Parameters
+    ----------
+    force_tared_s, torque_tared_s : array_like, shape (n, 3)
+        Tared force (N) and torque (N m) in {S}.
+    force_s, torque_s : array_like, shape (n, 3)
+        The same as recorded (before the tare), for the rated range.
+    signal : SignalConfig
+    end : int, optional
+        The window's last sample (index into the arrays); all samples when omitted.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    f = np.asarray(force_s, dtype=float)
+    tau = np.asarray(torque_s, dtype=float)
+    if signal.force_range_n is not None or signal.torque_range_nm is not None:
+        return _rated_saturation(f, tau, signal)
+    with np.errstate(over="ignore", invalid="ignore"):
+        mag = np.linalg.norm(np.asarray(force_tared_s, dtype=float), axis=1)
+        tmag = np.linalg.norm(np.asarray(torque_tared_s, dtype=float), axis=1)
+    stop = mag.size if end is None else end + 1
+    floor = 0.5 * signal.tension_threshold
+    med_f = max(float(np.median(mag[:stop])), floor)
+    med_t = max(float(np.median(tmag[:stop])), floor * _LEVER_M)
+    out = np.zeros(mag.size, dtype=bool)
+    with np.errstate(over="ignore", invalid="ignore"):
+        out[:stop] = (mag[:stop] > SPIKE_RATIO * med_f) | (tmag[:stop] > SPIKE_RATIO * med_t)
+    return out
+
+
+def window_end(force_tared_s: Array, torque_tared_s: Array, force_s: Array, torque_s: Array,
+               signal: SignalConfig) -> tuple[int | None, NDArray[np.bool_]]:
+    """The window's last sample and the saturated samples, from the pull's start on.
+
+    The window ends at the first sample that is not saturated and whose tared |F| reaches
+    the threshold; saturated samples up to it are left out (so a lone spike neither ends
+    the window nor enters the fit). Without a rated range, the spike test depends on the
+    window, so the two are found together: cut, test, and cut again without the spikes.
+
+    Returns
+    -------
+    (end, saturated) : int or None, ndarray of bool, shape (n,)
+        ``end`` indexes the arrays (None: the threshold is never reached by a clean sample).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        mag = np.linalg.norm(force_tared_s, axis=1)
+    saturated = _rated_saturation(force_s, torque_s, signal)
+    rated = signal.force_range_n is not None or signal.torque_range_nm is not None
+    for _ in range(8):
+        reached = np.flatnonzero((mag >= signal.tension_threshold) & ~saturated)
+        if reached.size == 0:
+            return None, saturated
+        end = int(reached[0])
+        if rated:
+            return end, saturated
+        clean = ~saturated[: end + 1]
+        spikes = saturated_samples(force_tared_s[: end + 1][clean], torque_tared_s[: end + 1][clean],
+                                   force_s[: end + 1][clean], torque_s[: end + 1][clean], signal)
+        if not spikes.any():
+            return end, saturated
+        idx = np.flatnonzero(clean)[spikes]
+        saturated = saturated.copy()
+        saturated[idx] = True
+    return end, saturated
+
+
+def robust_tare(force_s: Array, torque_s: Array, signal: SignalConfig,
+                *, where: str) -> tuple[Array, Array]:
+    """The mean force and torque of the still hand, without saturated samples.
+
+    A still hand's wrench varies by the sensor's noise, far less than the tension
+    threshold (else the window would end before the pull began): a sample whose force
+    lies more than the threshold from the segment's median (its torque more than the
+    threshold times 0.5 m), or beyond the rated range, is left out of the mean.
+
+    Raises
+    ------
+    WindowError
+        ``saturated`` if fewer than half of the still samples are left.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        dev_f = np.linalg.norm(force_s - np.median(force_s, axis=0), axis=1)
+        dev_t = np.linalg.norm(torque_s - np.median(torque_s, axis=0), axis=1)
+    bad = _rated_saturation(force_s, torque_s, signal)
+    bad |= ~(dev_f <= signal.tension_threshold)
+    bad |= ~(dev_t <= signal.tension_threshold * _LEVER_M)
+    keep = ~bad
+    if 2 * int(keep.sum()) < keep.size:
+        raise WindowError(f"{where}: {int(bad.sum())} of {keep.size} still samples are saturated "
+                          f"or spiked, too few left to tare on", status="saturated")
+    return force_s[keep].mean(axis=0), torque_s[keep].mean(axis=0)

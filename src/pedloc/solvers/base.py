@@ -261,7 +261,8 @@ class CheckedMethod:
         check_window(window)
         check_stem(stem)
         self._check_options(options)
-        return check_estimate(self.method.fit(window, stem, **options))
+        with np.errstate(all="ignore"):  # overflow in garbage data: check_estimate names it
+            return check_estimate(self.method.fit(window, stem, **options))
 
     def fit_batch(self, windows: Sequence[Window], stems: Sequence[StemModel],
                   **options: Any) -> list[Estimate]:
@@ -278,4 +279,6 @@ class CheckedMethod:
         self._check_options(options)
         if not windows:
             return []
-        return [check_estimate(e) for e in self.method.fit_batch(windows, stems, **options)]
+        with np.errstate(all="ignore"):
+            estimates = self.method.fit_batch(windows, stems, **options)
+        return [check_estimate(e) for e in estimates]
