@@ -7,6 +7,8 @@ or configuration.
 from __future__ import annotations
 
 import argparse
+import codecs
+import contextlib
 import json
 import math
 import sys
@@ -21,6 +23,7 @@ from . import __version__
 from .config import Config, read_config
 from .errors import ConfigError, PedlocError
 from .io import Trial, read_trials
+from .limits import check_in_range
 from .solvers import DEFAULT_METHOD, METHODS, Estimate
 
 __all__ = ["main"]
@@ -84,16 +87,21 @@ def _finite(x: float | None) -> float | None:
 
 
 def estimate_record(est: Estimate) -> dict[str, Any]:
-    """An estimate as a JSON-ready dict (keys include SPEC.md's estimates.csv fields)."""
+    """An estimate as a JSON-ready dict (keys include SPEC.md's estimates.csv fields).
+
+    Strict JSON: a number that is not finite is ``null``, and so are the estimate's
+    coordinates and fit columns when the status is not ``ok`` (as in ``estimates.csv``).
+    """
     w = est.window
-    x, y, z = (float(v) for v in est.position_w)
+    ok = est.status == "ok"
+    x, y, z = (_finite(float(v)) if ok else None for v in est.position_w)
     return {
         "method": est.method,
         "status": est.status,
         "x": x, "y": y, "z": z,
-        "position_s0": [float(v) for v in est.position_s0],
-        "final_mse": float(est.final_mse),
-        "runtime_s": float(est.runtime_s),
+        "position_s0": [_finite(float(v)) if ok else None for v in est.position_s0],
+        "final_mse": _finite(float(est.final_mse)) if ok else None,
+        "runtime_s": _finite(float(est.runtime_s)),
         "n_samples": w.n_samples,
         "iterations": est.iterations,
         "restarts": est.restarts,
@@ -105,7 +113,8 @@ def estimate_record(est: Estimate) -> dict[str, Any]:
             "start_s": w.start_s, "end_s": w.end_s, "n_samples": w.n_samples,
             "duration_s": w.duration_s, "start_index": w.start_index,
             "end_index": w.end_index, "pull_start_given": w.pull_start_given,
-            "r_a0": [float(v) for v in w.fruit0_w],
+            "r_a0": [_finite(float(v)) for v in w.fruit0_w],
+            "saturated_samples": len(w.saturated_index),
         },
     }
 
@@ -122,6 +131,8 @@ def _print_estimate(est: Estimate, pick: str) -> None:
         ("r_a0 in {W}", f"x {a0[0]:+.4f}  y {a0[1]:+.4f}  z {a0[2]:+.4f}  m"),
         ("stem from fruit", f"{np.linalg.norm(p - a0) * 100:.2f} cm"),
         ("final MSE", f"{est.final_mse:.4g} N²"),
+        *([("saturated", f"{len(w.saturated_index)} sample(s) left out of the window")]
+          if w.saturated_index else []),
         ("window", f"t = {w.start_s:.4f} – {w.end_s:.4f} s, {w.n_samples} samples, "
                    f"{w.duration_s:.3f} s" + (" (pull_start given)" if w.pull_start_given else "")),
         ("iterations", f"{est.iterations} ({est.restarts} restart{'s' if est.restarts != 1 else ''})"),
@@ -145,6 +156,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
     trial = _trial_for(pick_path, Path(args.config))
     pull_start = args.pull_start if args.pull_start is not None else (
         trial.pull_start_s if trial else None)
+    for flag, name in (("--stiffness", "stiffness"), ("--rest-length", "rest_length")):
+        if getattr(args, name) is not None:
+            check_in_range(flag, name, getattr(args, name))
     stiffness = args.stiffness if args.stiffness is not None else (trial.stiffness if trial else None)
     rest_length = args.rest_length if args.rest_length is not None else (
         trial.rest_length if trial else None)
@@ -155,13 +169,17 @@ def cmd_fit(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps({"status": exc.status, "message": str(exc), "x": None, "y": None,
                               "z": None, "final_mse": None, "runtime_s": None,
-                              "n_samples": None, "iterations": None, "converged": None}))
+                              "n_samples": None, "iterations": None, "converged": None},
+                             allow_nan=False))
         _error(str(exc))
-        return 1
+        return 2 if isinstance(exc, ConfigError) else 1
     if args.json:
-        print(json.dumps(estimate_record(est)))
-    else:
+        print(json.dumps(estimate_record(est), allow_nan=False))
+    elif est.status == "ok":
         _print_estimate(est, str(pick_path))
+    if est.status != "ok":
+        _error(f"{pick_path}: {est.status}: {est.message}")
+        return 1
     return 0
 
 
@@ -175,13 +193,6 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         out = Path(args.figure) if args.figure else Path(f"{Path(args.pick).name}.inspect.png")
         print(f"figure    {plot_pick(report, out)}")
     return 0
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -202,8 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--json", action="store_true", help="print one JSON object")
     fit.add_argument("--pull-start", type=float, metavar="S",
                      help="when the pull began (s, the pick's time base)")
-    fit.add_argument("--stiffness", type=_positive, metavar="N_PER_M", help="override k")
-    fit.add_argument("--rest-length", type=_positive, metavar="M", help="override l")
+    fit.add_argument("--stiffness", type=float, metavar="N_PER_M", help="override k")
+    fit.add_argument("--rest-length", type=float, metavar="M", help="override l")
     _topic_args(fit)
     fit.set_defaults(func=cmd_fit)
 
@@ -254,8 +265,33 @@ def _add_optional_commands(sub: Any) -> None:
     dem.set_defaults(func=demo.run)
 
 
+#: What a terminal that cannot show them (``PYTHONIOENCODING=ascii``) gets instead.
+_ASCII = {"²": "^2", "–": "-", "—": "-", "−": "-", "×": "x", "≥": ">=", "≤": "<=", "±": "+/-",
+          "µ": "u", "°": " deg", "τ": "tau", "Σ": "sum", "‖": "|", "→": "->", "…": "..."}
+
+
+def _ascii_fallback(exc: UnicodeError) -> tuple[str, int]:
+    if not isinstance(exc, UnicodeEncodeError):
+        raise exc
+    text = exc.object[exc.start:exc.end]
+    return "".join(_ASCII.get(c, "?") for c in text), exc.end
+
+
+codecs.register_error("pedloc-ascii", _ascii_fallback)
+
+
+def _degrade_gracefully() -> None:
+    """Let stdout and stderr write what their encoding cannot (``²`` becomes ``^2``)."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            with contextlib.suppress(ValueError, OSError):  # a detached or closed stream
+                reconfigure(errors="pedloc-ascii")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``pedloc`` command; returns the exit code."""
+    _degrade_gracefully()
     warnings.showwarning = _show_warning
     parser = build_parser()
     args = parser.parse_args(argv)

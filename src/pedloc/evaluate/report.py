@@ -69,7 +69,8 @@ def _num(value: float | int | None) -> str:
 
 
 def estimate_row(result: PickResult) -> dict[str, str]:
-    """One ``estimates.csv`` row: empty cells where a value does not apply."""
+    """One ``estimates.csv`` row: empty cells where a value does not apply (the estimate's
+    coordinates and fit columns of a pick that is not ``ok``, SPEC.md)."""
     est, win = result.estimate, result.window
     row = dict.fromkeys(ESTIMATE_COLUMNS, "")
     row.update(trial=result.trial.name, outcome=result.outcome, method=result.method,
@@ -79,7 +80,7 @@ def estimate_row(result: PickResult) -> dict[str, str]:
         row.update(n_samples=_num(win.n_samples), window_start_s=_num(win.start_s),
                    window_end_s=_num(win.end_s), window_duration_s=_num(win.duration_s),
                    a0_x=_num(a0[0]), a0_y=_num(a0[1]), a0_z=_num(a0[2]))
-    if est is not None:
+    if est is not None and result.ok:
         p, s0 = est.position_w, est.position_s0
         row.update(
             x=_num(p[0]), y=_num(p[1]), z=_num(p[2]),

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..api import stem_for, window_for
-from ..errors import ConfigError, PedlocError
+from ..errors import ConfigError, PedlocError, describe_os_error
 from ..io import Dataset, Trial, read_dataset, read_pick
 from ..io.atomic import atomic_folder
 from ..model import StemModel
@@ -153,6 +153,9 @@ def _failure(trial: Trial, method: str, exc: BaseException, *, stage: str,
     elif stage == "read" and isinstance(exc, ImportError):
         status = "unreadable"
         message = f"{trial.file}: no reader for this recording form is installed ({exc})"
+    elif isinstance(exc, OSError):
+        status = "unreadable"
+        message = f"{trial.file}: cannot be read ({describe_os_error(exc)})"
     elif stage == "read":
         status, message = "unreadable", f"{trial.file}: {type(exc).__name__}: {exc}"
     else:

@@ -109,12 +109,21 @@ def resolve_pick_path(root: Path, trial: Trial) -> Path:
         raise DataError(f"{where}: {trial.file!r} is an absolute path; it must be relative to "
                         f"the dataset folder", status="outside_dataset")
     base = root.resolve()
-    path = (base / rel).resolve()
+    try:
+        path = (base / rel).resolve()
+    except (RuntimeError, OSError):  # Python says "Symlink loop from ..."
+        raise DataError(f"{where}: {trial.file!r} cannot be read (a loop of symbolic links)",
+                        status="unreadable") from None
     if path != base and base not in path.parents:
         raise DataError(f"{where}: {trial.file!r} points outside the dataset folder",
                         status="outside_dataset")
-    if not path.exists():
-        raise DataError(f"{where}: {trial.file!r} does not exist", status="unreadable")
+    try:
+        path.stat()
+    except FileNotFoundError:
+        raise DataError(f"{where}: {trial.file!r} does not exist", status="unreadable") from None
+    except OSError as exc:
+        raise DataError(f"{where}: {trial.file!r} cannot be read ({describe_os_error(exc)})",
+                        status="unreadable") from None
     return root / rel
 
 
