@@ -75,10 +75,13 @@ def _trial_for(pick_path: Path, config_path: Path) -> Trial | None:
         trials = read_trials(trials_path)
     except PedlocError:
         return None
-    target = pick_path.resolve()
-    for trial in trials:
-        if (config_path.parent / trial.file).resolve() == target:
-            return trial
+    try:
+        target = pick_path.resolve()
+        for trial in trials:
+            if (config_path.parent / trial.file).resolve() == target:
+                return trial
+    except (RuntimeError, OSError):  # a symlink loop: the reader says so in one line
+        return None
     return None
 
 
