@@ -15,7 +15,7 @@ Quick use::
 
 from .api import localize, localize_many, stem_for, window_for
 from .config import Config, read_config
-from .errors import ConfigError, DataError, FitError, PedlocError
+from .errors import ConfigError, DataError, FitError, PedlocError, UsageError
 from .io import Dataset, Trial, read_dataset, read_pick
 from .model import StemModel
 from .pick import Pick
@@ -37,6 +37,7 @@ __all__ = [
     "Pick",
     "StemModel",
     "Trial",
+    "UsageError",
     "Window",
     "WindowError",
     "__version__",

@@ -62,7 +62,8 @@ class Estimate:
     converged : bool
         Whether the solver met its convergence criterion.
     status : str
-        ``"ok"``.
+        ``"ok"``, or why the estimate is not usable (``non_finite``, ``diverged``: see
+        :data:`STATUSES` and :func:`check_estimate`).
     message : str
         The solver's last word.
     window : Window
