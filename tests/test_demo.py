@@ -39,7 +39,7 @@ def test_small_demo_writes_and_compares(tmp_path):
 def test_demo_refuses_a_foreign_dataset_folder(tmp_path):
     (tmp_path / "demo" / "dataset").mkdir(parents=True)
     (tmp_path / "demo" / "dataset" / "data.csv").write_text("mine")
-    with pytest.raises(ConfigError, match="not a simulated dataset"):
+    with pytest.raises(ConfigError, match=r"not a pedloc output \(first: dataset/data.csv\)"):
         run_demo(tmp_path / "demo", n_success=2, n_failed=1, echo=lambda _: None)
     assert (tmp_path / "demo" / "dataset" / "data.csv").read_text() == "mine"
 

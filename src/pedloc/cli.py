@@ -21,6 +21,7 @@ from . import __version__
 from .config import Config, read_config
 from .errors import ConfigError, PedlocError
 from .io import Trial, read_trials
+from .io.atomic import Terminated, handle_interrupts
 from .solvers import DEFAULT_METHOD, METHODS, Estimate
 
 __all__ = ["main"]
@@ -137,6 +138,21 @@ def _print_estimate(est: Estimate, pick: str) -> None:
         print(f"{key:<{width}}  {value}")
 
 
+def _with_provenance(record: dict[str, Any], method: str, config: Config,
+                     stiffness: float | None, rest_length: float | None) -> dict[str, Any]:
+    """`record` with ``"provenance"``: the config hashed is the one the fit used, with
+    the command line's (or ``trials.csv``'s) stiffness and rest length in its model."""
+    from dataclasses import replace
+
+    from .provenance import provenance
+
+    given: dict[str, Any] = {k: v for k, v in (("stiffness", stiffness),
+                                               ("rest_length", rest_length)) if v is not None}
+    model = replace(config.model, **given)
+    return {**record, "provenance": provenance(method=method, options={},
+                                               config=replace(config, model=model))}
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     from .api import localize
 
@@ -153,26 +169,29 @@ def cmd_fit(args: argparse.Namespace) -> int:
                        stiffness=stiffness, rest_length=rest_length)
     except PedlocError as exc:
         if args.json:
-            print(json.dumps({"status": exc.status, "message": str(exc), "x": None, "y": None,
-                              "z": None, "final_mse": None, "runtime_s": None,
-                              "n_samples": None, "iterations": None, "converged": None}))
+            print(json.dumps(_with_provenance(
+                {"status": exc.status, "message": str(exc), "x": None, "y": None,
+                 "z": None, "final_mse": None, "runtime_s": None,
+                 "n_samples": None, "iterations": None, "converged": None},
+                args.method, config, stiffness, rest_length)))
         _error(str(exc))
         return 1
     if args.json:
-        print(json.dumps(estimate_record(est)))
+        print(json.dumps(_with_provenance(estimate_record(est), args.method, config,
+                                          stiffness, rest_length)))
     else:
         _print_estimate(est, str(pick_path))
     return 0
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from .inspect import describe_pick, format_report, plot_pick
+    from .inspect import describe_pick, figure_path, format_report, plot_pick
 
+    out = None if args.no_figure else figure_path(args.figure, args.pick)
     config = config_with_topics(read_config(args.config), args)
     report = describe_pick(args.pick, config, pull_start_s=args.pull_start)
     print(format_report(report))
-    if not args.no_figure:
-        out = Path(args.figure) if args.figure else Path(f"{Path(args.pick).name}.inspect.png")
+    if out is not None:
         print(f"figure    {plot_pick(report, out)}")
     return 0
 
@@ -216,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--pull-start", type=float, metavar="S",
                      help="when the pull began (s, the pick's time base)")
     ins.add_argument("--figure", metavar="PNG",
-                     help="where to write the figure (default: PICK name + .inspect.png)")
+                     help="where to write the figure: a file (.png, .pdf, .svg, ...) or a "
+                          "folder (default: PICK name + .inspect.png)")
     ins.add_argument("--no-figure", action="store_true", help="write no figure")
     _topic_args(ins)
     ins.set_defaults(func=cmd_inspect)
@@ -263,16 +283,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args))
+        with handle_interrupts():
+            return int(args.func(args))
     except ConfigError as exc:
         _error(str(exc))
         return 2
     except PedlocError as exc:
         _error(str(exc))
         return 1
-    except KeyboardInterrupt:
-        _error("interrupted")
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated): outputs untouched
+        terminated = isinstance(exc, Terminated)
+        _error(f"{'terminated (SIGTERM)' if terminated else 'interrupted'}; "
+               "unfinished output was removed, earlier output kept")
+        return 143 if terminated else 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,11 +11,10 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError
 from .evaluate import (
     Evaluation,
     evaluate_dataset,
@@ -24,16 +23,13 @@ from .evaluate import (
     summarize,
     write_evaluation,
 )
+from .io.atomic import atomic_folder
 from .solvers import DEFAULT_METHOD
 
 __all__ = ["DemoResult", "add_arguments", "demo_methods", "run", "run_demo"]
 
 #: The folder ``pedloc demo`` writes into by default (relative to the working directory).
 DEFAULT_OUT = "pedloc-demo"
-
-#: A file the simulator writes into every dataset it makes; an existing ``DIR/dataset``
-#: is replaced only when it holds one.
-_SIMULATION_MARKER = "simulation.toml"
 
 
 @dataclass(frozen=True)
@@ -63,13 +59,6 @@ def demo_methods() -> list[str]:
     return ["paper"] + ([DEFAULT_METHOD] if DEFAULT_METHOD != "paper" else [])
 
 
-def _check_dataset_target(dataset_dir: Path) -> None:
-    if dataset_dir.exists() and (not dataset_dir.is_dir() or (
-            any(dataset_dir.iterdir()) and not (dataset_dir / _SIMULATION_MARKER).is_file())):
-        raise ConfigError(f"--out: {dataset_dir} exists and is not a simulated dataset "
-                          f"(no {_SIMULATION_MARKER}); refusing to replace it")
-
-
 def run_demo(
     out_dir: str | Path = DEFAULT_OUT,
     *,
@@ -86,8 +75,9 @@ def run_demo(
     Parameters
     ----------
     out_dir : path
-        The demo's folder: ``dataset/`` and one folder per method go there; earlier
-        demo output in it is replaced.
+        The demo's folder: ``dataset/`` and one folder per method go there. It is
+        written whole, at the end; an earlier demo there (proved by its manifest) is
+        replaced, anything else is refused.
     seed : int
         The simulator's seed.
     n_success, n_failed : int
@@ -109,33 +99,34 @@ def run_demo(
     Raises
     ------
     ConfigError
-        If ``out_dir/dataset`` exists and is not an earlier simulated dataset, or a
-        method's folder may not be replaced.
+        If `out_dir` exists and is not an earlier demo's output, unchanged (see
+        :func:`pedloc.io.atomic.check_output_folder`).
     """
-    from .evaluate import check_output_dir
     from .simulate import simulate_dataset
 
     out = Path(out_dir)
     dataset_dir = out / "dataset"
     methods = demo_methods()
-    _check_dataset_target(dataset_dir)
-    for method in methods:
-        check_output_dir(out / method, protect=(dataset_dir,))
     show = sys.stderr.isatty() if progress is None else progress
-    echo(f"simulating {n_success} successful and {n_failed} failed picks (seed {seed}) "
-         f"into {dataset_dir}")
-    simulate_dataset(dataset_dir, n_success=n_success, n_failed=n_failed, seed=seed,
-                     progress=show, overwrite=True)
     evaluations: dict[str, Evaluation] = {}
     summaries: dict[str, Mapping[str, Any]] = {}
-    for method in methods:
-        evaluation = evaluate_dataset(dataset_dir, method=method, progress=progress,
-                                      on_problem=on_problem)
-        write_evaluation(evaluation, out / method, figures=figures)
-        evaluations[method] = evaluation
-        summaries[method] = summarize(evaluation)
-        echo(f"evaluated with {method}: {len(evaluation.results)} picks in "
-             f"{evaluation.elapsed_s:.1f} s → {out / method}")
+    # The whole folder appears at once: a demo interrupted or failed halfway leaves the
+    # earlier demo (or nothing), never a dataset without its evaluations.
+    with atomic_folder(out) as tmp:
+        echo(f"simulating {n_success} successful and {n_failed} failed picks (seed {seed}) "
+             f"into {dataset_dir}")
+        simulate_dataset(tmp / "dataset", n_success=n_success, n_failed=n_failed, seed=seed,
+                         progress=show)
+        for method in methods:
+            evaluation = evaluate_dataset(tmp / "dataset", method=method, progress=progress,
+                                          on_problem=on_problem)
+            evaluation = replace(evaluation,
+                                 dataset=replace(evaluation.dataset, root=dataset_dir))
+            write_evaluation(evaluation, tmp / method, figures=figures)
+            evaluations[method] = evaluation
+            summaries[method] = summarize(evaluation)
+            echo(f"evaluated with {method}: {len(evaluation.results)} picks in "
+                 f"{evaluation.elapsed_s:.1f} s → {out / method}")
     echo("")
     echo(format_paper_comparison(summaries["paper"]))
     if len(methods) > 1:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import secrets
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -9,12 +11,12 @@ import numpy as np
 
 from .api import window_for
 from .config import Config
-from .errors import PedlocError
+from .errors import ConfigError, PedlocError
 from .io import read_pick, reader_for
 from .pick import Pick
 from .window import Window
 
-__all__ = ["PickReport", "describe_pick", "format_report", "plot_pick"]
+__all__ = ["PickReport", "describe_pick", "figure_path", "format_report", "plot_pick"]
 
 
 @dataclass(frozen=True)
@@ -138,6 +140,48 @@ def plot_pick(report: PickReport, out: str | Path) -> Path:
     ax.set_title(f"{Path(report.path).name}: force and hand motion ({title_tail})")
     ax.grid(alpha=0.3)
     out = Path(out)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    fmt = out.suffix.lower().lstrip(".")
+    tmp = out.with_name(f".{out.name}.tmp-{secrets.token_hex(6)}")
+    try:
+        fig.savefig(tmp, dpi=120, format=fmt)
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+    return out
+
+
+def figure_path(requested: str | Path | None, pick: str | Path) -> Path:
+    """Where ``inspect --figure`` writes: checked before anything is read or drawn.
+
+    ``None`` means ``PICK name + .inspect.png`` in the working folder; an existing
+    folder means that name inside it. The folder must exist and the extension must be
+    a format matplotlib writes (``.png``, ``.pdf``, ``.svg``, ...).
+
+    Raises
+    ------
+    ConfigError
+        One line naming ``--figure`` and what is wrong.
+    """
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    default = f"{Path(pick).name}.inspect.png"
+    if requested is None:
+        return Path(default)
+    out = Path(requested)
+    if out.is_dir():
+        out = out / default
+    where = f"--figure {requested}"
+    if not out.parent.is_dir():
+        raise ConfigError(f"{where}: folder {out.parent} does not exist")
+    if out.exists() and not out.is_file():
+        raise ConfigError(f"{where}: {out} exists and is not a file")
+    formats = FigureCanvasBase.get_supported_filetypes()
+    fmt = out.suffix.lower().lstrip(".")
+    if fmt not in formats:
+        found = f"'{out.suffix}'" if out.suffix else "no extension"
+        raise ConfigError(f"{where}: unknown figure format ({found}); use one of "
+                          + ", ".join(f".{f}" for f in sorted(formats)))
     return out

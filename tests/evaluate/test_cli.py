@@ -20,7 +20,8 @@ def test_evaluate_prints_table_i_and_writes_the_folder(capsys, good_dataset, tmp
     assert "Localization error [cm]" in captured.out
     assert "Student t-tests" in captured.out
     assert captured.err == ""
-    assert {p.name for p in out.iterdir()} == {"estimates.csv", "summary.json"}
+    assert {p.name for p in out.iterdir()} == {"estimates.csv", "summary.json",
+                                               ".pedloc-manifest.json"}
     assert json.loads((out / "summary.json").read_text())["n_trials"] == 3
 
 

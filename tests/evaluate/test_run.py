@@ -252,22 +252,24 @@ def test_output_replaces_an_earlier_evaluation_only(good_dataset, tmp_path):
     ev = evaluate_dataset(good_dataset, method="paper", progress=False)
     out = tmp_path / "results"
     write_evaluation(ev, out, figures=False)
-    (out / "stale.txt").write_text("from an earlier run")
-    write_evaluation(ev, out, figures=False)
-    assert not (out / "stale.txt").exists()
+    write_evaluation(ev, out, figures=False)  # pedloc's own output is replaced
     assert (out / "estimates.csv").is_file()
     assert _leftovers(tmp_path, "results") == []
+    (out / "stale.txt").write_text("from an earlier run")  # but not beside a user's file
+    with pytest.raises(ConfigError, match=r"holds stale\.txt, which pedloc did not write"):
+        write_evaluation(ev, out, figures=False)
+    assert (out / "stale.txt").exists()
 
     precious = tmp_path / "precious"
     precious.mkdir()
     (precious / "thesis.tex").write_text("do not delete")
-    with pytest.raises(ConfigError, match="holds no earlier evaluation"):
+    with pytest.raises(ConfigError, match="is not a pedloc output"):
         write_evaluation(ev, precious, figures=False)
     assert (precious / "thesis.tex").read_text() == "do not delete"
     with pytest.raises(ConfigError, match="would replace"):
         write_evaluation(ev, good_dataset.parent, figures=False)
     (tmp_path / "a_file").write_text("")
-    with pytest.raises(ConfigError, match="not a directory"):
+    with pytest.raises(ConfigError, match="not a folder"):
         write_evaluation(ev, tmp_path / "a_file", figures=False)
 
 

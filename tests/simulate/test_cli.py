@@ -87,9 +87,12 @@ def test_bad_options_exit_2_with_one_line(
 
 
 def test_unwritable_target_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """A folder that cannot be created is reported on one line (exit 1), no traceback."""
+    """A folder that cannot be created is refused before any work (one line, exit 2)."""
+    from pedloc.cli import main
+
     (tmp_path / "file").write_text("x")
-    args = _parser().parse_args(["--out", str(tmp_path / "file" / "sub"), "--success", "1",
-                                 "--failed", "0", "--no-progress"])
-    assert run(args) == 1
-    assert capsys.readouterr().err.startswith("pedloc: error: --out: cannot write ")
+    assert main(["simulate", "--out", str(tmp_path / "file" / "sub"), "--success", "1",
+                 "--failed", "0", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pedloc: error: --out ")
+    assert "cannot write there" in err

@@ -97,7 +97,7 @@ def test_same_seed_same_files_different_seed_different(tmp_path: Path) -> None:
     simulate_dataset(tmp_path / "b", seed=4, **kwargs)
     simulate_dataset(tmp_path / "c", seed=5, **kwargs)
     files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
-    assert len(files) == 4 + len(a.picks)
+    assert len(files) == 5 + len(a.picks)  # with the manifest
     for rel in files:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
     differ = [rel for rel in files if rel.parts[0] == "picks"

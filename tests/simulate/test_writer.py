@@ -52,7 +52,7 @@ def test_layout_and_truth(default_dataset: tuple[Path, SimResult]) -> None:
     """The folder holds SPEC.md's files, truth.csv and simulation.toml, nothing else."""
     path, result = default_dataset
     assert sorted(p.name for p in path.iterdir()) == [
-        "dataset.toml", "picks", "simulation.toml", "trials.csv", "truth.csv"]
+        ".pedloc-manifest.json", "dataset.toml", "picks", "simulation.toml", "trials.csv", "truth.csv"]
     assert len(list((path / "picks").iterdir())) == 105
     with (path / "picks" / "pick_001.csv").open() as fh:
         assert next(csv.reader(fh)) == list(PICK_COLUMNS)
@@ -114,8 +114,10 @@ def test_existing_folder_needs_overwrite(tmp_path: Path) -> None:
         write_dataset(result, out)
     with pytest.raises(ConfigError, match="already exists"):
         simulate_dataset(out, n_success=1, n_failed=0, progress=False)
+    with pytest.raises(ConfigError, match=r"holds stale\.txt, which pedloc did not write"):
+        write_dataset(result, out, overwrite=True)
+    (out / "stale.txt").unlink()
     write_dataset(result, out, overwrite=True)
-    assert not (out / "stale.txt").exists()
     assert (out / "dataset.toml").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
     (tmp_path / "file").write_text("x")

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..io import OUTCOMES
+from ..provenance import provenance
 from .metrics import METRICS, PAPER, describe, student_t_test
 from .run import Evaluation, PickResult
 
@@ -201,6 +202,8 @@ def summarize(evaluation: Evaluation, *, figures: Mapping[str, str] | None = Non
         "example_trial": example_trial,
         "figures": dict(figures or {}),
         "paper": PAPER,
+        "provenance": provenance(method=evaluation.method, options=evaluation.options,
+                                 config=evaluation.dataset.config),
     }
     return json_ready(summary)
 

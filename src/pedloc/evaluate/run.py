@@ -22,9 +22,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..api import stem_for, window_for
-from ..errors import ConfigError, PedlocError
+from ..errors import PedlocError
 from ..io import Dataset, Trial, read_dataset, read_pick
-from ..io.atomic import atomic_folder
+from ..io.atomic import atomic_folder, check_interrupted, check_output_folder
 from ..model import StemModel
 from ..solvers import DEFAULT_METHOD, Estimate, get_method
 from ..window import Window
@@ -39,9 +39,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-#: Files whose presence marks a folder as an earlier evaluation's output (safe to replace).
-_OUTPUT_MARKERS = ("summary.json", "estimates.csv")
 
 
 @dataclass(frozen=True)
@@ -266,6 +263,7 @@ def evaluate_dataset(
                 results[i] = problem(_failure(trial, method, exc, stage="read"))
             else:
                 pending.append((i, window, stem))
+            check_interrupted()
             bar.update(1)
         bar.set_description(f"fitting {len(pending)} window(s) in one batch ({method})")
         bar.reset(total=len(pending))
@@ -274,6 +272,7 @@ def evaluate_dataset(
             estimates = _fit_all(solver, [w for _, w, _ in pending],
                                  [s for _, _, s in pending], options)
         fit_elapsed = time.perf_counter() - fit_started
+        check_interrupted()
         bar.update(len(pending))
     finally:
         bar.close()
@@ -304,6 +303,7 @@ def _fit_all(solver: Any, windows: list[Window], stems: list[StemModel],
             return batch
     out: list[Estimate | Exception] = []
     for window, stem in zip(windows, stems, strict=True):
+        check_interrupted()
         try:
             out.append(solver.fit(window, stem, **options))
         except Exception as exc:  # this pick's failure only
@@ -312,33 +312,18 @@ def _fit_all(solver: Any, windows: list[Window], stems: list[StemModel],
 
 
 def check_output_dir(out_dir: str | Path, *, protect: tuple[Path, ...] = ()) -> Path:
-    """Check that `out_dir` may be written (created, or replaced as a previous output).
+    """Check that `out_dir` may be written (created, or replaced as pedloc's own output).
 
-    An existing folder is replaced only if it is empty or holds an earlier evaluation
-    (``summary.json`` or ``estimates.csv``), and never if it holds a `protect`ed path
-    (the dataset).
+    See :func:`pedloc.io.atomic.check_output_folder`: an existing folder is replaced
+    only if it is empty or holds nothing but the files its manifest lists, and never if
+    it is, holds or lies inside a `protect`ed path (the dataset).
 
     Raises
     ------
     ConfigError
         With the reason, naming the folder.
     """
-    out = Path(out_dir)
-    target = out.resolve()
-    for kept in protect:
-        kept = Path(kept).resolve()
-        if target == kept or target in kept.parents:
-            raise ConfigError(f"--out {out}: would replace {kept}, which it contains")
-    if out.is_symlink():
-        raise ConfigError(f"--out {out}: is a symbolic link; name the folder itself")
-    if out.exists():
-        if not out.is_dir():
-            raise ConfigError(f"--out {out}: exists and is not a directory")
-        if any(out.iterdir()) and not any((out / m).is_file() for m in _OUTPUT_MARKERS):
-            raise ConfigError(
-                f"--out {out}: exists, is not empty and holds no earlier evaluation "
-                f"({' or '.join(_OUTPUT_MARKERS)}); refusing to replace it")
-    return out
+    return check_output_folder(out_dir, protect=protect)
 
 
 def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
@@ -369,8 +354,8 @@ def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
     """
     from . import report
 
-    out = check_output_dir(out_dir, protect=(evaluation.dataset.root,))
-    with atomic_folder(out) as tmp:
+    out = Path(out_dir)
+    with atomic_folder(out, protect=(evaluation.dataset.root,)) as tmp:
         drawn: dict[str, str] = {}
         example: str | None = None
         if figures:

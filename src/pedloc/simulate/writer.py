@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..io.atomic import atomic_folder
+from ..io.atomic import atomic_folder, check_output_folder
 from .result import SimPick, SimResult
 
 __all__ = ["FLOAT_FORMAT", "PICK_COLUMNS", "check_target", "write_dataset", "write_pick_csv"]
@@ -36,16 +36,19 @@ PICK_COLUMNS = ("t", "fx", "fy", "fz", "tx", "ty", "tz", "px", "py", "pz", "qx",
 def check_target(out_dir: Path, *, overwrite: bool) -> None:
     """Refuse an existing `out_dir` unless `overwrite` (before any work is done).
 
+    An empty folder may always be used; with `overwrite`, a folder is replaced only if
+    it holds nothing but an earlier output of pedloc, as its manifest proves
+    (:func:`pedloc.io.atomic.check_output_folder`).
+
     Raises
     ------
     ConfigError
-        If `out_dir` exists and `overwrite` is false, or it is a file.
+        If `out_dir` exists and `overwrite` is false, or it may not be replaced.
     """
-    if out_dir.exists() or out_dir.is_symlink():
-        if not out_dir.is_dir():
-            raise ConfigError(f"--out: {out_dir} exists and is not a folder")
-        if not overwrite:
-            raise ConfigError(f"--out: {out_dir} already exists (use --overwrite to replace it)")
+    if (out_dir.is_dir() and not out_dir.is_symlink() and any(out_dir.iterdir())
+            and not overwrite):
+        raise ConfigError(f"--out: {out_dir} already exists (use --overwrite to replace it)")
+    check_output_folder(out_dir)
 
 
 def _fmt(value: Any) -> str:
