@@ -96,16 +96,19 @@ def handle_interrupts() -> Iterator[None]:
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+        _state["signal"] = None
 
 
 @contextmanager
 def _deferred() -> Iterator[None]:
-    """Hold SIGINT/SIGTERM's exception until the block is done (they are remembered)."""
+    """Hold SIGINT/SIGTERM's exception until the block is done, then raise it."""
     _state["defer"] += 1
     try:
         yield
     finally:
         _state["defer"] -= 1
+    if not _state["defer"]:
+        check_interrupted()
 
 
 def _sibling(parent: Path, name: str, tag: str) -> Path:
@@ -307,19 +310,29 @@ def atomic_folder(out_dir: str | Path, *, protect: Sequence[str | Path] = (),
     """
     out = check_output_folder(out_dir, protect=protect, option=option)
     parent = out.absolute().parent
-    with _deferred():
+    _state["defer"] += 1  # no signal between creating the sibling and owning it
+    try:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = _sibling(parent, out.name, "tmp")
+    finally:
+        _state["defer"] -= 1
     try:
+        check_interrupted()
         yield tmp
         check_interrupted()
         write_manifest(tmp)
         check_output_folder(out, protect=protect, option=option)
-        with _deferred():
+        _state["defer"] += 1  # the swap and the clean-up run to the end
+        try:
             _swap(tmp, out, parent)
+        finally:
+            _state["defer"] -= 1
     except BaseException:
-        with _deferred():
+        _state["defer"] += 1
+        try:
             shutil.rmtree(tmp, ignore_errors=True)
+        finally:
+            _state["defer"] -= 1
         raise
     check_interrupted()
 

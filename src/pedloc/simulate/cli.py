@@ -9,16 +9,22 @@ parser, :func:`run` executes it and returns the exit code.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import typing
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
+from ..errors import ConfigError
 from .formats import FORMATS
 from .params import DEFAULTS, SimParams, option_name
 
-__all__ = ["add_arguments", "params_from_args", "run"]
+__all__ = ["MAX_PICK_SAMPLES", "add_arguments", "check_bounded", "longest_pick_s",
+           "params_from_args", "run"]
+
+#: The most samples one simulated pick may hold (options asking for more are refused).
+MAX_PICK_SAMPLES = 1_000_000
 
 
 def _describe(default: Any, unit: str) -> str:
@@ -94,6 +100,41 @@ def params_from_args(args: argparse.Namespace) -> SimParams:
     return replace(SimParams(), **overrides)
 
 
+def longest_pick_s(params: SimParams) -> list[tuple[str, float]]:
+    """How long a pick may record at most, s, term by term (options, seconds).
+
+    Still stretch + speed ramp (lengthened by the acceleration limit) + the whole pull
+    at the cruise-speed cap + the recording past the threshold: a pick that reaches the
+    threshold ends sooner, one that never does ends at the pull's end.
+    """
+    speed = params.max_pull_speed_m_s
+    ramp = max(params.ramp_time_s[1], math.pi * speed / (2 * params.max_acceleration_m_s2))
+    return [("--still-duration-s", params.still_duration_s[1]),
+            ("--ramp-time-s, --max-acceleration-m-s2", ramp),
+            ("--pull-distance-m, --max-pull-speed-m-s", params.pull_distance_m / speed),
+            ("--post-threshold-s", params.post_threshold_s[1])]
+
+
+def check_bounded(params: SimParams) -> None:
+    """Refuse options whose picks could hold more than :data:`MAX_PICK_SAMPLES` samples
+    (before anything is drawn or written).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the options that make the picks too long.
+    """
+    terms = longest_pick_s(params)
+    total_s = sum(t for _, t in terms)
+    n = params.sample_rate_hz * total_s
+    if not (math.isfinite(n) and n <= MAX_PICK_SAMPLES):
+        culprits = [name for name, t in terms if not t <= 0.1 * total_s]
+        raise ConfigError(
+            f"--sample-rate-hz, {', '.join(culprits)}: a pick could record "
+            f"{n:.3g} samples ({params.sample_rate_hz:g} Hz × {total_s:.3g} s); at most "
+            f"{MAX_PICK_SAMPLES:.0e} are allowed")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``pedloc simulate``; returns the exit code (0 on success).
 
@@ -104,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
     from .generate import simulate_dataset
 
     params = params_from_args(args)
+    check_bounded(params.idealised() if args.ideal else params)
     try:
         result = simulate_dataset(
             args.out, n_success=args.success, n_failed=args.failed, seed=args.seed,
