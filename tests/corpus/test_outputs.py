@@ -122,6 +122,7 @@ def test_user_folder_with_an_output_marker_is_refused(capsys, ds, tmp_path, mark
     with pytest.raises(ConfigError, match=message):
         check_output_folder(out)
     assert "older pedloc" in line
+    assert "first file: .git/HEAD" in line
     assert "choose another --out" in line
     assert snapshot(out) == before
     assert leftovers(tmp_path) == []

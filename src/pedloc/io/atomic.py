@@ -267,14 +267,14 @@ def check_output_folder(out_dir: str | Path, *, protect: Sequence[str | Path] = 
         entries = _entries(out)
         if entries:
             if not (out / MANIFEST_NAME).is_file():
+                files = [rel for rel, path in entries if not path.is_dir()] or [
+                    f"{entries[0][0]}/"]
                 legacy = [m for m in _LEGACY_MARKERS if (out / m).is_file()]
                 if legacy:
                     raise ConfigError(
                         f"{where}: holds {legacy[0]} but no {MANIFEST_NAME} (an output of an "
-                        f"older pedloc, or not pedloc's); refusing to replace it: move or "
-                        f"delete it yourself, or choose another {option}")
-                files = [rel for rel, path in entries if not path.is_dir()] or [
-                    f"{entries[0][0]}/"]
+                        f"older pedloc, or not pedloc's; first file: {files[0]}); refusing to "
+                        f"replace it: move or delete it yourself, or choose another {option}")
                 raise ConfigError(f"{where}: is not empty and is not a pedloc output "
                                   f"(first: {files[0]}); refusing to replace it")
             foreign = _first_foreign(out, option)
