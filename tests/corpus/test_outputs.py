@@ -737,3 +737,24 @@ def test_config_hash_ignores_where_the_file_lives(tmp_path, ds):
     assert config_sha256(read_config(copy)) == config_sha256(read_config(ds / "dataset.toml"))
     copy.write_text((ds / "dataset.toml").read_text().replace("632.0", "633.0"))
     assert config_sha256(read_config(copy)) != config_sha256(read_config(ds / "dataset.toml"))
+
+
+def test_an_ignored_signal_stays_ignored_while_running(ds, tmp_path, capsys, monkeypatch):
+    """Started under nohup (SIGTERM ignored), pedloc does not start listening to it."""
+    import pedloc.evaluate.cli as evaluate_cli
+
+    seen = []
+    real = evaluate_cli.evaluate_dataset
+
+    def watching(*args, **kwargs):
+        seen.append((signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(evaluate_cli, "evaluate_dataset", watching)
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        assert evaluate(ds, tmp_path / "r") == 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert seen[0][0] is signal.SIG_IGN
+    assert seen[0][1] not in (signal.SIG_IGN, signal.default_int_handler)  # Ctrl-C: pedloc's

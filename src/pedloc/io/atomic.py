@@ -85,12 +85,17 @@ def _on_signal(signum: int, frame: Any) -> None:
 
 @contextmanager
 def handle_interrupts() -> Iterator[None]:
-    """Treat SIGTERM as Ctrl-C while the block runs (in the main thread; else a no-op)."""
+    """Treat SIGTERM as Ctrl-C while the block runs (in the main thread; else a no-op).
+
+    A signal the process was started ignoring (``nohup``, a background job's SIGINT)
+    stays ignored.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     _state["signal"] = None
-    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)
+                if signal.getsignal(s) is not signal.SIG_IGN}  # nohup & co. stay ignored
     try:
         yield
     finally:
