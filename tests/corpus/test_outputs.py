@@ -702,6 +702,18 @@ def test_sigterm_during_a_fresh_demo_leaves_nothing(tmp_path):
     assert leftovers(tmp_path) == []
 
 
+def test_sigterm_during_simulate_keeps_the_earlier_dataset(simulated, tmp_path):
+    before = snapshot(simulated)
+    # bags are slow to write, which keeps the hidden folder in view long enough
+    done = run_and_signal(["simulate", "--out", str(simulated), "--overwrite", "--success",
+                           "4", "--failed", "0", "--format", "all", "--no-progress"],
+                          tmp_path, simulated, signal.SIGTERM)
+    assert done.returncode == 143, done.stderr
+    assert done.stderr.strip().startswith("pedloc: error: terminated (SIGTERM)")
+    assert snapshot(simulated) == before
+    assert leftovers(simulated.parent) == []
+
+
 # --- 5. provenance -------------------------------------------------------------------
 
 def test_summary_json_carries_provenance(capsys, ds, tmp_path):
