@@ -20,12 +20,13 @@ from typing import Any
 import numpy as np
 
 from . import __version__
+from .cli_args import add_method_arg, add_topic_args, config_with_topics
 from .config import Config, read_config
 from .errors import ConfigError, PedlocError
 from .io import Trial, read_trials
 from .io.atomic import Terminated, handle_interrupts
 from .limits import check_in_range
-from .solvers import DEFAULT_METHOD, METHODS, Estimate
+from .solvers import Estimate
 
 __all__ = ["main"]
 
@@ -37,34 +38,6 @@ def _error(message: str) -> None:
 def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
                   file: Any = None, line: str | None = None) -> None:
     print(f"pedloc: warning: {message}", file=sys.stderr)
-
-
-def _method_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--method", default=DEFAULT_METHOD, choices=sorted(METHODS),
-        help=f"localisation method (default: {DEFAULT_METHOD})")
-
-
-def _topic_args(parser: argparse.ArgumentParser) -> None:
-    group = parser.add_argument_group("ROS bags (override dataset.toml's [ros])")
-    group.add_argument("--wrench-topic", help="geometry_msgs/msg/WrenchStamped topic")
-    group.add_argument("--pose-topic", help="TransformStamped or PoseStamped topic")
-    group.add_argument("--joint-states-topic", help="sensor_msgs/msg/JointState topic")
-    group.add_argument("--tf-topic", help="tf2_msgs/msg/TFMessage topic")
-    group.add_argument("--tf-parent", help="parent frame of the transform read from /tf")
-    group.add_argument("--tf-child", help="child frame of the transform read from /tf")
-
-
-def config_with_topics(config: Config, args: argparse.Namespace) -> Config:
-    """The configuration with the command line's topic overrides."""
-    return config.with_ros(
-        wrench_topic=getattr(args, "wrench_topic", None),
-        pose_topic=getattr(args, "pose_topic", None),
-        joint_states_topic=getattr(args, "joint_states_topic", None),
-        tf_topic=getattr(args, "tf_topic", None),
-        tf_parent=getattr(args, "tf_parent", None),
-        tf_child=getattr(args, "tf_child", None),
-    )
 
 
 def _trial_for(pick_path: Path, config_path: Path) -> Trial | None:
@@ -230,13 +203,13 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("pick", metavar="PICK", help="a pick: CSV, ROS 2 bag folder or ROS 1 .bag")
     fit.add_argument("--config", required=True, metavar="DATASET_TOML",
                      help="the dataset.toml that describes the pick")
-    _method_arg(fit)
+    add_method_arg(fit)
     fit.add_argument("--json", action="store_true", help="print one JSON object")
     fit.add_argument("--pull-start", type=float, metavar="S",
                      help="when the pull began (s, the pick's time base)")
     fit.add_argument("--stiffness", type=float, metavar="N_PER_M", help="override k")
     fit.add_argument("--rest-length", type=float, metavar="M", help="override l")
-    _topic_args(fit)
+    add_topic_args(fit)
     fit.set_defaults(func=cmd_fit)
 
     ins = sub.add_parser("inspect", help="describe what a pick holds",
@@ -251,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="where to write the figure: a file (.png, .pdf, .svg, ...) or a "
                           "folder (default: PICK name + .inspect.png)")
     ins.add_argument("--no-figure", action="store_true", help="write no figure")
-    _topic_args(ins)
+    add_topic_args(ins)
     ins.set_defaults(func=cmd_inspect)
 
     _add_optional_commands(sub)

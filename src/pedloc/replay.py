@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config
+from .cli_args import add_topic_args, config_with_topics, positive_float
+from .config import Config, read_config
 from .errors import ConfigError
 from .frames import matrix_to_quat
 from .io import read_pick
@@ -267,8 +268,6 @@ def _base_ns(path: Path, config: Config) -> int:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``replay`` subcommand's options."""
-    from .cli import _positive, _topic_args
-
     parser.add_argument("pick", metavar="PICK", help="a pick: CSV, ROS 2 bag folder or ROS 1 .bag")
     parser.add_argument("--config", required=True, metavar="DATASET_TOML",
                         help="the dataset.toml that describes the pick")
@@ -276,18 +275,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"localisation method (default: {DEFAULT_METHOD})")
     parser.add_argument("--realtime", action="store_true",
                         help="push each sample when its stamp comes (the replay lasts the recording)")
-    parser.add_argument("--stop-radius-cm", type=_positive, metavar="R",
+    parser.add_argument("--stop-radius-cm", type=positive_float, metavar="R",
                         help="stop once two running estimates in a row have a 95 %% radius below R")
     parser.add_argument("--json", action="store_true", help="print one JSON object per event")
     parser.add_argument("--out", metavar="BAGDIR",
                         help="write a ROS 2 bag (mcap) of the recording with the estimates")
-    _topic_args(parser)
+    add_topic_args(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``pedloc replay``; returns the exit code."""
-    from .cli import config_with_topics, read_config
-
     config = config_with_topics(read_config(args.config), args)
     path = Path(args.pick)
     if args.out:

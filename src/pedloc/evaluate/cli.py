@@ -7,6 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from ..cli_args import add_method_arg, add_topic_args, config_with_topics, positive_float
 from ..errors import ConfigError
 from ..io import read_dataset
 from .report import format_table, summarize
@@ -17,25 +18,23 @@ __all__ = ["add_arguments", "print_problem", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``pedloc evaluate``'s arguments to `parser`."""
-    from ..cli import _method_arg, _positive, _topic_args
-
     parser.add_argument("dataset", metavar="DATASET",
                         help="a dataset folder (dataset.toml, trials.csv, picks/)")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="the output folder (estimates.csv, summary.json, figures); "
                              "written only once the evaluation has finished, replacing an "
                              "earlier evaluation there")
-    _method_arg(parser)
+    add_method_arg(parser)
     parser.add_argument("--no-figures", action="store_true", help="write no figures")
     parser.add_argument("--stream", action="store_true",
                         help="push every pick sample by sample through the streaming "
                              "localiser (estimates.csv gains its stop time and costs)")
-    parser.add_argument("--stop-radius-cm", type=_positive, metavar="R",
+    parser.add_argument("--stop-radius-cm", type=positive_float, metavar="R",
                         help="with --stream: stop once two running estimates in a row have a "
                              "95 %% radius below R")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar (there is none when stderr is not a terminal)")
-    _topic_args(parser)
+    add_topic_args(parser)
 
 
 def print_problem(result: PickResult) -> None:
@@ -48,7 +47,6 @@ def print_problem(result: PickResult) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``pedloc evaluate``; returns the exit code (0 once the dataset was read)."""
-    from ..cli import config_with_topics
 
     dataset = read_dataset(args.dataset, strict=False)
     dataset = dataclasses.replace(dataset, config=config_with_topics(dataset.config, args))

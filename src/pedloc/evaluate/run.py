@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..api import stem_for, window_for
-from ..errors import ConfigError, PedlocError, describe_os_error
+from ..errors import PedlocError, describe_os_error
 from ..io import Dataset, Trial, read_dataset, read_pick
 from ..io.atomic import atomic_folder, check_interrupted, check_output_folder
 from ..model import StemModel

@@ -254,5 +254,6 @@ def test_cost_is_the_minimised_objective() -> None:
 def test_the_registry_and_the_package_path_are_one_method() -> None:
     from pedloc.solvers.fused import FusedMethod
 
-    assert isinstance(METHODS["fused"], FusedMethod)
+    # the registry holds every method behind the one checked front door
+    assert isinstance(METHODS["fused"].method, FusedMethod)
     assert FusedOptions is pedloc.solvers.FusedOptions

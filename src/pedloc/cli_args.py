@@ -1,0 +1,56 @@
+"""Arguments shared by pedloc's subcommands (one home, below every command module).
+
+The command modules (``cli``, ``evaluate.cli``, ``replay``, ``demo``, ``simulate.cli``)
+import these; nothing here imports a command module, so no import cycle can form.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from .config import Config
+from .solvers import DEFAULT_METHOD, METHODS
+
+__all__ = ["add_method_arg", "add_topic_args", "config_with_topics", "positive_float"]
+
+
+def add_method_arg(parser: argparse.ArgumentParser) -> None:
+    """``--method NAME``, one of the registered methods."""
+    parser.add_argument(
+        "--method", default=DEFAULT_METHOD, choices=sorted(METHODS),
+        help=f"localisation method (default: {DEFAULT_METHOD})")
+
+
+def add_topic_args(parser: argparse.ArgumentParser) -> None:
+    """The ROS topic overrides of ``dataset.toml``'s ``[ros]``."""
+    group = parser.add_argument_group("ROS bags (override dataset.toml's [ros])")
+    group.add_argument("--wrench-topic", help="geometry_msgs/msg/WrenchStamped topic")
+    group.add_argument("--pose-topic", help="TransformStamped or PoseStamped topic")
+    group.add_argument("--joint-states-topic", help="sensor_msgs/msg/JointState topic")
+    group.add_argument("--tf-topic", help="tf2_msgs/msg/TFMessage topic")
+    group.add_argument("--tf-parent", help="parent frame of the transform read from /tf")
+    group.add_argument("--tf-child", help="child frame of the transform read from /tf")
+
+
+def config_with_topics(config: Config, args: argparse.Namespace) -> Config:
+    """The configuration with the command line's topic overrides."""
+    return config.with_ros(
+        wrench_topic=getattr(args, "wrench_topic", None),
+        pose_topic=getattr(args, "pose_topic", None),
+        joint_states_topic=getattr(args, "joint_states_topic", None),
+        tf_topic=getattr(args, "tf_topic", None),
+        tf_parent=getattr(args, "tf_parent", None),
+        tf_child=getattr(args, "tf_child", None),
+    )
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number above zero."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
