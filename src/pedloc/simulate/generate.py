@@ -15,6 +15,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from ..errors import ConfigError
-from ..frames import matrix_to_quat
+from ..frames import matrix_to_quat, quat_to_matrix, skew
 from .params import SimParams
 from .physics import PlantBatch, PullProfile, Trace, sensor_wrench, simulate_batch
 from .result import NominalModel, Outcome, PickState, PickTruth, SimPick, SimResult
@@ -160,6 +161,32 @@ def _record(
     )
 
 
+def _with_pose_noise(sim: SimPick, draw: PickDraw, sigma_m: float, sigma_rad: float) -> SimPick:
+    """`sim` with white noise on every recorded pose: σ `sigma_m` per axis on the
+    position, and a rotation by a vector of σ `sigma_rad` per axis (in {W}) on the
+    orientation.
+
+    The draw comes from a stream of its own, a child of the sensor stream that nothing
+    else uses, taken after everything else: with the noise off, nothing is drawn, and
+    with it on, every other draw of the pick stays as it was.
+    """
+    if sigma_m == 0.0 and sigma_rad == 0.0:
+        return sim
+    ss = np.random.SeedSequence(draw.noise_seed.entropy,
+                                spawn_key=(*draw.noise_seed.spawn_key, 0))
+    rng = np.random.default_rng(ss)
+    n = sim.stamps_s.shape[0]
+    pos = sim.sensor2world_pos + sigma_m * rng.standard_normal((n, 3))
+    quat = sim.sensor2world_quat
+    if sigma_rad > 0.0:
+        vec = sigma_rad * rng.standard_normal((n, 3))
+        angle = np.linalg.norm(vec, axis=1)[:, None, None]
+        k = skew(vec / np.maximum(angle[:, :, 0], 1e-300))            # (n, 3, 3), unit axis
+        turn = np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)   # Rodrigues
+        quat = matrix_to_quat(turn @ quat_to_matrix(quat))
+    return replace(sim, sensor2world_pos=pos, sensor2world_quat=quat)
+
+
 def _recorded_reaches(sim: SimPick, threshold_n: float, tare_s: float = 0.2) -> bool:
     """Whether the recording itself shows the threshold: the force tared on the still hand
     (its last ``tare_s`` before the pull) reaches `threshold_n` after the pull's start.
@@ -249,7 +276,8 @@ def simulate_picks(
                     sim = _record(draws[row], names[key], row, trace, int(n_samples[row]),
                                   int(thr[row]), profile, dt)
                 if sim is not None and _recorded_reaches(sim, params.tension_threshold_n):
-                    accepted[key] = sim
+                    accepted[key] = _with_pose_noise(sim, draws[row], params.pose_noise_m,
+                                                     params.orientation_noise_rad)
                     continue
                 attempts[key] += 1
                 redraws += 1

@@ -104,6 +104,13 @@ force_drift_sigma_n_s               0.05                slow linear drift rate �
 torque_drift_sigma_nm_s             0.002
 stamp_jitter_sigma_s                1e-4                time stamps about the 2 ms grid
 probe_noise_sigma_m                 0.002               probe measurement noise per axis
+pose_noise_m                        0                   white noise σ per axis on every
+                                                        recorded position of {S} (encoders,
+                                                        motion capture); off in the
+                                                        reference dataset
+orientation_noise_rad               0                   white noise σ per axis of a small
+                                                        rotation on every recorded
+                                                        orientation; off likewise
 ==================================  ==================  =====================================
 
 ``ideal=True`` (``--ideal``) replaces the violations by :meth:`SimParams.idealised`:
@@ -281,6 +288,12 @@ class SimParams:
         default=1e-4, metadata=_meta("s", "time stamp jitter sigma (clipped at 4 sigma)"))
     probe_noise_sigma_m: float = field(
         default=0.002, metadata=_meta("m", "probe measurement noise per axis"))
+    # the recorded pose's own noise: drawn from a stream of its own after everything else
+    pose_noise_m: float = field(
+        default=0.0, metadata=_meta("m", "white noise sigma per axis on each recorded position"))
+    orientation_noise_rad: float = field(
+        default=0.0,
+        metadata=_meta("rad", "white noise sigma per axis on each recorded orientation"))
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -332,7 +345,8 @@ class SimParams:
         sigmas = ("time_to_threshold_log_sigma", "stiffness_log_sigma", "rest_length_sigma_m",
                   "stem_angle_jitter_deg", "fruit_offset_sigma_m", "gripper_com_xy_sigma_m",
                   "force_bias_sigma_n", "torque_bias_sigma_nm", "force_drift_sigma_n_s",
-                  "torque_drift_sigma_nm_s", "stamp_jitter_sigma_s", "probe_noise_sigma_m")
+                  "torque_drift_sigma_nm_s", "stamp_jitter_sigma_s", "probe_noise_sigma_m",
+                  "pose_noise_m", "orientation_noise_rad")
         for name in sigmas:
             v = getattr(self, name)
             if not (v >= 0 and math.isfinite(v)):
@@ -364,7 +378,7 @@ class SimParams:
 
         Rigid grasp at exactly the nominal ``fruit_in_sensor``, the stem at the fruit
         centre, a rigid branch, no friction along the stem, true k and l equal to the
-        nominal ones, no sensor noise,
+        nominal ones, no sensor or pose noise,
         bias, drift or stamp jitter, an exact probe, constant speed from the pull's start
         (no ramp, so no inertia loads) and only pull directions that tension the stem from
         the first moment (``min_pull_stem_cosine >= 0``).
@@ -394,6 +408,8 @@ class SimParams:
             torque_drift_sigma_nm_s=0.0,
             stamp_jitter_sigma_s=0.0,
             probe_noise_sigma_m=0.0,
+            pose_noise_m=0.0,
+            orientation_noise_rad=0.0,
         )
 
     def as_dict(self) -> dict[str, Any]:
