@@ -113,3 +113,30 @@ def test_window_in_world_and_s0():
     w = _window(pick)
     np.testing.assert_allclose(w.fruit_w[0], w.sensor2world_pos[0] + [0, 0, 0.12])
     np.testing.assert_allclose(w.world_to_s0(w.fruit0_w), [0.0, 0.0, 0.12], atol=1e-12)
+
+
+@pytest.mark.parametrize("sigma", [0.0, 1e-5, 5e-5])
+@pytest.mark.parametrize("accel", [None, 1.0])
+def test_start_found_through_white_pose_noise(sigma, accel):
+    """A still hand with white pose noise of σ per axis, then a pull at 3 cm/s (at once, or
+    after a 1 m/s² ramp): the start is found within a few samples of the truth (250), and
+    the tare keeps its full 0.2 s of still hand."""
+    starts = []
+    for seed in range(5):
+        pick = _pick(still_s=0.5, speed=0.03, accel=accel, pos_noise=sigma, seed=seed)
+        w = _window(pick)
+        starts.append(w.start_index)
+        assert w.n_still >= 95
+    # the first moving sample is 251; a ramp's first ~10 µm are not told from the noise
+    late = 2 if accel is None else 4 + round(sigma / 1e-5)
+    assert all(251 - 2 <= s <= 251 + late for s in starts), starts
+
+
+def test_pose_noise_level_is_measured_from_first_differences():
+    from pedloc.window import _pose_noise
+
+    rng = np.random.default_rng(1)
+    drift = np.linspace(0.0, 1e-3, 2000)[:, None] * np.array([1.0, 0.0, 0.0])
+    assert _pose_noise(drift + 3e-5 * rng.standard_normal((2000, 3))) == pytest.approx(
+        3e-5, rel=0.1)
+    assert _pose_noise(drift) == pytest.approx(0.0, abs=1e-12)

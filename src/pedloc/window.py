@@ -105,19 +105,37 @@ class Window:
         return transform_points(rot, pos, points_w)
 
 
+#: Seconds over which the hand's position is smoothed to tell motion from pose noise.
+_SMOOTH_S = 0.02
+#: The smoothed motion counts once it is this many of its noise σ from the still hand...
+_DETECT_SIGMAS = 5.0
+#: ... or this far (m), whichever is more: a noiseless pose stream's resolution.
+_DETECT_FLOOR_M = 1e-5
+#: The still hand's smoothed position stays within this many detection thresholds.
+_STILL_BAND = 2.0
+#: The onset fit runs until the smoothed motion is this many detection thresholds.
+_FIT_TO = 3.0
+
+
 def find_pull_start(
     stamp_s: ArrayLike, sensor2world_pos: ArrayLike, *, motion_threshold: float = 0.001
 ) -> tuple[int, int] | None:
     """Where the pull starts, from the hand's motion, and where the still hand before it began.
 
-    The still hand's position is the median over the recording's first 0.1 s, and its
-    noise the spread of the positions' second differences there (which a hand already
-    moving at constant speed does not inflate). The hand has moved once it is
-    `motion_threshold` away; the pull started just after the last sample before that
-    which still lay within the noise (five standard deviations, at least 10 µm) — so a
-    slow, accelerating start is traced back to its onset, and a hand that stays still
-    for a long time first is no trouble. The still run is the stretch of samples within
-    the noise that ends where the pull starts.
+    The still hand's position is the median over the recording's first 0.1 s, and the
+    pose noise σ per axis the MAD of the positions' first differences there (about their
+    median, so a hand already moving at constant speed does not inflate it; white noise of
+    σ gives differences of σ √2). The hand has moved once it is `motion_threshold` away.
+    No single sample decides when it began: the positions are smoothed over 20 ms and
+    projected on the direction the hand moved in, and the motion is found where that
+    smoothed travel last rose above five of its noise σ (at least 10 µm) before the hand
+    moved `motion_threshold`. Its onset is then a fit of the raw travel over time — still
+    (zero) up to the start, then a straight line — from 0.1 s before that crossing until
+    the smoothed travel is three times as far: the pull's first sample is the one after the
+    hinge that minimises the squared misfit. White noise only spreads that minimum by a
+    sample or two, and a slow, accelerating start is traced back towards its onset. The
+    still run is the stretch before the start whose smoothed position (from samples before
+    the start alone) stays within twice the detection threshold of the still hand.
 
     Returns
     -------
@@ -128,28 +146,83 @@ def find_pull_start(
     """
     t = np.asarray(stamp_s, dtype=float)
     pos = np.asarray(sensor2world_pos, dtype=float)
+    n = t.size
     n_ref = max(3, int(np.searchsorted(t, t[0] + _REFERENCE_S)))
     ref = np.median(pos[:n_ref], axis=0)
-    disp = np.linalg.norm(pos - ref, axis=1)
+    rel = pos - ref
+    disp = np.linalg.norm(rel, axis=1)
     moved = np.flatnonzero(disp > motion_threshold)
     if moved.size == 0:
         return None
     first_moved = int(moved[0])
-    second = np.diff(pos[: min(n_ref, first_moved)], n=2, axis=0)
-    if second.shape[0] >= 3:
-        mad = np.median(np.abs(second - np.median(second, axis=0)), axis=0)
-        sigma = float(np.linalg.norm(1.4826 * mad / np.sqrt(6.0)))
-    else:
-        sigma = 0.0
-    onset = max(5.0 * sigma, 1e-5)
-    within = disp[:first_moved] <= onset
-    still = np.flatnonzero(within)
-    if not still.size:
+    sigma = _pose_noise(pos[: min(n_ref, first_moved)])
+    dt = float(np.median(np.diff(t))) if n > 1 else 1.0
+    half = max(1, round(0.5 * _SMOOTH_S / dt)) if dt > 0 else 1
+    # one σ of the smoothed position along an axis, and of its distance in 3-D
+    thr = max(_DETECT_SIGMAS * sigma / np.sqrt(2 * half + 1), _DETECT_FLOOR_M)
+    direction = rel[first_moved] / disp[first_moved]
+    travel = rel[: first_moved + 1] @ direction
+    smooth = _moving_mean(travel, half)
+    below = np.flatnonzero(smooth[:first_moved] <= thr)
+    if not below.size:
         return 0, 0
-    start = int(still[-1]) + 1
-    outside = np.flatnonzero(~within[:start])
+    crossed = int(below[-1]) + 1
+    far = np.flatnonzero(smooth[crossed:] >= _FIT_TO * thr)
+    fit_end = min(crossed + (int(far[0]) if far.size else first_moved - crossed) + half,
+                  first_moved)
+    fit_from = max(0, crossed - n_ref)
+    start = fit_from + _hinge_onset(travel[fit_from: fit_end + 1]) + 1
+    start = min(max(start, 1), crossed + half)
+    # the still run: the smoothed distance from the still hand, from samples before the start
+    band = _STILL_BAND * max(_DETECT_SIGMAS * sigma * np.sqrt(3.0) / np.sqrt(2 * half + 1),
+                             _DETECT_FLOOR_M)
+    still_dist = np.linalg.norm(_moving_mean(rel[:start], half), axis=1)
+    outside = np.flatnonzero(still_dist > band)
     still_from = int(outside[-1]) + 1 if outside.size else 0
     return start, still_from
+
+
+def _pose_noise(pos: Array) -> float:
+    """White pose noise of `pos` (k, 3): the norm of the per-axis σ from the MAD of the
+    first differences about their median (0 for fewer than four samples)."""
+    if pos.shape[0] < 4:
+        return 0.0
+    d1 = np.diff(pos, axis=0)
+    mad = np.median(np.abs(d1 - np.median(d1, axis=0)), axis=0)
+    return float(np.linalg.norm(1.4826 * mad / np.sqrt(2.0)) / np.sqrt(3.0))
+
+
+def _moving_mean(x: Array, half: int) -> Array:
+    """Mean of `x` over ``[i - half, i + half]`` clipped to its ends, along the first axis."""
+    n = x.shape[0]
+    if n == 0:
+        return x.copy()
+    c = np.concatenate((np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)))
+    i = np.arange(n)
+    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, n)
+    span = (hi - lo).reshape((n,) + (1,) * (x.ndim - 1))
+    return np.asarray((c[hi] - c[lo]) / span)
+
+
+def _hinge_onset(s: Array) -> int:
+    """The hinge: the sample j minimising the squared misfit of ``s_i = 0`` (i < j) and
+    ``s_i = b (i - j)`` (i >= j, b fitted by least squares) over `s` (length m >= 1)."""
+    m = s.size
+    if m < 3:
+        return 0
+    i = np.arange(m, dtype=float)
+    c_s2 = np.concatenate(([0.0], np.cumsum(s * s)))
+    c_s = np.concatenate(([0.0], np.cumsum(s)))
+    c_is = np.concatenate(([0.0], np.cumsum(i * s)))
+    j = np.arange(m - 1, dtype=float)          # at least two samples after j
+    jj = j.astype(np.intp)
+    # over i >= j: sum s (i - j) and sum (i - j)^2 (k = 0 .. m - 1 - j)
+    sxy = (c_is[m] - c_is[jj]) - j * (c_s[m] - c_s[jj])
+    kk = m - 1 - j
+    sxx = kk * (kk + 1) * (2 * kk + 1) / 6.0
+    b = np.maximum(sxy, 0.0) / sxx
+    sse = c_s2[m] - 2.0 * b * sxy + b * b * sxx
+    return int(np.argmin(sse))
 
 
 def extract_window(

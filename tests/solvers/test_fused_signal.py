@@ -215,3 +215,29 @@ def test_cross_rolled_matches_cross() -> None:
     np.testing.assert_allclose(cross_rolled(roll(a), roll(b)), np.cross(a, b, axis=1))
     out = np.empty((2, 3, 7))
     assert cross_rolled(roll(a), roll(b), out=out) is out
+
+
+@pytest.mark.parametrize("sigma", [1e-5, 5e-5])
+def test_acceleration_does_not_amplify_white_pose_noise(sigma: float) -> None:
+    """White pose noise lengthens the stencil until it adds at most about 0.01 m/s²; the
+    ramp itself is still followed, and a noiseless ramp keeps the stencil it had."""
+    t, pos, a_true = _ramp(n=600, ramp_s=0.12, speed=0.1)
+    rng = np.random.default_rng(3)
+    noisy = pos + sigma * rng.standard_normal(pos.shape)
+    clean_acc = acceleration([pos], [t])[0]
+    acc = acceleration([noisy], [t])[0]
+    cruise = slice(350, 500)                    # the stencil sees only cruise there
+    assert np.std(acc[cruise]) < 0.02
+    # the default stencil (10 samples) would have amplified it several times over
+    direction = np.array([0.6, -0.64, 0.48])
+    along = direction @ noisy
+    h, dt = 10, 0.002
+    tri = np.convolve(np.convolve(along, np.ones(h) / h, "valid"), np.ones(h) / h, "valid")
+    default = (tri[2 * h:] - 2 * tri[h:-h] + tri[:-2 * h]) / (h * dt) ** 2
+    assert np.std(default[cruise.start:cruise.stop - 4 * h]) > sigma / 1e-5 * np.std(acc[cruise])
+    # the ramp (peak 1.3 m/s²) is still there, smoothed
+    assert np.max(acc) == pytest.approx(a_true.max(), rel=0.5)
+    # in one batch with a noiseless window, each keeps its own stencil
+    both = acceleration([pos, noisy], [t, t])
+    np.testing.assert_allclose(both[0], clean_acc, atol=1e-9)
+    np.testing.assert_allclose(both[1], acc, atol=1e-9)

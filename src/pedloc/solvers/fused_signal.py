@@ -282,14 +282,16 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         n = int(cnt[0])
         dt1 = (float(flat.stamp[-1]) - float(flat.stamp[0])) / max(n - 1, 1)
         dt1 = dt1 if dt1 > 0 else 1.0
-        h1 = min(max(round(span_s / dt1), 1), (n - 1) // 2)
+        h1 = min(max(round(span_s / dt1), 1, int(noise_span(flat, np.array([dt1]))[0])),
+                 (n - 1) // 2)
         tr1 = flat.pos[:, -1] - flat.pos[:, 0]
         tr1 /= max(math.sqrt(float(tr1 @ tr1)), 1e-12)
         return _acceleration_one(flat.pos, h1, tr1, dt1), np.array([dt1])
     last = flat.ends - 1
     dt = (flat.stamp[last] - flat.stamp[s]) / np.maximum(cnt - 1, 1)
     dt = np.where(dt > 0, dt, 1.0)
-    h = np.minimum(np.maximum(np.rint(span_s / dt).astype(np.intp), 1), (cnt - 1) // 2)
+    h = np.minimum(np.maximum(np.maximum(np.rint(span_s / dt).astype(np.intp), 1),
+                              noise_span(flat, dt)), (cnt - 1) // 2)
     travel = flat.pos[:, last] - flat.pos[:, s]                       # (3, m)
     travel /= np.maximum(np.sqrt((travel * travel).sum(axis=0)), 1e-12)
     tr = np.repeat(travel, cnt, axis=1)
@@ -327,6 +329,49 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         acc /= hh**4 * np.repeat(dt[sel] ** 2, n_sel)
         out[samples] = acc
     return out, dt
+
+
+#: White pose noise may add at most this to the acceleration (one σ), m/s²: a fifth of
+#: the default ``accel_resolution_m_s2``, whose dead zone then absorbs it.
+_ACC_NOISE_M_S2 = 0.01
+#: The longest stencil half-width the pose noise may ask for, samples.
+_H_MAX = 256
+
+
+def noise_span(flat: Flat, dt: Array) -> Index:
+    """Per window, the least half-width H (samples) of :func:`acceleration`'s stencil at
+    which white pose noise adds at most ``_ACC_NOISE_M_S2`` to the acceleration, (m,).
+
+    The noise σ per axis comes from the mean absolute third difference of the positions
+    (white noise of σ gives third differences of variance 20 σ², and E|Z| = σ √(2/π));
+    a pull's own motion, smooth to its acceleration, leaves nearly none in them, as it
+    would in second differences. The stencil, linear in the positions, turns σ into an
+    acceleration of σ ‖kernel_H‖ / (H dt)², which falls as H^-2.5. A noiseless recording
+    asks for nothing (H = 1), so ``accel_span_s`` alone sets the stencil there.
+    """
+    x = flat.pos
+    n = x.shape[1]
+    d3 = np.zeros(x.shape)                 # column c: from samples c .. c + 3
+    if n >= 4:
+        d3[:, :-3] = x[:, 3:] - x[:, :-3] + 3.0 * (x[:, 1:-2] - x[:, 2:-1])
+    if flat.counts.size > 1:               # those that straddle two windows
+        bad = (flat.ends[:-1, None] - np.arange(1, 4)).ravel()
+        d3[:, bad[bad >= 0]] = 0.0
+    np.abs(d3, out=d3)
+    mean_abs = flat.sums(d3).sum(axis=0) / (3.0 * np.maximum(flat.counts - 3, 1))
+    sigma = mean_abs * (_L1_TO_SIGMA / math.sqrt(20.0))
+    need = sigma / (np.square(dt) * _ACC_NOISE_M_S2)
+    return np.minimum(np.searchsorted(_noise_gain(), need), _H_MAX - 1) + 1
+
+
+@lru_cache(maxsize=1)
+def _noise_gain() -> Array:
+    """H² / ‖kernel_H‖ for H = 1 .. _H_MAX (increasing): the acceleration per unit of σ /
+    dt² that white noise gives is its inverse."""
+    kernel = _accel_kernel.__wrapped__          # not through its cache
+    out = np.array([h * h / np.linalg.norm(kernel(h)) for h in range(1, _H_MAX + 1)])
+    out.setflags(write=False)
+    return out
 
 
 #: Samples from which bin sums are one sparse matrix product rather than a reduceat.
