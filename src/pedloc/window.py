@@ -132,8 +132,10 @@ def find_pull_start(
     moved `motion_threshold`. Its onset is then a fit of the raw travel over time — still
     (zero) up to the start, then a straight line — from 0.1 s before that crossing until
     the smoothed travel is three times as far: the pull's first sample is the one after the
-    hinge that minimises the squared misfit. White noise only spreads that minimum by a
-    sample or two, and a slow, accelerating start is traced back towards its onset. The
+    hinge that minimises the squared misfit, or, if earlier, the one after the last whose
+    raw travel lay within five σ (on a noiseless ramp: the first that moved). White noise
+    only spreads the minimum by a sample or two, and a slow, accelerating start is traced
+    back towards its onset. The
     still run is the stretch before the start whose smoothed position (from samples before
     the start alone) stays within twice the detection threshold of the still hand.
 
@@ -172,7 +174,11 @@ def find_pull_start(
                   first_moved)
     fit_from = max(0, crossed - n_ref)
     start = fit_from + _hinge_onset(travel[fit_from: fit_end + 1]) + 1
-    start = min(max(start, 1), crossed + half)
+    # a noiseless start is no later than the last raw sample within the noise (+1)
+    raw_below = np.flatnonzero(travel[:first_moved] <= max(_DETECT_SIGMAS * sigma,
+                                                           _DETECT_FLOOR_M))
+    raw = int(raw_below[-1]) + 1 if raw_below.size else 0
+    start = min(max(start, 1), crossed + half, max(raw, 1))
     # the still run: the smoothed distance from the still hand, from samples before the start
     band = _STILL_BAND * max(_DETECT_SIGMAS * sigma * np.sqrt(3.0) / np.sqrt(2 * half + 1),
                              _DETECT_FLOOR_M)
