@@ -263,3 +263,116 @@ def test_ideal_force_is_the_papers_model() -> None:
         assert np.all(np.diff(dn[:, 0]) >= -1e-15)  # the stem only lengthens
         np.testing.assert_array_equal(sim.probe_w, tr.r_o_w)
         np.testing.assert_allclose(np.diff(sim.stamps_s), 1 / 500, rtol=1e-9)
+
+
+def _tree_plant(rng: np.random.Generator, n: int, *, staircase: bool = True,
+                frictions: bool = True) -> tuple[PlantBatch, _Grasp]:
+    """A batch with every real-tree term on: end moments, anisotropic branch, stick-slip."""
+    from dataclasses import replace
+
+    from pedloc.simulate.physics import TreeTerms
+
+    plant, grasp = _plant(rng, n)
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    across, along = rng.uniform(100, 400, n), rng.uniform(5e3, 2e4, n)
+    kb = (across[:, None, None] * (np.eye(3) - axis[:, :, None] * axis[:, None, :])
+          + along[:, None, None] * axis[:, :, None] * axis[:, None, :])
+    e0 = rng.normal(size=(n, 3))
+    e0 /= np.linalg.norm(e0, axis=1, keepdims=True)
+    on = 1.0 if frictions else 0.0
+    tree = TreeTerms(
+        stem_dir0_w=e0, branch_matrix=kb, branch_rigid=np.arange(n) == 0,
+        node_bending=rng.uniform(0.02, 0.7, n), cavity_bending=rng.uniform(0.02, 0.7, n),
+        node_friction=on * rng.uniform(0.005, 0.02, n),
+        cavity_friction=on * rng.uniform(0.005, 0.02, n), pivot_stick=np.full(n, 5.0),
+        stick_slip_slide=np.full(n, 0.01 if staircase else 0.0),
+        stick_slip_step=np.full(n, 1.0 if staircase else 0.0))
+    return replace(plant, tree=tree, slip_hardening=np.zeros(n)), replace(grasp, h=np.zeros(n))
+
+
+def _assert_tree_jacobian(x: np.ndarray, args: tuple, h: float) -> None:
+    from pedloc.simulate.physics import _residual_tree
+
+    def res(v: np.ndarray) -> np.ndarray:
+        return _residual_tree(v[:, :3], v[:, 3:6], v[:, 6:], *args)[0]
+
+    jac = _residual_tree(x[:, :3], x[:, 3:6], x[:, 6:], *args)[1]
+    for j in range(9):
+        xp, xm = x.copy(), x.copy()
+        xp[:, j] += h
+        xm[:, j] -= h
+        np.testing.assert_allclose(jac[:, :, j], (res(xp) - res(xm)) / (2 * h),
+                                   rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize("stage", ["elastic", "sliding", "slack"])
+def test_tree_jacobian_matches_finite_differences(stage: str) -> None:
+    """With end moments (bending and friction, sticking or sliding), an anisotropic branch
+    holding the node and a stick-slip grasp (on a plateau or re-sticking), Newton's 9x9
+    Jacobian is the exact derivative of the residual; also with the stem slack, where the
+    moments fade as the fruit nears the node."""
+    from pedloc.simulate.physics import _TreeState
+
+    rng = np.random.default_rng(7)
+    n = 8
+    plant, grasp = _tree_plant(rng, n)
+    anchor = plant.anchor0_w + [0.0, 0.0, -0.03]
+    acc = rng.normal(size=(n, 3))
+    w = rng.normal(size=(n, 3)) * 0.02
+    th = rng.normal(size=(n, 3)) * 0.2
+    q = plant.tree_w + rng.normal(size=(n, 3)) * 0.005
+    slip = rng.normal(size=(n, 3)) * 0.005
+    if stage == "slack":
+        p0 = anchor + w + _rotate(th, plant.attach_offset_w)[0]
+        d0 = q - p0
+        q = p0 + d0 / np.linalg.norm(d0, axis=1, keepdims=True) * (
+            plant.stem_rest_m * np.linspace(0.6, 0.95, n))[:, None]
+    # accumulated slip mid-plateau on some picks, mid-rise on others
+    alpha = np.where(np.arange(n) % 2 == 0, 0.013, 0.0185)
+    assert plant.tree is not None
+    d = q - anchor - w - _rotate(th, plant.attach_offset_w)[0]
+    e = d / np.linalg.norm(d, axis=1, keepdims=True)
+    phi_n = np.cross(plant.tree.stem_dir0_w, e)
+    phi_c = np.cross(_rotate(th, plant.tree.stem_dir0_w)[0], e)
+    # sticking: the friction's spring stretched by a fifth of its strength; sliding: by 3x
+    gap = (3.0 if stage == "sliding" else 0.2) * 0.005 / 5.0
+    state = _TreeState(slider=np.zeros(n), node_slip=phi_n - gap, cavity_slip=phi_c + gap)
+    args = (anchor, acc, slip, alpha, plant, grasp, state)
+    from pedloc.simulate.physics import _residual_tree
+    _, _, pieces = _residual_tree(w, th, q, *args)
+    moved = np.abs(pieces["node_slip"] - state.node_slip).max(axis=1) > 0
+    assert moved.all() if stage == "sliding" else not moved.any()
+    assert (pieces["dgamma"] > 0).sum() >= n // 2          # the grasp slips on most picks
+    x = np.concatenate([w, th, q], axis=1)
+    _assert_tree_jacobian(x, args, h=1e-8)
+
+
+def test_tree_terms_off_reproduce_the_series_spring() -> None:
+    """The 9-unknown equilibrium with no moments, no stick-slip and an isotropic branch is
+    the stem and branch in series: same force as the 6-unknown residual at the solved node."""
+    from dataclasses import replace
+
+    from pedloc.simulate.physics import TreeTerms, _residual_tree, _TreeState
+
+    rng = np.random.default_rng(2)
+    n = 5
+    plant, grasp = _plant(rng, n)
+    z = np.zeros(n)
+    tree = TreeTerms(stem_dir0_w=np.tile([0.0, 0.0, 1.0], (n, 1)),
+                     branch_matrix=plant.branch_stiffness[:, None, None] * np.eye(3),
+                     branch_rigid=np.zeros(n, bool), node_bending=z, cavity_bending=z,
+                     node_friction=z, cavity_friction=z, pivot_stick=np.full(n, 5.0),
+                     stick_slip_slide=z, stick_slip_step=z)
+    gen = replace(plant, tree=tree)
+    anchor = plant.anchor0_w + [0.0, 0.0, -0.03]
+    w = rng.normal(size=(n, 3)) * 0.01
+    th = rng.normal(size=(n, 3)) * 0.1
+    slip, alpha, acc = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3))
+    r6, _, force6, *_ = _residual(w, th, anchor, acc, slip, alpha, plant, grasp,
+                                  plant.series_stiffness)
+    q = plant.tree_w - force6 / plant.branch_stiffness[:, None]    # the series node
+    state = _TreeState(slider=z, node_slip=np.zeros((n, 3)), cavity_slip=np.zeros((n, 3)))
+    r9, *_ = _residual_tree(w, th, q, anchor, acc, slip, alpha, gen, grasp, state)
+    np.testing.assert_allclose(r9[:, :6], r6, atol=1e-10)
+    np.testing.assert_allclose(r9[:, 6:], 0.0, atol=1e-10)

@@ -74,6 +74,8 @@ _EYE3 = np.eye(3)
 _TOL_FORCE = 1e-9
 _TOL_MOMENT = 1e-11
 _MAX_NEWTON = 40
+#: Newton iterations with full steps before the real-tree equilibrium damps its steps.
+_UNDAMPED = 8
 #: Largest Newton step in deflection (m) and rotation (rad).
 _MAX_STEP_W = 0.01
 _MAX_STEP_TH = 0.2
@@ -133,6 +135,52 @@ class PullProfile:
 
 
 @dataclass(frozen=True)
+class TreeTerms:
+    """The real-tree terms of the equilibrium, one row per pick, in {W}.
+
+    With them the node q (the stem's tree-side end) is an unknown: the branch holds it
+    with a stiffness matrix :math:`K_b` (rigid rows: q = r_O), the stem is the
+    tension-only spring from p to q, and bending springs and Coulomb frictions at the
+    node (against the stem's rest direction) and at the cavity (against that direction
+    carried by the fruit) load the stem's ends.
+
+    Attributes
+    ----------
+    stem_dir0_w : ndarray, shape (P, 3)
+        e0, the stem's unit direction at rest (fruit-side end towards r_O).
+    branch_matrix : ndarray, shape (P, 3, 3)
+        K_b, N/m.
+    branch_rigid : ndarray of bool, shape (P,)
+        q stays at r_O.
+    node_bending, cavity_bending : ndarray, shape (P,)
+        N m/rad.
+    node_friction, cavity_friction : ndarray, shape (P,)
+        Coulomb friction moments, N m.
+    pivot_stick : ndarray, shape (P,)
+        The frictions' stick stiffness, N m/rad.
+    stick_slip_slide, stick_slip_step : ndarray, shape (P,)
+        The grasp's staircase hardening: slide per plateau (m) and load gained per
+        re-stick (N); 0: the grasp's linear hardening.
+    """
+
+    stem_dir0_w: Array
+    branch_matrix: Array
+    branch_rigid: NDArray[np.bool_]
+    node_bending: Array
+    cavity_bending: Array
+    node_friction: Array
+    cavity_friction: Array
+    pivot_stick: Array
+    stick_slip_slide: Array
+    stick_slip_step: Array
+
+    @property
+    def branch_matrix_safe(self) -> Array:
+        """K_b with the rigid picks' rows replaced by the identity (they are pinned)."""
+        return np.where(self.branch_rigid[:, None, None], _EYE3, self.branch_matrix)
+
+
+@dataclass(frozen=True)
 class PlantBatch:
     """What the equilibrium needs, one row per pick, in {W}.
 
@@ -163,6 +211,9 @@ class PlantBatch:
         k_f, the stiffness of its stick phase, N/m.
     anchor0_w : ndarray, shape (P, 3)
         The grasp anchor (where the fruit centre would sit without load) at t = 0, m.
+    tree : TreeTerms, optional
+        The real-tree terms (end moments, a branch stiffness matrix, stick-slip); none:
+        the stem and branch are one tension-only spring, as without them.
     """
 
     tree_w: Array
@@ -179,6 +230,12 @@ class PlantBatch:
     stem_friction: Array
     stem_friction_stiffness: Array
     anchor0_w: Array
+    tree: TreeTerms | None = None
+
+    @property
+    def general(self) -> bool:
+        """Whether the real-tree terms are on (the 9-unknown equilibrium with the node)."""
+        return self.tree is not None
 
     @property
     def n(self) -> int:
@@ -225,6 +282,10 @@ class Trace:
         Largest equilibrium residual left, N (force) or N m (moment).
     iterations : ndarray, shape (n,)
         Newton iterations per step.
+    node_w : ndarray, shape (P, n, 3), optional
+        The stem's tree-side end q (with the real-tree terms), m.
+    stem_moment_w : ndarray, shape (P, n, 3), optional
+        The pure moment the stem's cavity end exerts on the fruit, N m.
     """
 
     fruit_w: Array
@@ -235,6 +296,8 @@ class Trace:
     deflection_w: Array
     residual: Array
     iterations: NDArray[np.int64]
+    node_w: Array | None = None
+    stem_moment_w: Array | None = None
 
 
 def _cross(a: Array, b: Array) -> Array:
@@ -354,6 +417,223 @@ def _residual(
     return r, jac, force, p, dgamma, nhat, b, slider_new
 
 
+#: Fraction of each stick-slip period over which the grasp re-sticks (the rest: a plateau).
+_RESTICK = 0.2
+_LOCAL_ITERATIONS = 60
+
+
+def _staircase(alpha: Array, slide: Array, step: Array) -> tuple[Array, Array]:
+    r"""The stick-slip hardening :math:`\Delta f\,S(\alpha/\delta)` and its derivative.
+
+    ``S`` is a smooth staircase: flat (a slip plateau) for the first ``1 - _RESTICK`` of
+    each period, then a C¹ rise by one (the grasp re-sticks). ``slide = 0``: zero.
+    """
+    on = slide > 0
+    sl = np.where(on, slide, 1.0)
+    x = alpha / sl
+    k = np.floor(x)
+    t = np.clip((x - k - (1.0 - _RESTICK)) / _RESTICK, 0.0, 1.0)
+    y = np.where(on, step * (k + t * t * (3.0 - 2.0 * t)), 0.0)
+    dy = np.where(on, step * 6.0 * t * (1.0 - t) / (_RESTICK * sl), 0.0)
+    return y, dy
+
+
+def _return_map(
+    w: Array, slip: Array, alpha: Array, grasp: _Grasp, slide: Array, step: Array,
+) -> tuple[Array, Array, Array, Array]:
+    """The grasp's radial return with yield ``f_y + H α + Δf S(α/δ)``: σ, its consistent
+    tangent dσ/dw (P, 3, 3), the slip increment Δγ and its direction (P, 3)."""
+    sig_tr = grasp.kt[:, None] * (w - slip)
+    s_tr = sig_tr - grasp.sigma0
+    s_norm = np.sqrt(np.einsum("ij,ij->i", s_tr, s_tr))
+    stair0, _ = _staircase(alpha, slide, step)
+    yield_ = grasp.fy + grasp.h * alpha + stair0
+    plastic = (s_norm > yield_) & ~grasp.rigid_t
+    excess = np.where(plastic, s_norm - yield_, 0.0)
+    dgamma = excess / (grasp.kt + grasp.h)
+    slope = grasp.h.copy()
+    if (plastic & (slide > 0)).any():
+        # s_norm - K_t Δγ - Y(α + Δγ) = 0, decreasing in Δγ: safeguarded Newton
+        lo, hi = np.zeros_like(dgamma), excess / grasp.kt
+        for _ in range(_LOCAL_ITERATIONS):
+            stair, dstair = _staircase(alpha + dgamma, slide, step)
+            f = np.where(plastic, s_norm - grasp.kt * dgamma
+                         - (grasp.fy + grasp.h * (alpha + dgamma) + stair), 0.0)
+            if np.abs(f).max() <= 1e-13 * max(1.0, float(s_norm.max())):
+                break
+            lo = np.where(f > 0, dgamma, lo)
+            hi = np.where(f < 0, dgamma, hi)
+            trial = dgamma + f / (grasp.kt + grasp.h + dstair)
+            dgamma = np.where((trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
+        _, dstair = _staircase(alpha + dgamma, slide, step)
+        slope = grasp.h + dstair
+    s_safe = np.where(s_norm > 0, s_norm, 1.0)
+    nhat = s_tr / s_safe[:, None]
+    sigma = sig_tr - (grasp.kt * dgamma)[:, None] * nhat
+    beta = np.where(plastic, (s_norm - grasp.kt * dgamma) / s_safe, 1.0)
+    gamma = np.where(plastic, slope / (grasp.kt + slope), 1.0)
+    nn = nhat[:, :, None] * nhat[:, None, :]
+    tangent = grasp.kt[:, None, None] * (beta[:, None, None] * (_EYE3 - nn)
+                                         + gamma[:, None, None] * nn)
+    return sigma, tangent, dgamma, nhat
+
+
+def _axial(
+    d: Array, rest: Array, k: Array, fc: Array, kf: Array, slider: Array,
+) -> tuple[Array, Array, Array, Array]:
+    """The tension-only stem from p to q (``d = q - p``) with its friction along itself:
+    force on the fruit (P, 3), dF/dd (P, 3, 3), the friction slider after, and |d|."""
+    dn = np.sqrt(np.einsum("ij,ij->i", d, d))
+    taut = dn > rest
+    dn_safe = np.where(dn > 0, dn, 1.0)
+    ext = dn - rest
+    kf_safe = np.where(kf > 0, kf, 1.0)
+    f_tr = kf * (ext - slider)
+    rub = taut & (fc > 0)
+    sliding = rub & (np.abs(f_tr) > fc)
+    fric = np.where(rub, np.clip(f_tr, -fc, fc), 0.0)
+    tension = np.where(taut, np.maximum(k * ext + fric, 0.0), 0.0)
+    d_tension = np.where(tension > 0, k + np.where(rub & ~sliding, kf, 0.0), 0.0)
+    t_coef = tension / dn_safe
+    radial = (d_tension - t_coef) / dn_safe**2
+    ks = t_coef[:, None, None] * _EYE3 + radial[:, None, None] * (d[:, :, None] * d[:, None, :])
+    slider_new = np.where(sliding, ext - fric / kf_safe, slider)
+    return t_coef[:, None] * d, ks, slider_new, dn
+
+
+def _pivot(phi: Array, kb: Array, mf: Array, kst: Array, s: Array) -> tuple[Array, Array, Array]:
+    """A bending spring ``kb φ`` in parallel with a Coulomb friction moment (strength
+    ``mf``, stick stiffness ``kst``, radial return): the moment m (P, 3), dm/dφ (P, 3, 3)
+    and the friction's slip after."""
+    tr = kst[:, None] * (phi - s)
+    tn = np.sqrt(np.einsum("ij,ij->i", tr, tr))
+    rubs = mf > 0
+    slides = rubs & (tn > mf)
+    tn_safe = np.where(tn > 0, tn, 1.0)
+    nh = tr / tn_safe[:, None]
+    fric = np.where(rubs[:, None], np.where(slides[:, None], mf[:, None] * nh, tr), 0.0)
+    stick = np.where(rubs & ~slides, kst, 0.0)
+    slid = np.where(slides, kst * mf / tn_safe, 0.0)
+    dm = ((kb + stick + slid)[:, None, None] * _EYE3
+          - slid[:, None, None] * (nh[:, :, None] * nh[:, None, :]))
+    kst_safe = np.where(kst > 0, kst, 1.0)
+    s_new = np.where(slides[:, None], phi - fric / kst_safe[:, None], s)
+    return kb[:, None] * phi + fric, dm, s_new
+
+
+@dataclass
+class _TreeState:
+    """What the real-tree terms carry from step to step: the sliders (internal)."""
+
+    slider: Array      # friction along the stem, (P,)
+    node_slip: Array   # the node friction's slip, (P, 3)
+    cavity_slip: Array  # the cavity friction's slip, (P, 3)
+
+
+def _residual_tree(
+    w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
+    plant: PlantBatch, grasp: _Grasp, state: _TreeState,
+) -> tuple[Array, Array, dict[str, Array]]:
+    r"""Equilibrium residual (P, 9) and Jacobian (P, 9, 9) in (w, θ, q) with the real-tree
+    terms, and the pieces for the commit.
+
+    With ``e = (q - p)/|q - p|`` and the cavity's rest direction carried by the fruit
+    ``a = exp([θ]x) e0``, the pivots see :math:`φ_n = e_0 \times e` and
+    :math:`φ_c = a \times e`; their moments on the stem are :math:`-P m_n`, :math:`-P m_c`
+    (``P = I - e e^T``: a pivot carries no torsion), so the stem, massless, loads the fruit
+    with :math:`F = F_\text{axial} - e \times (m_n + m_c)/L` at p (lever
+    :math:`L = \max(|q - p|, l_s)`; the moments fade out as |q - p| falls from l_s to
+    l_s/2) and the moment :math:`P m_c`; the branch holds the node, :math:`K_b (r_O - q) = F`.
+    """
+    n = w.shape[0]
+    t = plant.tree
+    assert t is not None
+    b, jl = _rotate(th, plant.attach_offset_w)
+    a, _ = _rotate(th, t.stem_dir0_w)
+    p = anchor + w + b
+    d = q - p
+    force_a, ks, slider_new, dn = _axial(d, plant.stem_rest_m, plant.stem_stiffness,
+                                         plant.stem_friction, plant.stem_friction_stiffness,
+                                         state.slider)
+    dn_safe = np.where(dn > 0, dn, 1.0)
+    e = d / dn_safe[:, None]
+    proj = _EYE3 - e[:, :, None] * e[:, None, :]
+    m_n, a_n, node_new = _pivot(_cross(t.stem_dir0_w, e), t.node_bending, t.node_friction,
+                                t.pivot_stick, state.node_slip)
+    m_c, a_c, cavity_new = _pivot(_cross(a, e), t.cavity_bending, t.cavity_friction,
+                                  t.pivot_stick, state.cavity_slip)
+    # The pivots fade out as the fruit is pushed towards the node (|d| from l_s to l_s/2),
+    # where the stem's direction, and with it the moments, would be undefined.
+    rest = plant.stem_rest_m
+    u = np.clip(2.0 * dn / rest - 1.0, 0.0, 1.0)
+    fade = u * u * (3.0 - 2.0 * u)
+    dfade = 6.0 * u * (1.0 - u) * 2.0 / rest
+    raw = m_n + m_c
+    raw_c = m_c
+    m_n, m_c = fade[:, None] * m_n, fade[:, None] * m_c
+    a_n, a_c = fade[:, None, None] * a_n, fade[:, None, None] * a_c
+    m = m_n + m_c
+    se, sa = skew(e), skew(a)
+    exm = _cross(e, m)
+    inv = 1.0 / dn_safe
+    # the moments' lever: the stem's length, at least its rest length (a slack stem is
+    # bowed, not shorter, and the fruit pushed towards the node must not see 1/|d| blow up)
+    taut = dn > rest
+    inv_l = np.where(taut, inv, 1.0 / rest)
+    force = force_a - exm * inv_l[:, None]
+    g = (ks + (skew(m) - se @ (a_n @ skew(t.stem_dir0_w) + a_c @ sa)) @ proj
+         * (inv * inv_l)[:, None, None]
+         + np.where(taut, inv_l * inv_l, 0.0)[:, None, None] * (exm[:, :, None] * e[:, None, :]))
+    g = g - (_cross(e, raw) * (inv_l * dfade)[:, None])[:, :, None] * e[:, None, :]
+    ga = se @ a_c @ se * inv_l[:, None, None]
+    em = np.einsum("ij,ij->i", e, m_c)
+    moment = m_c - em[:, None] * e
+    dmd = ((proj @ a_c @ sa - em[:, None, None] * _EYE3 - e[:, :, None] * m_c[:, None, :])
+           @ proj) * inv[:, None, None]
+    raw_proj = raw_c - np.einsum("ij,ij->i", e, raw_c)[:, None] * e
+    dmd = dmd + (raw_proj * dfade[:, None])[:, :, None] * e[:, None, :]
+    dma = -proj @ a_c @ se
+    sigma, tangent, dgamma, nhat = _return_map(w, slip, alpha, grasp, t.stick_slip_slide,
+                                               t.stick_slip_step)
+    sb = skew(b)
+    db = -sb @ jl
+    da = -sa @ jl
+    df_dth = -g @ db + ga @ da
+    dm_dth = -dmd @ db + dma @ da
+    r = np.empty((n, 9))
+    r[:, :3] = force - sigma + grasp_mass_load(plant, acc)
+    r[:, 3:6] = _cross(b, force) + moment - grasp.kr[:, None] * th
+    r[:, 6:] = np.einsum("nij,nj->ni", t.branch_matrix_safe, plant.tree_w - q) - force
+    jac = np.empty((n, 9, 9))
+    jac[:, :3, :3] = -g - tangent
+    jac[:, :3, 3:6] = df_dth
+    jac[:, :3, 6:] = g
+    jac[:, 3:6, :3] = -sb @ g - dmd
+    jac[:, 3:6, 3:6] = -skew(force) @ db + sb @ df_dth + dm_dth - grasp.kr[:, None, None] * _EYE3
+    jac[:, 3:6, 6:] = sb @ g + dmd
+    jac[:, 6:, :3] = g
+    jac[:, 6:, 3:6] = -df_dth
+    jac[:, 6:, 6:] = -t.branch_matrix_safe - g
+    if grasp.rigid_t.any():
+        rt = grasp.rigid_t
+        r[rt, :3] = w[rt]
+        jac[rt, :3, :] = 0.0
+        jac[rt, :3, :3] = _EYE3
+    if grasp.rigid_r.any():
+        rr = grasp.rigid_r
+        r[rr, 3:6] = th[rr]
+        jac[rr, 3:6, :] = 0.0
+        jac[rr, 3:6, 3:6] = _EYE3
+    if t.branch_rigid.any():
+        rb = t.branch_rigid
+        r[rb, 6:] = q[rb] - plant.tree_w[rb]
+        jac[rb, 6:, :] = 0.0
+        jac[rb, 6:, 6:] = _EYE3
+    pieces = {"force": force, "p": p, "dgamma": dgamma, "nhat": nhat, "slider": slider_new,
+              "node_slip": node_new, "cavity_slip": cavity_new, "moment": moment}
+    return r, jac, pieces
+
+
 def grasp_mass_load(plant: PlantBatch, acc_w: Array) -> Array:
     """Weight plus d'Alembert load on the fruit, m_f (g - a), N, shape (P, 3)."""
     return np.asarray(plant.fruit_mass_kg[:, None] * (GRAVITY_W - acc_w))
@@ -421,12 +701,18 @@ def simulate_batch(
     slip = np.zeros((n, 3))
     alpha = np.zeros(n)
     slider = np.zeros(n)
+    general = plant.general
+    tree_state = _TreeState(slider=slider, node_slip=np.zeros((n, 3)),
+                            cavity_slip=np.zeros((n, 3)))
+    q = plant.tree_w.copy()
+    q_prev = rec_q = q.copy()
     active = np.ones(n, dtype=bool)
     n_samples = np.zeros(n, dtype=np.int64)
     thr_index = np.full(n, -1, dtype=np.int64)
     thr_time = np.full(n, np.inf)
     rec: dict[str, list[Array]] = {k: [] for k in
-                                   ("fruit", "attach", "force", "rot", "slip", "defl", "res")}
+                                   ("fruit", "attach", "force", "rot", "slip", "defl", "res",
+                                    "node", "moment")}
     iters: list[int] = []
     w_prev, th_prev = w.copy(), th.copy()
     rec_w, rec_th = w.copy(), th.copy()
@@ -441,24 +727,43 @@ def simulate_batch(
             # Predictor: extrapolate the last two solutions (the hand moves smoothly).
             w = np.where(active[:, None], 2 * w - w_prev, w)
             th = np.where(active[:, None], 2 * th - th_prev, th)
+            if general:
+                q = np.where(active[:, None], 2 * q - q_prev, q)
         todo = active.copy()
         it = 0
         while True:
-            r, jac, force, p, dgamma, nhat, b, slider_new = _residual(
-                w, th, anchor, acc, slip, alpha, plant, grasp, k_eff, slider)
+            if general:
+                r, jac, pieces = _residual_tree(w, th, q, anchor, acc, slip, alpha, plant,
+                                                grasp, tree_state)
+                force, p, dgamma, nhat = (pieces["force"], pieces["p"], pieces["dgamma"],
+                                          pieces["nhat"])
+                slider_new = pieces["slider"]
+            else:
+                r, jac, force, p, dgamma, nhat, b, slider_new = _residual(
+                    w, th, anchor, acc, slip, alpha, plant, grasp, k_eff, slider)
             res_f = np.abs(r[:, :3]).max(axis=1)
-            res_m = np.abs(r[:, 3:]).max(axis=1)
+            res_m = np.abs(r[:, 3:6]).max(axis=1)
+            if general:
+                res_f = np.maximum(res_f, np.abs(r[:, 6:]).max(axis=1))
             todo &= ~((res_f <= _TOL_FORCE) & (res_m <= _TOL_MOMENT))
             if not todo.any() or it >= _MAX_NEWTON:
                 break
             delta = -np.linalg.solve(jac[todo], r[todo][:, :, None])[:, :, 0]
             nw = np.linalg.norm(delta[:, :3], axis=1)
-            nt = np.linalg.norm(delta[:, 3:], axis=1)
+            nt = np.linalg.norm(delta[:, 3:6], axis=1)
             scale = np.minimum(1.0, np.minimum(_MAX_STEP_W / np.maximum(nw, 1e-300),
                                                _MAX_STEP_TH / np.maximum(nt, 1e-300)))
+            if general:
+                nq = np.linalg.norm(delta[:, 6:], axis=1)
+                scale = np.minimum(scale, _MAX_STEP_W / np.maximum(nq, 1e-300))
+                if it >= _UNDAMPED:
+                    # frictions switching between stick and slide can make full Newton
+                    # steps cycle; half steps break the cycle
+                    scale = scale * 0.5
+                q[todo] += scale[:, None] * delta[:, 6:]
             delta *= scale[:, None]
             w[todo] += delta[:, :3]
-            th[todo] += delta[:, 3:]
+            th[todo] += delta[:, 3:6]
             it += 1
         iters.append(it)
         w_prev, th_prev = rec_w, rec_th
@@ -468,6 +773,15 @@ def simulate_batch(
         slip = slip + dgamma[:, None] * nhat
         alpha = alpha + dgamma
         slider = np.where(active, slider_new, slider)
+        if general:
+            q_prev, rec_q = rec_q, q.copy()
+            tree_state = _TreeState(
+                slider=slider,
+                node_slip=np.where(active[:, None], pieces["node_slip"], tree_state.node_slip),
+                cavity_slip=np.where(active[:, None], pieces["cavity_slip"],
+                                     tree_state.cavity_slip))
+            rec["node"].append(rec_q)
+            rec["moment"].append(pieces["moment"])
         rec["fruit"].append(anchor + w)
         rec["attach"].append(p)
         rec["force"].append(force)
@@ -502,6 +816,8 @@ def simulate_batch(
         deflection_w=stack("defl"),
         residual=stack("res"),
         iterations=np.asarray(iters, dtype=np.int64),
+        node_w=stack("node") if general else None,
+        stem_moment_w=stack("moment") if general else None,
     )
     return trace, n_samples, thr_index
 
@@ -517,6 +833,7 @@ def sensor_wrench(
     gripper_com_w: Array,
     gripper_mass_kg: float,
     acc_w: Array,
+    stem_moment_w: Array | None = None,
 ) -> tuple[Array, Array]:
     r"""The wrench the environment exerts on the distal body, in {S}, about {S}'s origin.
 
@@ -536,6 +853,8 @@ def sensor_wrench(
     attach_w, stem_force_w, fruit_w, gripper_com_w, acc_w : ndarray, shape (n, 3)
         In {W}: m, N, m, m, m/s².
     fruit_mass_kg, gripper_mass_kg : float
+    stem_moment_w : ndarray, shape (n, 3), optional
+        A pure moment of the stem on the fruit (its cavity end's bending), N m.
 
     Returns
     -------
@@ -547,6 +866,8 @@ def sensor_wrench(
     torque_w = (_cross(attach_w - sensor2world_pos, stem_force_w)
                 + _cross(fruit_w - sensor2world_pos, fruit_mass_kg * load)
                 + _cross(gripper_com_w - sensor2world_pos, gripper_mass_kg * load))
+    if stem_moment_w is not None:
+        torque_w = torque_w + stem_moment_w
     rot = np.asarray(sensor2world_rot, dtype=float)
     if rot.ndim == 2:
         return force_w @ rot, torque_w @ rot
