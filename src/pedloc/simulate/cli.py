@@ -1,6 +1,7 @@
 """``pedloc simulate``: write a simulated proxy-orchard dataset.
 
-``pedloc simulate --out DIR [--success N] [--failed M] [--seed S] [--ideal] [options]``,
+``pedloc simulate --out DIR [--success N] [--failed M] [--seed S] [--ideal] [--preset NAME]
+[options]``,
 one option per :class:`~pedloc.simulate.params.SimParams` field (``--field-name``; two
 values ``LO HI`` for a range; ``inf`` for a rigid element). :func:`add_arguments` fills a
 parser, :func:`run` executes it and returns the exit code.
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .formats import FORMATS
-from .params import DEFAULTS, SimParams, option_name
+from .params import DEFAULTS, PRESETS, SimParams, option_name, preset_params
 
 __all__ = ["add_arguments", "params_from_args", "run"]
 
@@ -48,6 +49,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="turn every violation of the paper's model off: rigid grasp at "
                              "the nominal fruit_in_sensor, stem at the fruit centre, rigid "
                              "branch, nominal k and l, no noise, constant speed, exact probe")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                        help="start from a preset instead of the reference dataset's "
+                             "defaults: orchard (real-tree physics at PHYSICS.md's "
+                             "magnitudes) or paper_proxy (the paper's rig); options given "
+                             "beside it override it")
     parser.add_argument("--format", default="csv", metavar="FORM[,FORM...]",
                         help="recording forms, cycled over the picks: all, or any of "
                              + ", ".join(FORMATS) + " (default: csv, pose form)")
@@ -91,6 +97,9 @@ def params_from_args(args: argparse.Namespace) -> SimParams:
         if value is None:
             continue
         overrides[f.name] = tuple(float(v) for v in value) if isinstance(value, list) else value
+    preset = getattr(args, "preset", None)
+    if preset is not None:
+        return preset_params(preset, **overrides)
     return replace(SimParams(), **overrides)
 
 

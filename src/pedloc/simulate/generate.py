@@ -24,9 +24,9 @@ from tqdm import tqdm
 from ..errors import ConfigError
 from ..frames import matrix_to_quat
 from .params import SimParams
-from .physics import PlantBatch, PullProfile, Trace, sensor_wrench, simulate_batch
+from .physics import PlantBatch, PullProfile, Trace, TreeTerms, sensor_wrench, simulate_batch
 from .result import NominalModel, Outcome, PickState, PickTruth, SimPick, SimResult
-from .sampling import PickDraw, draw_pick
+from .sampling import DatasetDraw, PickDraw, draw_dataset, draw_pick
 
 __all__ = ["simulate_dataset", "simulate_picks"]
 
@@ -38,6 +38,27 @@ _MAX_ATTEMPTS = 50
 
 def _vec(v: Array) -> tuple[float, float, float]:
     return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _tree_terms(draws: Sequence[PickDraw]) -> TreeTerms | None:
+    """The real-tree terms of a batch, or none when no pick needs them."""
+    def col(name: str) -> Array:
+        return np.array([getattr(d, name) for d in draws], dtype=float)
+
+    if not any(d.node_bending > 0 or d.node_friction > 0 or d.cavity_bending > 0
+               or d.cavity_friction > 0 or d.branch_across > 0 or d.stick_slip_slide > 0
+               for d in draws):
+        return None
+    return TreeTerms(
+        stem_dir0_w=col("stem_dir0_w"),
+        branch_matrix=np.array([d.branch_matrix_w for d in draws]),
+        branch_rigid=np.array([d.branch_across == 0 and np.isinf(d.branch_stiffness)
+                               for d in draws]),
+        node_bending=col("node_bending"), cavity_bending=col("cavity_bending"),
+        node_friction=col("node_friction"), cavity_friction=col("cavity_friction"),
+        pivot_stick=col("pivot_stick"), stick_slip_slide=col("stick_slip_slide"),
+        stick_slip_step=col("stick_slip_step"),
+    )
 
 
 def _stack(draws: Sequence[PickDraw]) -> tuple[PlantBatch, PullProfile, Array]:
@@ -59,6 +80,7 @@ def _stack(draws: Sequence[PickDraw]) -> tuple[PlantBatch, PullProfile, Array]:
         stem_friction=col("stem_friction"),
         stem_friction_stiffness=col("stem_friction_stiffness"),
         anchor0_w=col("anchor0_w"),
+        tree=_tree_terms(draws),
     )
     profile = PullProfile(
         start_s=col("pull_start_s"),
@@ -69,9 +91,17 @@ def _stack(draws: Sequence[PickDraw]) -> tuple[PlantBatch, PullProfile, Array]:
     return plant, profile, col("post_threshold_s")
 
 
+def _angle_deg(a: Array, b: Array) -> float:
+    """The angle between two vectors, degrees (0 when either is zero)."""
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na == 0 or nb == 0:
+        return 0.0
+    return float(np.degrees(np.arccos(np.clip(a @ b / (na * nb), -1.0, 1.0))))
+
+
 def _record(
     draw: PickDraw, trial: str, row: int, trace: Trace, n: int, thr: int,
-    profile: PullProfile, dt: float,
+    profile: PullProfile, dt: float, dataset: DatasetDraw | None = None,
 ) -> SimPick:
     """Build one pick's recording from its slice of the batch trace."""
     time_s: Array = np.arange(n, dtype=float) * dt
@@ -91,8 +121,17 @@ def _record(
     force_clean, torque_clean = sensor_wrench(
         rot, sensor_pos, attach_w=attach, stem_force_w=force, fruit_w=fruit,
         fruit_mass_kg=draw.fruit_mass, gripper_com_w=com_w, gripper_mass_kg=draw.gripper_mass,
-        acc_w=acc)
-    branch_point = draw.tree_w - force / draw.branch_stiffness
+        acc_w=acc,
+        stem_moment_w=None if trace.stem_moment_w is None else trace.stem_moment_w[row, :n])
+    if trace.node_w is None:
+        branch_point = draw.tree_w - force / draw.branch_stiffness
+    else:
+        branch_point = trace.node_w[row, :n].copy()
+    force_true, torque_true = force_clean, torque_clean
+    if dataset is not None and np.any(dataset.sensor_matrix != np.eye(6)):
+        # the sensor's calibration error: W_recorded = M W_true
+        mixed = np.column_stack([force_clean, torque_clean]) @ dataset.sensor_matrix.T
+        force_clean, torque_clean = mixed[:, :3], mixed[:, 3:]
 
     rng = np.random.default_rng(draw.noise_seed)
     f_noise = draw.force_noise * rng.standard_normal((n, 3))
@@ -145,13 +184,25 @@ def _record(
         force_drift_s=_vec(draw.force_drift_s), torque_drift_s=_vec(draw.torque_drift_s),
         stamp_jitter_sigma_s=draw.stamp_jitter_sigma,
         newton_max_residual=float(trace.residual[row, :n].max()),
+        cavity_angle_deg=draw.cavity_angle_deg, cavity_azimuth_deg=draw.cavity_azimuth_deg,
+        stem_length_m=draw.stem_length, stem_rest_m=draw.stem_rest_m,
+        node_bending_nm_rad=draw.node_bending, node_friction_nm=draw.node_friction,
+        cavity_bending_nm_rad=draw.cavity_bending, cavity_friction_nm=draw.cavity_friction,
+        branch_stiffness_across_n_m=draw.branch_across,
+        branch_stiffness_along_n_m=draw.branch_along, branch_dir_w=_vec(draw.branch_dir_w),
+        stick_slip_slide_m=draw.stick_slip_slide, stick_slip_step_n=draw.stick_slip_step,
+        grasp_offset_s=_vec(draw.grasp_offset_s),
+        fruit_in_sensor_true_s=_vec(draw.fruit_in_sensor_true),
+        stem_force_angle_at_threshold_deg=_angle_deg(force[thr], branch_point[thr] - attach[thr]),
+        cavity_moment_at_threshold_nm=(0.0 if trace.stem_moment_w is None else float(
+            np.linalg.norm(trace.stem_moment_w[row, thr]))),
     )
     state = PickState(
         time_s=time_s, hand_acc_w=acc, fruit_w=fruit.copy(), attach_w=attach.copy(),
         stem_force_w=force.copy(), branch_point_w=branch_point, gripper_com_w=com_w,
         rotation_w=trace.rotation_w[row, :n].copy(), slip_w=trace.slip_w[row, :n].copy(),
         deflection_w=trace.deflection_w[row, :n].copy(),
-        force_clean_s=force_clean, torque_clean_s=torque_clean,
+        force_clean_s=force_true, torque_clean_s=torque_true,
     )
     return SimPick(
         trial=trial, outcome=draw.outcome, stamps_s=stamps, force_s=force_s, torque_s=torque_s,
@@ -235,8 +286,10 @@ def simulate_picks(
                disable=not (progress and sys.stderr.isatty()))
     try:
         pending = list(wanted)
+        dataset = draw_dataset(seed, params)
         while pending:
-            draws = [draw_pick(seed, o, i, attempts[(o, i)], params) for o, i in pending]
+            draws = [draw_pick(seed, o, i, attempts[(o, i)], params, dataset)
+                     for o, i in pending]
             plant, profile, post = _stack(draws)
             trace, n_samples, thr = simulate_batch(
                 plant, profile, dt_s=dt, threshold_n=params.tension_threshold_n,
@@ -247,7 +300,7 @@ def simulate_picks(
                 sim = None
                 if thr[row] >= 0:
                     sim = _record(draws[row], names[key], row, trace, int(n_samples[row]),
-                                  int(thr[row]), profile, dt)
+                                  int(thr[row]), profile, dt, dataset)
                 if sim is not None and _recorded_reaches(sim, params.tension_threshold_n):
                     accepted[key] = sim
                     continue
@@ -270,7 +323,8 @@ def simulate_picks(
     return SimResult(
         picks=tuple(picks), nominal=NominalModel.from_params(params), params=params,
         seed=int(seed), ideal=bool(ideal), elapsed_s=time.perf_counter() - start_time,
-        redraws=redraws,
+        redraws=redraws, sensor_matrix=dataset.sensor_matrix,
+        grasp_offset_s=_vec(dataset.grasp_offset_s),
     )
 
 

@@ -8,7 +8,7 @@ point, and the truth (:class:`PickTruth`, one row of ``truth.csv``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Literal
 
 import numpy as np
@@ -144,6 +144,31 @@ class PickTruth:
     stamp_jitter_sigma_s : float
     newton_max_residual : float
         Largest equilibrium residual left over the recording (N or N m).
+    cavity_angle_deg, cavity_azimuth_deg : float
+        The stem's exit point: its angle from the centre-r_O line, and the azimuth of
+        that tilt about the line.
+    stem_length_m : float
+        The drawn stem length (0: not drawn; l from the nominal and its spread), m.
+    stem_rest_m : float
+        The stem's rest length, exit point to r_O, m.
+    node_bending_nm_rad, node_friction_nm, cavity_bending_nm_rad, cavity_friction_nm : float
+        The moments at the stem's ends: bending stiffness and Coulomb friction.
+    branch_stiffness_across_n_m, branch_stiffness_along_n_m : float
+        The anisotropic branch (0: isotropic ``branch_stiffness_n_m``).
+    branch_dir_w : 3 floats
+        The branch's axis.
+    stick_slip_slide_m, stick_slip_step_n : float
+        Stick-slip of a failed grasp: slide per plateau and load gained per re-stick.
+    grasp_offset_s : 3 floats
+        The dataset's systematic fruit-centre offset in {S} (the same on every pick), m.
+    fruit_in_sensor_true_s : 3 floats
+        The fruit's true place in the hand: nominal + systematic offset + this grasp's
+        scatter, m.
+    stem_force_angle_at_threshold_deg : float
+        Angle between the stem's force on the fruit and the stem at the threshold sample
+        (0: a pure pull along the stem).
+    cavity_moment_at_threshold_nm : float
+        |pure moment of the cavity end on the fruit| at the threshold sample, N m.
     """
 
     trial: str
@@ -200,6 +225,23 @@ class PickTruth:
     torque_drift_s: Vec3
     stamp_jitter_sigma_s: float
     newton_max_residual: float
+    cavity_angle_deg: float = 0.0
+    cavity_azimuth_deg: float = 0.0
+    stem_length_m: float = 0.0
+    stem_rest_m: float = 0.0
+    node_bending_nm_rad: float = 0.0
+    node_friction_nm: float = 0.0
+    cavity_bending_nm_rad: float = 0.0
+    cavity_friction_nm: float = 0.0
+    branch_stiffness_across_n_m: float = 0.0
+    branch_stiffness_along_n_m: float = 0.0
+    branch_dir_w: Vec3 = (0.0, 0.0, 0.0)
+    stick_slip_slide_m: float = 0.0
+    stick_slip_step_n: float = 0.0
+    grasp_offset_s: Vec3 = (0.0, 0.0, 0.0)
+    fruit_in_sensor_true_s: Vec3 = (0.0, 0.0, 0.0)
+    stem_force_angle_at_threshold_deg: float = 0.0
+    cavity_moment_at_threshold_nm: float = 0.0
 
     def as_row(self) -> dict[str, str | int | float | bool]:
         """The fields as one flat row; a vector ``v`` becomes ``v_x, v_y, v_z``."""
@@ -315,6 +357,11 @@ class SimResult:
         Wall time of the simulation, s.
     redraws : int
         Picks drawn again because they did not reach the threshold within the pull.
+    sensor_matrix : ndarray, shape (6, 6)
+        The sensor's true calibration error M, ``W_recorded = M W_true`` (W = F, τ in N,
+        N m); identity when exact.
+    grasp_offset_s : 3 floats
+        The systematic fruit-centre offset in {S} every pick shares, m.
     """
 
     picks: tuple[SimPick, ...]
@@ -324,6 +371,8 @@ class SimResult:
     ideal: bool
     elapsed_s: float = 0.0
     redraws: int = 0
+    sensor_matrix: Array = field(default_factory=lambda: np.eye(6))
+    grasp_offset_s: Vec3 = (0.0, 0.0, 0.0)
 
     def pick(self, trial: str) -> SimPick:
         """The pick called `trial` (``KeyError`` if absent)."""

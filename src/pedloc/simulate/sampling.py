@@ -3,16 +3,20 @@
 Each pick has its own random streams, derived from the dataset seed, the outcome, the
 pick's index within its outcome and the attempt (a pick that does not reach the threshold
 within the pull is drawn again): ``SeedSequence(seed, spawn_key=(outcome, index,
-attempt))``, spawned into three children — plant, fruit, grasp and protocol; the palm
-direction (rejection-sampled, so its consumption varies); and the sensor (constants, then
-the noise arrays once the recording's length is known). Every draw is made whether or not
-its spread is zero, so turning one violation on or off leaves the others' values alone.
+attempt))``, spawned into four children — plant, fruit, grasp and protocol; the palm
+direction (rejection-sampled, so its consumption varies); the sensor (constants, then
+the noise arrays once the recording's length is known); and the real-tree effects
+(stem exit, stem length, end moments, anisotropic branch, stick-slip), a stream of their
+own so that the first three draw what they always drew. Every draw is made whether or
+not its spread is zero, so turning one violation on or off leaves the others' values
+alone. What a dataset shares (the sensor's calibration matrix, the systematic grasp
+offset) comes from ``SeedSequence(seed, spawn_key=(3,))`` (:func:`draw_dataset`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -24,13 +28,15 @@ from .params import Range, SimParams
 from .physics import GRAVITY_W, nominal_pull_to_threshold
 from .stem_angles import stem_angles_from_vertical_deg
 
-__all__ = ["OUTCOME_CODES", "PickDraw", "draw_pick", "pick_seed"]
+__all__ = ["OUTCOME_CODES", "DatasetDraw", "PickDraw", "draw_dataset", "draw_pick", "pick_seed"]
 
 Array = NDArray[np.float64]
 Outcome = Literal["success", "failed"]
 
 #: Spawn-key codes of the outcomes.
 OUTCOME_CODES: dict[str, int] = {"success": 1, "failed": 2}
+#: Spawn-key code of the dataset-level stream (0 is the outcome order's).
+DATASET_CODE = 3
 _MAX_DIRECTION_DRAWS = 10_000
 _STEM_ANGLES_DEG = stem_angles_from_vertical_deg()
 
@@ -82,6 +88,24 @@ class PickDraw:
     stamp_jitter_sigma : float
     noise_seed : numpy.random.SeedSequence
         The sensor stream's seed, for the noise arrays drawn after the simulation.
+    fruit_in_sensor_nominal : ndarray, shape (3,)
+    cavity_angle_deg, cavity_azimuth_deg : float
+        The stem's exit point on the fruit: its angle from the centre-r_O line and the
+        azimuth of that tilt about the line.
+    stem_length : float
+        The drawn stem length, exit point to r_O (0: not drawn, l as before), m.
+    node_bending, node_friction, cavity_bending, cavity_friction : float
+        Moments at the stem's ends: N m/rad and N m.
+    pivot_stick : float
+        Stick stiffness of the pivot frictions, N m/rad.
+    branch_across, branch_along : float
+        Anisotropic branch stiffnesses (0: the isotropic ``branch_stiffness``), N/m.
+    branch_dir_w : ndarray, shape (3,)
+        The branch's axis (fixed end towards the node).
+    stick_slip_slide, stick_slip_step : float
+        Slide per plateau (m) and load gained per re-stick (N) (0: no stick-slip).
+    grasp_offset_s : ndarray, shape (3,)
+        The dataset's systematic fruit-centre offset in {S}, m.
     """
 
     outcome: Outcome
@@ -126,6 +150,25 @@ class PickDraw:
     stamp_jitter_sigma: float
     noise_seed: np.random.SeedSequence
     fruit_in_sensor_nominal: Array
+    cavity_angle_deg: float = 0.0
+    cavity_azimuth_deg: float = 0.0
+    stem_length: float = 0.0
+    node_bending: float = 0.0
+    node_friction: float = 0.0
+    cavity_bending: float = 0.0
+    cavity_friction: float = 0.0
+    pivot_stick: float = 5.0
+    branch_across: float = 0.0
+    branch_along: float = 0.0
+    branch_dir_w: Array = field(default_factory=lambda: np.zeros(3))
+    stick_slip_slide: float = 0.0
+    stick_slip_step: float = 0.0
+    grasp_offset_s: Array = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def exit_offset(self) -> bool:
+        """Whether the stem's exit point or length differ from the centre-line model."""
+        return self.cavity_angle_deg != 0.0 or self.stem_length > 0.0
 
     @property
     def palm_normal_w(self) -> Array:
@@ -140,7 +183,8 @@ class PickDraw:
     @property
     def fruit_in_sensor_true(self) -> Array:
         """Where the fruit centre sits in {S} with the grasp unloaded (the grasp anchor), m."""
-        return np.asarray(self.fruit_in_sensor_nominal + self.fruit_offset_s)
+        return np.asarray(self.fruit_in_sensor_nominal + self.fruit_offset_s
+                          + self.grasp_offset_s)
 
     @property
     def fruit0_w(self) -> Array:
@@ -152,12 +196,36 @@ class PickDraw:
         """Fruit centre to the stem's fruit-side end at rest: the surface point facing r_O."""
         if not self.stem_at_surface:
             return np.zeros(3)
-        return np.asarray(self.fruit_radius * self.stem_dir_w)
+        if self.cavity_angle_deg == 0.0:
+            return np.asarray(self.fruit_radius * self.stem_dir_w)
+        psi, az = math.radians(self.cavity_angle_deg), math.radians(self.cavity_azimuth_deg)
+        e1, e2 = _perpendiculars(self.stem_dir_w)
+        tilt = math.cos(az) * e1 + math.sin(az) * e2
+        return np.asarray(self.fruit_radius * (math.cos(psi) * self.stem_dir_w
+                                               + math.sin(psi) * tilt))
 
     @property
     def stem_rest_m(self) -> float:
         """The spring's rest length from r_O to its fruit-side end, m."""
-        return self.rest_length - (self.fruit_radius if self.stem_at_surface else 0.0)
+        if not self.exit_offset:
+            return self.rest_length - (self.fruit_radius if self.stem_at_surface else 0.0)
+        return float(np.linalg.norm(self.fruit0_w + self.attach_offset_w - self.tree_w))
+
+    @property
+    def stem_dir0_w(self) -> Array:
+        """The stem's direction at rest, its fruit-side end towards r_O."""
+        d = self.tree_w - self.fruit0_w - self.attach_offset_w
+        return np.asarray(d / np.linalg.norm(d))
+
+    @property
+    def branch_matrix_w(self) -> Array:
+        """The branch's stiffness at r_O, N/m, (3, 3): anisotropic (soft across its axis) or
+        isotropic (``inf`` entries: rigid)."""
+        if self.branch_across > 0:
+            b = self.branch_dir_w
+            bb = np.outer(b, b)
+            return np.asarray(self.branch_across * (np.eye(3) - bb) + self.branch_along * bb)
+        return np.diag(np.full(3, self.branch_stiffness))
 
     @property
     def settled_deflection_w(self) -> Array:
@@ -182,6 +250,40 @@ class PickDraw:
         return float(self.palm_normal_w @ self.stem_dir_w)
 
 
+def _perpendiculars(u: Array) -> tuple[Array, Array]:
+    """Two unit vectors completing the unit `u` to a right-handed frame."""
+    helper = np.array([0.0, 0.0, 1.0]) if abs(u[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(u, helper)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(u, e1)
+
+
+@dataclass(frozen=True)
+class DatasetDraw:
+    """What every pick of a dataset shares.
+
+    Attributes
+    ----------
+    sensor_matrix : ndarray, shape (6, 6)
+        The sensor's true calibration error M: ``W_recorded = M W_true`` with ``W = (F, τ)``
+        in N and N m (identity: exactly calibrated).
+    grasp_offset_s : ndarray, shape (3,)
+        The systematic offset of the fruit centre in {S} from ``fruit_in_sensor``, m.
+    """
+
+    sensor_matrix: Array
+    grasp_offset_s: Array
+
+
+def draw_dataset(seed: int, params: SimParams) -> DatasetDraw:
+    """Draw the dataset-level effects (always the same numbers of draws)."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(DATASET_CODE,)))
+    matrix = np.eye(6) + params.sensor_crosstalk * rng.standard_normal((6, 6))
+    direction = rng.standard_normal(3)
+    direction /= np.linalg.norm(direction)
+    return DatasetDraw(sensor_matrix=matrix, grasp_offset_s=params.grasp_offset_m * direction)
+
+
 def _palm_rotation(elevation: float, azimuth: float, roll: float) -> Array:
     """{S}'s orientation with z_S at (elevation, azimuth) and `roll` about it (radians).
 
@@ -193,7 +295,8 @@ def _palm_rotation(elevation: float, azimuth: float, roll: float) -> Array:
 
 
 def draw_pick(
-    seed: int, outcome: Outcome, index: int, attempt: int, params: SimParams
+    seed: int, outcome: Outcome, index: int, attempt: int, params: SimParams,
+    dataset: DatasetDraw | None = None,
 ) -> PickDraw:
     """Draw one pick.
 
@@ -208,6 +311,8 @@ def draw_pick(
     attempt : int
         0 for the first draw, then 1, 2, ... for redraws.
     params : SimParams
+    dataset : DatasetDraw, optional
+        The dataset-level draws (:func:`draw_dataset`); none when omitted.
 
     Returns
     -------
@@ -218,7 +323,7 @@ def draw_pick(
     ConfigError
         If no palm direction satisfies ``min_pull_stem_cosine`` within many draws.
     """
-    ss_plant, ss_dir, ss_sensor = pick_seed(seed, outcome, index, attempt).spawn(3)
+    ss_plant, ss_dir, ss_sensor, ss_tree = pick_seed(seed, outcome, index, attempt).spawn(4)
     rng = np.random.default_rng(ss_plant)
     p = params
     tree = np.array([_uniform(rng, p.tree_x_m), _uniform(rng, p.tree_y_m),
@@ -286,6 +391,36 @@ def draw_pick(
     if ramp > 0:
         ramp = max(ramp, math.pi * speed / (2 * p.max_acceleration_m_s2))
 
+    # Real-tree effects, from their own stream.
+    rng_t = np.random.default_rng(ss_tree)
+    cavity = _uniform(rng_t, p.cavity_angle_deg)
+    cavity_az = 360.0 * float(rng_t.random())
+    stem_length = _uniform(rng_t, p.stem_length_m)
+    node_b, node_f = _uniform(rng_t, p.node_bending_nm_rad), _uniform(rng_t, p.node_friction_nm)
+    cav_b, cav_f = _uniform(rng_t, p.cavity_bending_nm_rad), _uniform(rng_t, p.cavity_friction_nm)
+    across = _uniform(rng_t, p.branch_stiffness_across_n_m)
+    along = _uniform(rng_t, p.branch_stiffness_along_n_m)
+    b_el = math.radians(_uniform(rng_t, p.branch_elevation_deg))
+    b_az = 2 * math.pi * float(rng_t.random())
+    branch_dir = np.array([math.cos(b_el) * math.cos(b_az), math.cos(b_el) * math.sin(b_az),
+                           math.sin(b_el)])
+    slide = _uniform(rng_t, p.stick_slip_slide_m)
+    step = _uniform(rng_t, p.stick_slip_step_n)
+    true_k = _uniform(rng_t, p.stem_stiffness_n_m)
+    if true_k > 0:
+        stiffness = true_k
+    if outcome == "success":
+        slide = step = 0.0
+    if stem_length > 0:
+        # l follows from the radius, the exit angle and the stem's length
+        if p.stem_at_surface:
+            psi = math.radians(cavity)
+            stem_length = max(stem_length, radius * math.sin(psi) + 0.005)
+            rest = (radius * math.cos(psi)
+                    + math.sqrt(stem_length**2 - (radius * math.sin(psi))**2))
+        else:
+            rest = stem_length
+
     rng_s = np.random.default_rng(ss_sensor)
     force_noise = _uniform(rng_s, p.force_noise_n)
     torque_noise = _uniform(rng_s, p.torque_noise_nm)
@@ -313,4 +448,9 @@ def draw_pick(
         probe_noise_w=probe_noise, stamp_jitter_sigma=p.stamp_jitter_sigma_s,
         noise_seed=noise_seed,
         fruit_in_sensor_nominal=np.asarray(p.nominal_fruit_in_sensor_m, dtype=float),
+        cavity_angle_deg=cavity, cavity_azimuth_deg=cavity_az, stem_length=stem_length,
+        node_bending=node_b, node_friction=node_f, cavity_bending=cav_b, cavity_friction=cav_f,
+        pivot_stick=p.pivot_stick_stiffness_nm_rad, branch_across=across, branch_along=along,
+        branch_dir_w=branch_dir, stick_slip_slide=slide, stick_slip_step=step,
+        grasp_offset_s=(np.zeros(3) if dataset is None else dataset.grasp_offset_s),
     )

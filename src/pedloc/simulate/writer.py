@@ -115,9 +115,19 @@ def simulation_toml(result: SimResult) -> str:
            "n_success": len(result.outcome("success")),
            "n_failed": len(result.outcome("failed")),
            "redraws": result.redraws, "pedloc_version": __version__}
-    return ("# pedloc simulate: the run and its parameters (pedloc does not read this file)\n"
+    text = ("# pedloc simulate: the run and its parameters (pedloc does not read this file)\n"
             + _toml_table("run", run, {}) + "\n"
             + _toml_table("params", result.params.as_dict(), {}))
+    if result.params.sensor_crosstalk > 0 or result.params.grasp_offset_m > 0:
+        # What the dataset drew once. SPEC's [calibration] wrench_correction C is defined
+        # by W = C W_recorded; this is the true M with W_recorded = M W_true, so C = M^-1.
+        drawn = {"sensor_matrix": [list(map(float, r)) for r in result.sensor_matrix],
+                 "grasp_offset_s": list(result.grasp_offset_s)}
+        text += "\n" + _toml_table("drawn", drawn, {
+            "sensor_matrix": "true M (rows): W_recorded = M W_true, W = (F N, tau N m); "
+                             "SPEC's wrench_correction C = inverse(M)",
+            "grasp_offset_s": "fruit centre in {S} minus fruit_in_sensor, every pick, m"})
+    return text
 
 
 def _write_rows(path: Path, header: Iterable[str], rows: Iterable[Iterable[Any]]) -> None:
