@@ -80,6 +80,7 @@ def run_demo(
     figures: bool = True,
     echo: Callable[[str], None] = print,
     on_problem: Callable[[Any], None] | None = None,
+    preset: str | None = None,
 ) -> DemoResult:
     """Simulate, evaluate and compare (what ``pedloc demo`` does).
 
@@ -101,6 +102,10 @@ def run_demo(
     on_problem : callable, optional
         Called with each pick that could not be localised
         (see :func:`pedloc.evaluate.evaluate_dataset`).
+    preset : str, optional
+        Simulate with this ``pedloc simulate --preset`` (``paper_proxy``: the paper's rig,
+        whose Table I the paper's method then reproduces in size); none: the reference
+        dataset.
 
     Returns
     -------
@@ -114,7 +119,9 @@ def run_demo(
     """
     from .evaluate import check_output_dir
     from .simulate import simulate_dataset
+    from .simulate.params import preset_params
 
+    params = None if preset is None else preset_params(preset)
     out = Path(out_dir)
     dataset_dir = out / "dataset"
     methods = demo_methods()
@@ -122,10 +129,10 @@ def run_demo(
     for method in methods:
         check_output_dir(out / method, protect=(dataset_dir,))
     show = sys.stderr.isatty() if progress is None else progress
-    echo(f"simulating {n_success} successful and {n_failed} failed picks (seed {seed}) "
-         f"into {dataset_dir}")
+    echo(f"simulating {n_success} successful and {n_failed} failed picks (seed {seed}"
+         f"{', preset ' + preset if preset else ''}) into {dataset_dir}")
     simulate_dataset(dataset_dir, n_success=n_success, n_failed=n_failed, seed=seed,
-                     progress=show, overwrite=True)
+                     progress=show, overwrite=True, params=params)
     evaluations: dict[str, Evaluation] = {}
     summaries: dict[str, Mapping[str, Any]] = {}
     for method in methods:
@@ -158,6 +165,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="the simulator's seed (default: 0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--preset", choices=("orchard", "paper_proxy"), default=None,
+                        help="simulate with a pedloc simulate preset (paper_proxy: the "
+                             "paper's rig, its Table I in size; default: the reference "
+                             "dataset)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -165,5 +176,5 @@ def run(args: argparse.Namespace) -> int:
     from .evaluate.cli import print_problem
 
     run_demo(args.out, seed=args.seed, progress=False if args.no_progress else None,
-             on_problem=print_problem)
+             on_problem=print_problem, preset=args.preset)
     return 0
