@@ -3,7 +3,8 @@
 For every dataset — the simulator's ideal one, its documented default (the reference
 dataset: 70 held + 35 failed grasps, seed 0), the ideal one with each violation of the
 paper's model dialled up alone (to its default value; friction along the stem, off by
-default, to 0.3–1 N), and the example picks in ``shared/examples/proxy_picks`` that can
+default, to 0.3–1 N; each real-tree effect, off by default, to ``--preset orchard``'s
+value), both presets (70 + 35 picks each), and the example picks in ``shared/examples/proxy_picks`` that can
 be read — it fits every method and prints:
 
 * fit time per pick: median and p99 of single-pick fits, and per pick in one batch (the
@@ -41,6 +42,7 @@ import numpy as np
 from pedloc.api import trial_inputs, window_for
 from pedloc.io import read_dataset
 from pedloc.simulate import SimParams, simulate_dataset
+from pedloc.simulate.params import PRESETS, preset_params
 from pedloc.solvers import METHODS
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "shared" / "examples" / "proxy_picks"
@@ -63,6 +65,22 @@ VIOLATIONS: dict[str, tuple[str, ...] | dict[str, object]] = {
     "bias and drift": ("force_bias_sigma_n", "torque_bias_sigma_nm", "force_drift_sigma_n_s",
                        "torque_drift_sigma_nm_s"),
     "stamp jitter, probe noise": ("stamp_jitter_sigma_s", "probe_noise_sigma_m"),
+    # real-tree effects (off in the reference dataset), alone at --preset orchard's values
+    "stem exit off centre line": {"stem_at_surface": True, "cavity_angle_deg": (15.0, 47.0)},
+    "stem length 15-40 mm": {"stem_at_surface": True, "stem_length_m": (0.015, 0.04)},
+    "end moments": {name: PRESETS["orchard"][name] for name in (
+        "node_bending_nm_rad", "cavity_bending_nm_rad", "node_friction_nm",
+        "cavity_friction_nm")},
+    "anisotropic branch": {name: PRESETS["orchard"][name] for name in (
+        "branch_stiffness_across_n_m", "branch_stiffness_along_n_m")},
+    "sensor cross-talk": {"sensor_crosstalk": PRESETS["orchard"]["sensor_crosstalk"]},
+    "systematic grasp offset": {"grasp_offset_m": PRESETS["orchard"]["grasp_offset_m"]},
+    "stick-slip (failed grasp)": {
+        "grasp_stiffness_failed_n_m": SimParams().grasp_stiffness_failed_n_m,
+        "grasp_rot_stiffness_failed_nm_rad": SimParams().grasp_rot_stiffness_failed_nm_rad,
+        "slip_threshold_failed_n": SimParams().slip_threshold_failed_n,
+        "stick_slip_slide_m": PRESETS["orchard"]["stick_slip_slide_m"],
+        "stick_slip_step_n": PRESETS["orchard"]["stick_slip_step_n"]},
 }
 
 #: Passes of a vectorised batch whose median time is reported.
@@ -258,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         params = replace(ideal, **values)
         make(f"+ {label}", f"violation_{len(datasets):02d}", params=params,
              n_success=args.small, n_failed=args.small // 2)
+    for preset in ("orchard", "paper_proxy"):
+        make(f"preset {preset}", f"preset_{preset}", params=preset_params(preset))
     if EXAMPLES.exists():
         datasets.append((PROXY, EXAMPLES))
 

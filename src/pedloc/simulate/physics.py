@@ -548,8 +548,9 @@ def _residual_tree(
     n = w.shape[0]
     t = plant.tree
     assert t is not None
-    b, jl = _rotate(th, plant.attach_offset_w)
-    a, _ = _rotate(th, t.stem_dir0_w)
+    both, jl2 = _rotate(np.concatenate([th, th]),
+                        np.concatenate([plant.attach_offset_w, t.stem_dir0_w]))
+    b, a, jl = both[:n], both[n:], jl2[:n]
     p = anchor + w + b
     d = q - p
     force_a, ks, slider_new, dn = _axial(d, plant.stem_rest_m, plant.stem_stiffness,
