@@ -15,7 +15,7 @@ import pytest
 from pedloc.errors import ConfigError
 from pedloc.frames import quat_to_matrix
 from pedloc.simulate import SimParams, SimPick, simulate_dataset, simulate_picks
-from pedloc.simulate.params import PRESETS, preset_params
+from pedloc.simulate.params import PAPER_PROXY_FIT, PRESETS, preset_params
 
 IDEAL = SimParams().idealised()
 
@@ -228,6 +228,7 @@ def test_presets_name_only_options_and_turn_every_effect_on() -> None:
     names = {f.name for f in fields(SimParams)}
     for preset in PRESETS.values():
         assert set(preset) <= names
+    assert set(PAPER_PROXY_FIT) == set(PRESETS["paper_proxy"])   # each fitted value says how
     orchard = preset_params("orchard")
     for name in ("cavity_angle_deg", "stem_length_m", "node_bending_nm_rad", "node_friction_nm",
                  "cavity_bending_nm_rad", "cavity_friction_nm", "branch_stiffness_across_n_m",

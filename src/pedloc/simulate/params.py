@@ -662,12 +662,32 @@ PRESETS: Final[dict[str, dict[str, Any]]] = {
         "grasp_offset_m": 0.003,
         "sensor_crosstalk": 0.01,
     },
-    "paper_proxy": {},
+    "paper_proxy": {
+        "fruit_offset_sigma_m": 0.017,
+        "grasp_stiffness_failed_n_m": (30.0, 100.0),
+        "grasp_rot_stiffness_failed_nm_rad": (3.0, 8.0),
+        "slip_threshold_failed_n": (20.0, 40.0),
+    },
 }
 
-#: How each ``paper_proxy`` value was set: option -> (value, the published number it
-#: was fitted to or where it comes from).
-PAPER_PROXY_FIT: Final[dict[str, tuple[Any, str]]] = {}
+#: How each ``paper_proxy`` value was set: option -> the published number it was fitted
+#: to (seed 0, 70 + 35 picks, ``pedloc evaluate --method paper``; a handful of runs).
+#: Everything else is the reference dataset, which already is the paper's rig: the
+#: 632 N/m mechanism, a compliant hand (held 1-4 kN/m), 70 + 35 picks, its noise.
+PAPER_PROXY_FIT: Final[dict[str, str]] = {
+    "fruit_offset_sigma_m": "held 3.8 cm and 16.8 deg: where the passively compliant hand "
+                            "holds the fruit scatters; 0.01 / 0.017 / 0.02 m gave held "
+                            "medians 3.3 cm 22 deg (with a softer grasp) / 3.05 cm 20.1 deg / "
+                            "3.5 cm 22.7 deg; the held MSE stayed at 0.61 N^2 (paper 0.63)",
+    "grasp_stiffness_failed_n_m": "failed 9.8 cm: 150-400 / 50-150 / 40-120 / 30-100 N/m gave "
+                                  "6.3 / 6.9 / 7.7 / 9.0 cm",
+    "grasp_rot_stiffness_failed_nm_rad": "failed 3.07 N^2, not reached: softer rotation "
+                                         "raised the failed MSE (0.3-1: 12 N^2), 3-8 kept "
+                                         "it lowest at the fitted translational stiffness",
+    "slip_threshold_failed_n": "slip made little difference to the failed medians "
+                               "(3-8 N with the fruit offset at 0.02 m: 7.2 cm 7.7 N^2; none "
+                               "at 0.017 m: 6.9 cm 7.6 N^2); the fit kept none",
+}
 
 
 def preset_params(name: str, **overrides: Any) -> SimParams:
