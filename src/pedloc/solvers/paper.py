@@ -23,6 +23,7 @@ from ..errors import ConfigError
 from ..model import StemModel, mse_and_gradient, tension, tension_jacobian
 from ..window import Window
 from .base import Estimate, make_estimate
+from .threads import single_threaded_blas
 
 __all__ = ["PaperMethod", "PaperOptions"]
 
@@ -137,6 +138,22 @@ class PaperMethod:
             costs.append(cost(xk)[0])
 
         start = time.perf_counter()
+        with single_threaded_blas():
+            x, iterations, restarts, converged, message = self._restarts(
+                x, opts, cost, scaled_cost, constraint, record, scale)
+        runtime = time.perf_counter() - start
+        return make_estimate(
+            self.name, x, window, stem,
+            iterations=iterations, restarts=restarts, runtime_s=runtime,
+            converged=converged, message=message,
+            path_w=np.array(path), cost_path=np.array(costs),
+        )
+
+    @staticmethod
+    def _restarts(x: np.ndarray, opts: PaperOptions, cost: Any, scaled_cost: Any,
+                  constraint: dict[str, Any], record: Any,
+                  scale: float) -> tuple[np.ndarray, int, int, bool, str]:
+        """SLSQP from `x`, re-seeded from its result while the MSE is above the target."""
         iterations, restarts, converged, message = 0, 0, False, ""
         for run in range(opts.max_restarts + 1):
             seed_cost = cost(x)[0]
@@ -155,13 +172,7 @@ class PaperMethod:
             converged, message = bool(res.success), str(res.message)
             if cost(x)[0] <= opts.target_mse:
                 break
-        runtime = time.perf_counter() - start
-        return make_estimate(
-            self.name, x, window, stem,
-            iterations=iterations, restarts=restarts, runtime_s=runtime,
-            converged=converged, message=message,
-            path_w=np.array(path), cost_path=np.array(costs),
-        )
+        return x, iterations, restarts, converged, message
 
     def fit_batch(self, windows: Sequence[Window], stems: Sequence[StemModel],
                   **options: Any) -> list[Estimate]:
