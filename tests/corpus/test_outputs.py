@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 
+import pedloc
 from pedloc.cli import main
 from pedloc.config import read_config
 from pedloc.errors import ConfigError
@@ -30,7 +31,8 @@ from pedloc.provenance import config_sha256
 
 from ..conftest import write_noiseless_dataset
 
-SRC = Path(__file__).resolve().parents[2] / "src"
+#: The folder that holds the pedloc package these tests import (for the subprocesses).
+SRC = Path(pedloc.__file__).resolve().parent.parent
 
 TRIALS = [("p0", (0.3, -1.2, 0.4), (0.2, 0.0, 1.0), "success"),
           ("p1", (0.2, -0.3, 1.0), (0.1, 0.3, 1.0), "failed")]
