@@ -18,7 +18,7 @@ from .pick import Pick
 from .solvers import DEFAULT_METHOD, Estimate, get_method
 from .window import Window, extract_window
 
-__all__ = ["localize", "localize_many", "stem_for", "window_for"]
+__all__ = ["calibrated_options", "localize", "localize_many", "stem_for", "window_for"]
 
 
 def stem_for(config: Config, *, stiffness: float | None = None,
@@ -85,6 +85,7 @@ def window_for(pick: Pick, config: Config, *, pull_start_s: float | None = None)
             fruit_in_sensor=np.asarray(fruit, dtype=float),
             signal=config.signal,
             pull_start_s=pull_start_s,
+            wrench_correction=config.calibration.wrench_correction,
         )
 
 
@@ -134,7 +135,15 @@ def localize(
         pick = read_pick(pick, config)
     window = window_for(pick, config, pull_start_s=pull_start_s)
     stem = stem_for(config, stiffness=stiffness, rest_length=rest_length)
-    return get_method(method).fit(window, stem, **options)
+    return get_method(method).fit(window, stem, **calibrated_options(config, method, options))
+
+
+def calibrated_options(config: Config, method: str, options: dict[str, Any]) -> dict[str, Any]:
+    """`options` over the priors ``[calibration]`` sets for `method` (the fused method's
+    spreads of l and k; the paper's method takes l and k as given and has none)."""
+    if method != "fused":
+        return dict(options)
+    return {**config.calibration.fused_options(), **options}
 
 
 def localize_many(

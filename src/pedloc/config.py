@@ -10,9 +10,15 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError, describe_os_error
-from .limits import FRUIT_IN_SENSOR_MAX_M, check_in_range, check_vector_norm
+from .limits import (
+    FRUIT_IN_SENSOR_MAX_M,
+    WRENCH_CORRECTION_MAX_DEVIATION,
+    check_in_range,
+    check_vector_norm,
+)
 
 __all__ = [
+    "CalibrationConfig",
     "Config",
     "ModelConfig",
     "RobotConfig",
@@ -122,12 +128,59 @@ class RosConfig:
 
 
 @dataclass(frozen=True)
+class CalibrationConfig:
+    """What ``pedloc calibrate`` learnt of one robot, gripper, sensor and orchard (SPEC.md's
+    ``[calibration]``; absent = identity and the methods' own nominal spreads).
+
+    The calibrated ``fruit_in_sensor``, ``stiffness`` and ``rest_length`` are written into
+    ``[model]`` itself (their standard errors in comments), so only what ``[model]`` has
+    no room for lives here.
+
+    Attributes
+    ----------
+    wrench_correction : tuple of 36 floats or None
+        The 6x6 C, row-major, in ``W = C @ W_recorded`` with ``W = (F N, τ N m)`` in {S}:
+        applied to the wrench as recorded, before ``force_sign`` and the tare. ``None``:
+        the identity.
+    rest_length_sigma_m : float or None
+        The spread of l from pick to pick about ``[model] rest_length``, m: the fused
+        method's prior σ of l (``FusedOptions.rest_length_sigma_m``). The paper's method
+        takes l as given and ignores it.
+    stiffness_rel_sigma : float or None
+        The relative spread of k from pick to pick about ``[model] stiffness``: the fused
+        method's ``FusedOptions.stiffness_rel_sigma``.
+    """
+
+    wrench_correction: tuple[float, ...] | None = None
+    rest_length_sigma_m: float | None = None
+    stiffness_rel_sigma: float | None = None
+
+    @property
+    def correction_matrix(self) -> Any:
+        """C as a (6, 6) array (the identity when not set)."""
+        import numpy as np
+
+        if self.wrench_correction is None:
+            return np.eye(6)
+        return np.asarray(self.wrench_correction, dtype=float).reshape(6, 6)
+
+    def fused_options(self) -> dict[str, float]:
+        """The fused method's options this calibration sets (the spreads it found)."""
+        out: dict[str, float] = {}
+        if self.rest_length_sigma_m is not None:
+            out["rest_length_sigma_m"] = self.rest_length_sigma_m
+        if self.stiffness_rel_sigma is not None:
+            out["stiffness_rel_sigma"] = self.stiffness_rel_sigma
+        return out
+
+
+@dataclass(frozen=True)
 class Config:
     """A whole ``dataset.toml``.
 
     Attributes
     ----------
-    model, signal, robot, ros
+    model, signal, robot, ros, calibration
         The sections.
     path : Path or None
         The file it was read from (for messages and relative paths).
@@ -137,6 +190,7 @@ class Config:
     signal: SignalConfig = field(default_factory=SignalConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     ros: RosConfig = field(default_factory=RosConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     path: Path | None = None
 
     def require_robot(self, needed_by: str) -> RobotConfig:
@@ -165,6 +219,7 @@ _SECTIONS: dict[str, type[Any]] = {
     "signal": SignalConfig,
     "robot": RobotConfig,
     "ros": RosConfig,
+    "calibration": CalibrationConfig,
 }
 
 _REQUIRED = {("model", "stiffness"), ("model", "rest_length"), ("model", "fruit_in_sensor")}
@@ -189,6 +244,24 @@ def _vector(where: str, value: Any, n: int) -> tuple[float, ...]:
     if not isinstance(value, list) or len(value) != n:
         raise ConfigError(f"{where}: expected a list of {n} numbers, found {value!r}")
     return tuple(_number(f"{where}[{i}]", v) for i, v in enumerate(value))
+
+
+def _wrench_correction(where: str, value: Any) -> tuple[float, ...]:
+    """36 numbers (flat, or 6 rows of 6), row-major, within a plausible distance of I."""
+    if isinstance(value, list) and len(value) == 6 and all(isinstance(r, list) for r in value):
+        rows = [_vector(f"{where}[{i}]", r, 6) for i, r in enumerate(value)]
+        flat = tuple(v for r in rows for v in r)
+    elif isinstance(value, list) and len(value) == 36:
+        flat = _vector(where, value, 36)
+    else:
+        raise ConfigError(f"{where}: expected a 6x6 matrix (36 numbers, row-major, or 6 rows "
+                          f"of 6), found {value!r}")
+    worst = max(abs(v - (1.0 if i % 7 == 0 else 0.0)) for i, v in enumerate(flat))
+    if worst > WRENCH_CORRECTION_MAX_DEVIATION:
+        raise ConfigError(f"{where}: expected a correction within "
+                          f"{WRENCH_CORRECTION_MAX_DEVIATION:g} of the identity per entry, "
+                          f"found an entry {worst:.3g} off")
+    return flat
 
 
 def _validate(src: str, section: str, key: str, value: Any) -> Any:
@@ -217,6 +290,10 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
             return value.lower()
         case ("robot", "flange_to_sensor"):
             return _vector(where, value, 6)
+        case ("calibration", "wrench_correction"):
+            return _wrench_correction(where, value)
+        case ("calibration", "rest_length_sigma_m") | ("calibration", "stiffness_rel_sigma"):
+            return check_in_range(where, key, value)
         case ("ros", _):
             if not isinstance(value, str) or not value:
                 raise ConfigError(f"{where}: expected a non-empty string, found {value!r}")

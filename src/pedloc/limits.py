@@ -14,6 +14,10 @@ fruit_in_sensor        within 0.5 m of {S}   the fruit is held in the hand on th
 tension_threshold      0.1 – 200 N           above sensor noise, below a stem's breaking load
 force_range_n          1 – 1e5 N             a wrist F/T sensor's rated force range
 torque_range_nm        0.01 – 1e4 N m        its rated torque range
+rest_length_sigma_m    0 – 0.1 m             l's spread over an orchard: [calibration]
+stiffness_rel_sigma    0 – 2                 k's relative spread: [calibration]
+wrench_correction      each entry within     a sensor calibration off by more than
+                       0.5 of the identity   50 % is a broken sensor, not cross-talk
 =====================  ====================  ==========================================
 
 An estimate is ``diverged`` when it lies farther than ``rest_length`` + :data:`REACH_M`
@@ -39,6 +43,7 @@ __all__ = [
     "STIFFNESS_N_PER_M",
     "TENSION_THRESHOLD_N",
     "TORQUE_RANGE_NM",
+    "WRENCH_CORRECTION_MAX_DEVIATION",
     "check_in_range",
     "check_vector_norm",
 ]
@@ -48,6 +53,10 @@ REST_LENGTH_M = (0.005, 0.5)
 TENSION_THRESHOLD_N = (0.1, 200.0)
 FORCE_RANGE_N = (1.0, 1e5)
 TORQUE_RANGE_NM = (0.01, 1e4)
+REST_LENGTH_SIGMA_M = (0.0, 0.1)
+STIFFNESS_REL_SIGMA = (0.0, 2.0)
+#: An entry of ``[calibration] wrench_correction`` lies at most this far from the identity's.
+WRENCH_CORRECTION_MAX_DEVIATION = 0.5
 #: The fruit centre lies at most this far from {S}'s origin, m.
 FRUIT_IN_SENSOR_MAX_M = 0.5
 #: How far beyond the rest length from r_a0 an estimate may lie before it is ``diverged``, m.
@@ -60,6 +69,8 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "tension_threshold": (*TENSION_THRESHOLD_N, "N"),
     "force_range_n": (*FORCE_RANGE_N, "N"),
     "torque_range_nm": (*TORQUE_RANGE_NM, "N m"),
+    "rest_length_sigma_m": (*REST_LENGTH_SIGMA_M, "m"),
+    "stiffness_rel_sigma": (*STIFFNESS_REL_SIGMA, ""),
 }
 
 

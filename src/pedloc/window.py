@@ -9,7 +9,7 @@ the window runs from the pull's start up to and including the first sample whose
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -251,6 +251,7 @@ def extract_window(
     fruit_in_sensor: ArrayLike,
     signal: SignalConfig,
     pull_start_s: float | None = None,
+    wrench_correction: ArrayLike | None = None,
 ) -> Window:
     """Find, tare and cut the pull window of a pick.
 
@@ -263,6 +264,14 @@ def extract_window(
         Threshold and window settings.
     pull_start_s : float, optional
         When the pull began (pick time base); found from the hand's motion when omitted.
+    wrench_correction : array_like, shape (6, 6), optional
+        ``[calibration] wrench_correction``: C in ``W = C W_recorded``, ``W = (F, τ)`` in
+        {S}, applied to every sample before anything else (the tare's outlier screen and
+        the saturation check then see the corrected wrench). The pick already holds
+        ``force_sign`` times the recording, and C commutes with that scalar, so the
+        correction is exactly "before ``force_sign``"; it is applied before the tare as
+        SPEC.md asks, though the tare is a mean (linear: ``C (W - mean W) = C W - mean C W``)
+        and would commute with it too, were it not for the screen that picks its samples.
 
     Raises
     ------
@@ -273,6 +282,10 @@ def extract_window(
     DataError
         ``missing_stream`` if the pose stream ended before the window did.
     """
+    if wrench_correction is not None:
+        c = np.asarray(wrench_correction, dtype=float).reshape(6, 6)
+        wrench = np.concatenate((pick.force_s, pick.torque_s), axis=1) @ c.T
+        pick = replace(pick, force_s=wrench[:, :3], torque_s=wrench[:, 3:])
     t = pick.stamp_s
     where = pick.source or "pick"
     if pull_start_s is not None:

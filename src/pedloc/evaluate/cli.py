@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from ..cli_args import add_method_arg, add_topic_args, config_with_topics, positive_float
+from ..config import read_config
 from ..errors import ConfigError
 from ..io import read_dataset
 from .report import format_table, summarize
@@ -25,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "written only once the evaluation has finished, replacing an "
                              "earlier evaluation there")
     add_method_arg(parser)
+    parser.add_argument("--config", metavar="DATASET_TOML",
+                        help="read this configuration (e.g. one `pedloc calibrate` wrote) in "
+                             "place of the dataset's own dataset.toml")
     parser.add_argument("--no-figures", action="store_true", help="write no figures")
     parser.add_argument("--stream", action="store_true",
                         help="push every pick sample by sample through the streaming "
@@ -49,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``pedloc evaluate``; returns the exit code (0 once the dataset was read)."""
 
     dataset = read_dataset(args.dataset, strict=False)
-    dataset = dataclasses.replace(dataset, config=config_with_topics(dataset.config, args))
+    config = dataset.config if args.config is None else read_config(args.config)
+    dataset = dataclasses.replace(dataset, config=config_with_topics(config, args))
     out = check_output_dir(Path(args.out), protect=(dataset.root,))
     if args.stream:
         from .stream import evaluate_stream, stream_figure

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..api import stem_for, window_for
+from ..api import calibrated_options, stem_for, window_for
 from ..errors import PedlocError, describe_os_error
 from ..io import Dataset, Trial, read_dataset, read_pick
 from ..io.atomic import atomic_folder, check_interrupted, check_output_folder
@@ -246,6 +246,7 @@ def evaluate_dataset(
         dataset = read_dataset(dataset, strict=False)
     solver = get_method(method)
     config = dataset.config
+    options = calibrated_options(config, method, options)
     trials = dataset.trials
     results: list[PickResult | None] = [None] * len(trials)
 
