@@ -259,6 +259,16 @@ def _add_optional_commands(sub: Any) -> None:
     demo.add_arguments(dem)
     dem.set_defaults(func=demo.run)
 
+    from .calibrate import cli as calibrate_cli
+
+    cal = sub.add_parser("calibrate", help="learn a robot's systematic errors from probed picks",
+                         description="Fit fruit_in_sensor, the sensor's wrench correction and "
+                                     "the nominal rest length and stiffness with their spreads "
+                                     "to a dataset's probed picks, and write a complete "
+                                     "calibrated dataset.toml.")
+    calibrate_cli.add_arguments(cal)
+    cal.set_defaults(func=calibrate_cli.run)
+
     from . import replay
 
     rep = sub.add_parser("replay", help="feed a recording through the streaming localiser",

@@ -147,12 +147,18 @@ class Calibration:
 _START_SCALES = np.array([0.005, 0.05, 0.002])
 #: Lowest scales: a noiseless simulation still gets finite weights.
 _SCALE_FLOORS = np.array([2e-4, 0.005, 2e-4])
+#: The σ of the picks' l_j and ln k_j about l0 and ln k0 in the fit: broad, so that each
+#: pick's own values come from its data (the robust loss makes l0, ln k0 robust centres).
+_BROAD_SPREADS = (0.02, 0.5)
 #: Lowest spreads of l (m) and ln k.
 _SPREAD_FLOORS = (5e-4, 0.01)
 
 
-def _robust_spread(x: Array, centre: float, floor: float) -> float:
-    return max(1.4826 * float(np.median(np.abs(x - centre))), floor)
+def _spread(x: Array, centre: float, var: Array, floor: float) -> float:
+    """A robust σ of `x` about `centre` (1.4826 MAD) less the typical variance `var` of
+    each value's own estimate, at least `floor`."""
+    raw = 1.4826 * float(np.median(np.abs(x - centre)))
+    return max(math.sqrt(max(raw**2 - float(np.median(var)), 0.0)), floor)
 
 
 def _start(data: CalibrationData, config: Config) -> Array:
@@ -278,7 +284,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     data = calibration_data(windows, np.asarray(probes_w, dtype=float))
     x = _start(data, config)
     priors = Priors(probe_sigma_m=opts.probe_sigma_m, rest_sigma_m=opts.rest_sigma_m,
-                    rest_length_sigma_m=0.005, stiffness_rel_sigma=0.15,
+                    rest_length_sigma_m=_BROAD_SPREADS[0], stiffness_rel_sigma=_BROAD_SPREADS[1],
                     correction_sigma=opts.correction_sigma, fruit_sigma_m=opts.fruit_sigma_m,
                     scales=_START_SCALES.copy())
     nfev = 0
@@ -287,22 +293,25 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         x, cov, n_eval = _robust_gauss_newton(x, data, priors, opts.loss_scale)
         nfev += n_eval
         if p < opts.passes - 1:
-            local = x[N_GLOBAL:].reshape(m, N_LOCAL)
-            priors = replace(
-                priors, scales=block_scales(x, data, _SCALE_FLOORS),
-                rest_length_sigma_m=_robust_spread(local[:, 3], x[LAYOUT.rest_length],
-                                                   _SPREAD_FLOORS[0]),
-                stiffness_rel_sigma=_robust_spread(local[:, 4], x[LAYOUT.log_stiffness],
-                                                   _SPREAD_FLOORS[1]))
-    se = np.sqrt(np.maximum(np.diag(cov)[:N_GLOBAL], 0.0))
+            priors = replace(priors, scales=block_scales(x, data, _SCALE_FLOORS))
     local = x[N_GLOBAL:].reshape(m, N_LOCAL)
+    # the spreads: of the picks' own l_j and ln k_j (their priors are broad), less what
+    # their own standard errors add
+    var_local = np.diag(cov)[N_GLOBAL:].reshape(m, N_LOCAL)
+    sigma_l = _spread(local[:, 3], x[LAYOUT.rest_length], var_local[:, 3], _SPREAD_FLOORS[0])
+    sigma_k = _spread(local[:, 4], x[LAYOUT.log_stiffness], var_local[:, 4], _SPREAD_FLOORS[1])
+    # a last solve with those spreads as the priors of l_j and ln k_j: l0 and ln k0, and
+    # their standard errors, as the hierarchical model has them
+    priors = replace(priors, rest_length_sigma_m=sigma_l, stiffness_rel_sigma=sigma_k)
+    x, cov, n_eval = _robust_gauss_newton(x, data, priors, opts.loss_scale)
+    nfev += n_eval
+    local = x[N_GLOBAL:].reshape(m, N_LOCAL)
+    se = np.sqrt(np.maximum(np.diag(cov)[:N_GLOBAL], 0.0))
     increment = np.eye(6)
     increment[:, :3] += x[LAYOUT.correction].reshape(6, 3)
     correction_se = np.zeros((6, 6))
     correction_se[:, :3] = se[LAYOUT.correction].reshape(6, 3)
     k0 = math.exp(x[LAYOUT.log_stiffness])
-    sigma_l = _robust_spread(local[:, 3], x[LAYOUT.rest_length], _SPREAD_FLOORS[0])
-    sigma_k = _robust_spread(local[:, 4], x[LAYOUT.log_stiffness], _SPREAD_FLOORS[1])
     spread_se = 1.0 / math.sqrt(2.0 * max(m - 1, 1))
     return Calibration(
         fruit_in_sensor=data.fruit_in_sensor + x[LAYOUT.fruit],

@@ -1,0 +1,57 @@
+"""``pedloc calibrate DATASET --out calibrated.toml``: the command's arguments and body."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from ..cli_args import positive_float
+from ..config import read_config
+from ..io import read_dataset
+from .fit import CalibrationOptions
+from .run import calibrate_dataset
+from .write import calibrated_toml, check_calibrated_target, moved_table, write_calibrated
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``pedloc calibrate``'s arguments to `parser`."""
+    parser.add_argument("dataset", metavar="DATASET",
+                        help="a dataset folder whose trials.csv gives probed picks")
+    parser.add_argument("--out", required=True, metavar="TOML",
+                        help="the calibrated configuration to write (a complete dataset.toml)")
+    parser.add_argument("--config", metavar="DATASET_TOML",
+                        help="start from this configuration instead of the dataset's own")
+    parser.add_argument("--probe-sigma-mm", type=positive_float, default=2.0, metavar="MM",
+                        help="the probe's noise per axis, mm (default: 2)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``pedloc calibrate``; returns the exit code."""
+    dataset = read_dataset(args.dataset, strict=False)
+    if args.config is not None:
+        dataset = dataclasses.replace(dataset, config=read_config(args.config))
+    out = Path(args.out)
+    protect = tuple(p for p in (dataset.root / "dataset.toml", dataset.config.path)
+                    if p is not None)
+    check_calibrated_target(out, protect=protect)
+    options = CalibrationOptions(probe_sigma_m=args.probe_sigma_mm / 1000.0)
+    cal, probed = calibrate_dataset(dataset, options=options)
+    for name, why in probed.skipped:
+        print(f"skipped {name}: {why}")
+    write_calibrated(calibrated_toml(dataset.config, cal, source=str(dataset.root)), out,
+                     protect=protect)
+    print(f"calibrated on {len(cal.picks)} probed pick(s) in {cal.elapsed_s:.2f} s "
+          f"({cal.iterations} evaluations)")
+    print(moved_table(dataset.config, cal))
+    low = cal.down_weighted()
+    if low:
+        print("down-weighted by the robust loss (weight, fitted r_O from the probe):")
+        for name, w, off in low:
+            print(f"  {name}: {w:.2f}, {off * 100:.2f} cm")
+    else:
+        print("no pick was down-weighted by the robust loss")
+    print(f"wrote {out}")
+    return 0

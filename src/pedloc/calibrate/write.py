@@ -1,0 +1,188 @@
+"""The calibrated configuration: a complete ``dataset.toml``, written atomically.
+
+The file keeps every field of the configuration it was calibrated from (its sections
+and keys as read), replaces ``[model]``'s ``stiffness``, ``rest_length`` and
+``fruit_in_sensor`` by the calibrated values, and adds ``[calibration]``; every
+calibrated value carries its standard error and its former value in a comment. Its
+first line marks it as pedloc's, and an existing file without that line is never
+replaced.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..config import Config
+from ..errors import ConfigError, describe_os_error
+from .fit import Calibration
+
+__all__ = ["MARKER", "calibrated_toml", "moved_table", "write_calibrated"]
+
+#: The first line of every file ``pedloc calibrate`` writes.
+MARKER = "# written by pedloc calibrate"
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} to TOML")  # pragma: no cover
+
+
+def _num(x: float, digits: int = 6) -> float:
+    return float(f"{x:.{digits}g}")
+
+
+def _original_tables(config: Config) -> dict[str, dict[str, Any]]:
+    """The sections of the file `config` was read from, as written there."""
+    if config.path is None:
+        return {}
+    try:
+        data = tomllib.loads(Path(config.path).read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return {}
+    return {k: dict(v) for k, v in data.items() if isinstance(v, dict)}
+
+
+def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
+    """The text of the calibrated ``dataset.toml``."""
+    tables = _original_tables(config)
+    mm = 1000.0
+    old_fruit = [float(v) for v in config.model.fruit_in_sensor]
+    lines = [f"{MARKER} {__version__} from {source}: {len(cal.picks)} probed pick(s)",
+             "# Calibrated values carry their standard error (se) and former value in a comment.",
+             "", "[model]",
+             f"stiffness = {_num(cal.stiffness)}  # N/m; se {cal.stiffness_se:.3g}; was "
+             f"{config.model.stiffness:g}",
+             f"rest_length = {_num(cal.rest_length)}  # m; se {cal.rest_length_se * mm:.3g} mm; "
+             f"was {config.model.rest_length:g}",
+             f"fruit_in_sensor = {_value([_num(v) for v in cal.fruit_in_sensor])}  # m; se "
+             f"[{', '.join(f'{s * mm:.2g}' for s in cal.fruit_in_sensor_se)}] mm; was "
+             f"{_value(old_fruit)}"]
+    for key, value in tables.get("model", {}).items():
+        if key not in ("stiffness", "rest_length", "fruit_in_sensor"):
+            lines.append(f"{key} = {_value(value)}")
+    for section in ("signal", "robot", "ros"):
+        if section in tables:
+            lines += ["", f"[{section}]"]
+            lines += [f"{k} = {_value(v)}" for k, v in tables[section].items()]
+    c = cal.wrench_correction
+    se = cal.wrench_correction_se
+    lines += ["", "[calibration]",
+              "# W = C @ W_recorded, W = (F N, tau N m) in {S}, applied before force_sign and",
+              "# the tare; only the force columns are estimated (the torque columns kept), se",
+              "# per row of those three",
+              "wrench_correction = ["]
+    for i in range(6):
+        row = ", ".join(f"{_num(v, 8)!r}" for v in c[i])
+        lines.append(f"    {row},  # se [{', '.join(f'{s:.2g}' for s in se[i, :3])}]")
+    lines += ["]",
+              f"rest_length_sigma_m = {_num(cal.rest_length_sigma_m)}  # spread of l over the "
+              f"picks, m; se {cal.rest_length_sigma_se * mm:.2g} mm (the fused prior's sigma)",
+              f"stiffness_rel_sigma = {_num(cal.stiffness_rel_sigma)}  # relative spread of k; "
+              f"se {cal.stiffness_rel_sigma_se:.2g} (the fused prior's sigma)", ""]
+    return "\n".join(lines)
+
+
+def moved_table(config: Config, cal: Calibration) -> str:
+    """What moved and by how much: before, after, change and its standard error."""
+    rows: list[tuple[str, float, float, float, str]] = []
+    for i, axis in enumerate("xyz"):
+        rows.append((f"fruit_in_sensor {axis}", config.model.fruit_in_sensor[i] * 1e3,
+                     cal.fruit_in_sensor[i] * 1e3, cal.fruit_in_sensor_se[i] * 1e3, "mm"))
+    rows.append(("rest_length", config.model.rest_length * 1e3, cal.rest_length * 1e3,
+                 cal.rest_length_se * 1e3, "mm"))
+    rows.append(("stiffness", config.model.stiffness, cal.stiffness, cal.stiffness_se, "N/m"))
+    before = config.calibration.fused_options()
+    rows.append(("rest_length_sigma", before.get("rest_length_sigma_m", math.nan) * 1e3,
+                 cal.rest_length_sigma_m * 1e3, cal.rest_length_sigma_se * 1e3, "mm"))
+    rows.append(("stiffness_rel_sigma", before.get("stiffness_rel_sigma", math.nan) * 100,
+                 cal.stiffness_rel_sigma * 100, cal.stiffness_rel_sigma_se * 100, "%"))
+    c0 = config.calibration.correction_matrix
+    names = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
+    for i in range(6):
+        for j in range(3):
+            rows.append((f"C[{names[i]},{names[j]}]", c0[i, j] * 100,
+                         cal.wrench_correction[i, j] * 100, cal.wrench_correction_se[i, j] * 100,
+                         "%" if i < 3 else "cm"))
+    out = [f"{'':22s} {'before':>10s} {'after':>10s} {'moved':>10s} {'se':>8s}  unit"]
+    for name, b, a, s, unit in rows:
+        moved = a - b
+        flag = "  *" if math.isfinite(moved) and abs(moved) > 3 * s else ""
+        out.append(f"{name:22s} {_fmt(b):>10s} {_fmt(a):>10s} {_fmt(moved):>10s} "
+                   f"{_fmt(s):>8s}  {unit}{flag}")
+    out.append("(* moved by more than 3 se; C[T,F] in N m per N, shown as cm: the torque "
+               "line's shift per unit force)")
+    return "\n".join(out)
+
+
+def _fmt(x: float) -> str:
+    return "-" if not np.isfinite(x) else f"{x:.3g}"
+
+
+def check_calibrated_target(out: Path, *, protect: tuple[Path, ...] = ()) -> None:
+    """Refuse a target pedloc did not write, or one of the `protect`ed files.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the reason.
+    """
+    for p in protect:
+        try:
+            if out.resolve() == p.resolve():
+                raise ConfigError(f"--out: {out} is the configuration being calibrated; "
+                                  f"write the calibration to a new file")
+        except OSError:
+            continue
+    if out.is_dir():
+        raise ConfigError(f"--out: {out} is a directory, expected a .toml file to write")
+    if out.exists():
+        try:
+            with open(out, encoding="utf-8") as fh:
+                first = fh.readline()
+        except (OSError, UnicodeDecodeError):
+            first = ""
+        if not first.startswith(MARKER):
+            raise ConfigError(f"--out: {out} exists and was not written by pedloc calibrate; "
+                              f"refusing to replace it")
+
+
+def write_calibrated(text: str, out: str | Path, *, protect: tuple[Path, ...] = ()) -> Path:
+    """Write `text` to `out` atomically (a hidden sibling renamed into place).
+
+    Raises
+    ------
+    ConfigError
+        If `out` may not be replaced (:func:`check_calibrated_target`) or cannot be written.
+    """
+    out = Path(out)
+    check_calibrated_target(out, protect=protect)
+    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise ConfigError(f"--out: cannot write {out} ({describe_os_error(exc)})") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return out
