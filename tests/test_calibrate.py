@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import tomllib
 from pathlib import Path
 
@@ -11,6 +12,9 @@ import numpy as np
 import pytest
 
 from pedloc.api import window_for
+from pedloc.calibrate import Calibration, ProbedPicks, calibrate_dataset
+from pedloc.calibrate.residuals import N_GLOBAL, Priors, calibration_data, jacobian, residuals
+from pedloc.cli import main
 from pedloc.config import config_from_mapping, read_config
 from pedloc.errors import ConfigError
 from pedloc.io import read_dataset, read_pick
@@ -104,3 +108,156 @@ def test_the_correction_is_read_from_dataset_toml(tmp_path: Path) -> None:
                     "fruit_in_sensor = [0.0, 0.0, 0.12]\n[calibration]\n"
                     f"wrench_correction = {c.ravel().tolist()}\n")
     assert read_config(path).calibration.correction_matrix[4, 0] == -0.02
+
+
+# --- pedloc calibrate on a dataset with known systematic errors ---------------------------
+
+#: The error of the configuration's fruit_in_sensor the calibration must find, m.
+FRUIT_ERROR_M = np.array([0.004, -0.002, 0.003])
+TRUE_FRUIT_M = np.array([0.0, 0.0, 0.12])
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def identifiable_force_columns(c: np.ndarray, fruit: np.ndarray) -> np.ndarray:
+    """What the data can see of a true correction C: its force columns with the torque
+    columns folded in through tau = a x F, less the wrench's common gain (see
+    pedloc.calibrate.residuals), (6, 3)."""
+    eff = c[:, :3] + (c[:, 3:] - np.vstack((np.zeros((3, 3)), np.eye(3)))) @ _skew(fruit)
+    gain = (np.trace(eff[:3]) - 3.0) / 3.0
+    return np.asarray(eff - gain * np.vstack((np.eye(3), _skew(fruit))))
+
+
+def _known_errors_dataset(root: Path, *, seed: int = 1, n_success: int = 14,
+                          n_failed: int = 6) -> Path:
+    """An exact-model dataset recorded through a 1 % cross-talk sensor, whose
+    dataset.toml puts the fruit FRUIT_ERROR_M from where it is."""
+    simulate_dataset(root, n_success=n_success, n_failed=n_failed, seed=seed,
+                     params=_quiet_params(sensor_crosstalk=0.01), progress=False)
+    wrong = np.round(TRUE_FRUIT_M - FRUIT_ERROR_M, 6)
+    toml = root / "dataset.toml"
+    text = toml.read_text()
+    assert "fruit_in_sensor = [0.0, 0.0, 0.12]" in text
+    toml.write_text(text.replace("fruit_in_sensor = [0.0, 0.0, 0.12]",
+                                 f"fruit_in_sensor = {wrong.tolist()}"))
+    return root
+
+
+@pytest.fixture(scope="module")
+def known_errors(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _known_errors_dataset(tmp_path_factory.mktemp("calib") / "known")
+
+
+@pytest.fixture(scope="module")
+def calibrated(known_errors: Path) -> tuple[Calibration, ProbedPicks]:
+    return calibrate_dataset(read_dataset(known_errors))
+
+
+def test_fruit_in_sensor_error_is_recovered_within_3_se(
+        calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    cal, _ = calibrated
+    z = (cal.fruit_in_sensor - TRUE_FRUIT_M) / cal.fruit_in_sensor_se
+    assert np.all(np.abs(z) < 3.0), z
+    assert np.all(cal.fruit_in_sensor_se < 0.0015)      # and the test has teeth: 4 mm off
+
+
+def test_cross_talk_is_recovered_within_3_se(known_errors: Path,
+                                             calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    cal, _ = calibrated
+    want = identifiable_force_columns(np.linalg.inv(_drawn_matrix(known_errors)), TRUE_FRUIT_M)
+    se = cal.wrench_correction_se[:, :3]
+    z = (cal.wrench_correction[:, :3] - want) / se
+    assert np.all(np.abs(z) < 3.0), z
+    # the force-to-torque block is what moves the torque lines: well determined, and the
+    # cross-talk is far beyond its errors
+    block = np.abs(want[3:] - 0.0)
+    assert np.all(se[3:] < 0.002)
+    assert block.max() > 5 * se[3:].max()
+    # the torque columns are kept as they were (identity here)
+    np.testing.assert_array_equal(cal.wrench_correction[:, 3:], np.eye(6)[:, 3:])
+
+
+def test_the_calibration_jacobian_matches_finite_differences(
+        calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    _, probed = calibrated
+    data = calibration_data(list(probed.windows[:3]),
+                            np.array([t.probe_w for t in probed.trials[:3]]), max_bins=5)
+    rng = np.random.default_rng(0)
+    x = np.concatenate((0.005 * rng.standard_normal(N_GLOBAL),
+                        np.tile([0.001, -0.002, 0.001, 0.08, 6.4], 3)))
+    x[N_GLOBAL - 2:N_GLOBAL] = (0.08, 6.4)
+    priors = Priors(probe_sigma_m=0.002, rest_sigma_m=0.002, rest_length_sigma_m=0.005,
+                    stiffness_rel_sigma=0.15, correction_sigma=0.05, fruit_sigma_m=0.02,
+                    scales=np.array([0.005, 0.05, 0.002]))
+    jac = jacobian(x, data, priors).toarray()
+    h = 1e-7
+    numeric = np.empty_like(jac)
+    for i in range(x.size):
+        step = np.zeros_like(x)
+        step[i] = h
+        numeric[:, i] = (residuals(x + step, data, priors)
+                         - residuals(x - step, data, priors)) / (2 * h)
+    np.testing.assert_allclose(jac, numeric, atol=1e-4 * np.abs(numeric).max())
+
+
+def test_a_probe_typo_is_down_weighted_and_cannot_drag_it(tmp_path: Path,
+                                                          known_errors: Path) -> None:
+    ds = read_dataset(known_errors)
+    bad = dataclasses.replace(ds.trials[2], probe_w=ds.trials[2].probe_w + [0.05, 0.0, 0.0])
+    typo = dataclasses.replace(ds, trials=(*ds.trials[:2], bad, *ds.trials[3:]))
+    cal, _ = calibrate_dataset(typo)
+    assert [name for name, _, _ in cal.down_weighted()] == [bad.name]
+    z = (cal.fruit_in_sensor - TRUE_FRUIT_M) / cal.fruit_in_sensor_se
+    assert np.all(np.abs(z) < 3.0), z
+
+
+def test_calibrate_writes_a_complete_config_that_fit_reads(
+        tmp_path: Path, known_errors: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "calibrated.toml"
+    assert main(["calibrate", str(known_errors), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "fruit_in_sensor x" in printed
+    assert "C[Tx,Fy]" in printed
+    assert f"wrote {out}" in printed
+    text = out.read_text()
+    assert text.startswith("# written by pedloc calibrate")
+    cfg = read_config(out)
+    original = read_config(known_errors / "dataset.toml")
+    assert cfg.signal == original.signal
+    assert cfg.robot == original.robot
+    assert cfg.ros == original.ros
+    np.testing.assert_allclose(cfg.model.fruit_in_sensor, TRUE_FRUIT_M, atol=0.0015)
+    assert cfg.calibration.rest_length_sigma_m is not None
+    assert cfg.calibration.stiffness_rel_sigma is not None
+    assert "# m; se [" in text
+    assert "was [-0.004, 0.002, 0.117]" in text
+    # and it is used: evaluate --config scores better than the dataset's own config
+    raw_dir, cal_dir = tmp_path / "raw", tmp_path / "cal"
+    assert main(["evaluate", str(known_errors), "--out", str(raw_dir), "--no-figures",
+                 "--no-progress"]) == 0
+    assert main(["evaluate", str(known_errors), "--config", str(out), "--out", str(cal_dir),
+                 "--no-figures", "--no-progress"]) == 0
+    capsys.readouterr()
+    raw = json.loads((raw_dir / "summary.json").read_text())
+    cal = json.loads((cal_dir / "summary.json").read_text())
+
+    def held_median(summary: dict[str, object]) -> float:
+        return float(summary["success"]["loc_err_cm"]["median"])  # type: ignore[index]
+
+    assert held_median(cal) < 0.5 * held_median(raw)
+    # run again: a file pedloc wrote is replaced
+    assert main(["calibrate", str(known_errors), "--out", str(out)]) == 0
+
+
+def test_calibrate_refuses_a_file_it_did_not_write(tmp_path: Path, known_errors: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "mine.toml"
+    out.write_text("# my notes\n")
+    assert main(["calibrate", str(known_errors), "--out", str(out)]) == 2
+    assert "was not written by pedloc calibrate; refusing to replace it" in capsys.readouterr().err
+    assert out.read_text() == "# my notes\n"
+    assert main(["calibrate", str(known_errors), "--out",
+                 str(known_errors / "dataset.toml")]) == 2
+    assert "is the configuration being calibrated" in capsys.readouterr().err
