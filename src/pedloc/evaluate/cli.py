@@ -29,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="DATASET_TOML",
                         help="read this configuration (e.g. one `pedloc calibrate` wrote) in "
                              "place of the dataset's own dataset.toml")
+    parser.add_argument("--cv", type=int, metavar="K",
+                        help="cross-validate a calibration: each pick localised under "
+                             "`pedloc calibrate` fitted to the probed picks of the other K-1 "
+                             "folds (stratified by outcome); adds the learning curve")
     parser.add_argument("--no-figures", action="store_true", help="write no figures")
     parser.add_argument("--stream", action="store_true",
                         help="push every pick sample by sample through the streaming "
@@ -56,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
     config = dataset.config if args.config is None else read_config(args.config)
     dataset = dataclasses.replace(dataset, config=config_with_topics(config, args))
     out = check_output_dir(Path(args.out), protect=(dataset.root,))
+    if args.stream and args.cv is not None:
+        raise ConfigError("--cv: cannot be combined with --stream")
     if args.stream:
         from .stream import evaluate_stream, stream_figure
 
@@ -63,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
                                      stop_radius_cm=args.stop_radius_cm, on_problem=print_problem)
     elif args.stop_radius_cm is not None:
         raise ConfigError("--stop-radius-cm: needs --stream")
+    elif args.cv is not None:
+        from .cv import evaluate_cv
+
+        evaluation = evaluate_cv(dataset, args.cv, method=args.method, on_problem=print_problem)
     else:
         evaluation = evaluate_dataset(dataset, method=args.method,
                                       progress=False if args.no_progress else None,

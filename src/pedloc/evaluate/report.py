@@ -105,6 +105,9 @@ def write_estimates_csv(evaluation: Evaluation, path: str | Path) -> Path:
         from .stream import STREAM_COLUMNS, stream_row
 
         columns += STREAM_COLUMNS
+    folds = None if evaluation.cv is None else evaluation.cv["folds"]
+    if folds is not None:                # evaluate --cv K: the fold each pick was held out in
+        columns.append("fold")
     with path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
         writer.writeheader()
@@ -112,6 +115,8 @@ def write_estimates_csv(evaluation: Evaluation, path: str | Path) -> Path:
             row = estimate_row(result)
             if streamed:
                 row.update(stream_row(result))
+            if folds is not None:
+                row["fold"] = str(folds[result.trial.name] + 1)
             writer.writerow(row)
     return path
 
@@ -216,6 +221,10 @@ def summarize(evaluation: Evaluation, *, figures: Mapping[str, str] | None = Non
         "provenance": provenance(method=evaluation.method, options=evaluation.options,
                                  config=evaluation.dataset.config),
     }
+    if evaluation.cv is not None:        # evaluate --cv K: Table I above is cross-validated
+        summary["cv"] = evaluation.cv["k"]
+        summary["cv_detail"] = {k: v for k, v in evaluation.cv.items() if k not in ("k",
+                                                                                   "folds")}
     return json_ready(summary)
 
 

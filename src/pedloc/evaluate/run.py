@@ -117,6 +117,9 @@ class Evaluation:
         Wall-clock time of the whole evaluation (reading, windowing, fitting), s.
     fit_elapsed_s : float
         Wall-clock time of the batch fit, s.
+    cv : mapping or None
+        Set by ``evaluate --cv K`` (:func:`pedloc.evaluate.cv.evaluate_cv`): ``k``, each
+        trial's ``fold`` by name, each fold's calibration, the learning curve.
     """
 
     dataset: Dataset
@@ -125,6 +128,7 @@ class Evaluation:
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     elapsed_s: float = 0.0
     fit_elapsed_s: float = 0.0
+    cv: Mapping[str, Any] | None = None
 
     def by_outcome(self, outcome: str) -> list[PickResult]:
         """The results of the trials labelled `outcome`."""
@@ -366,6 +370,13 @@ def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
             from .. import plots
 
             drawn, example = plots.write_figures(evaluation, tmp)
+            if evaluation.cv is not None and "learning_curve" in evaluation.cv:
+                from .cv import plot_learning_curve
+
+                plot_learning_curve(evaluation, tmp / "learning_curve.png")
+                drawn["learning_curve.png"] = ("held and failed median localization error "
+                                               "against the labelled picks calibrated on, "
+                                               "cross-validated")
         report.write_estimates_csv(evaluation, tmp / "estimates.csv")
         report.write_summary_json(evaluation, tmp / "summary.json", figures=drawn,
                                   example_trial=example)

@@ -1,0 +1,255 @@
+"""``pedloc evaluate --cv K``: every pick localised under a calibration that never saw it.
+
+The trials are dealt into K folds, each outcome on its own (so every fold holds held and
+failed grasps in the dataset's proportion), in ``trials.csv`` order: deterministic. For
+each fold, ``pedloc calibrate`` is fitted to the probed picks of the other folds, and the
+fold's picks are windowed and localised under that calibration; Table I is then the
+cross-validated one. The learning curve repeats the fold's calibration on the first 5,
+10, 20, 40 of the other folds' probed picks (again dealt by outcome) and records the
+fold's held and failed median errors: mean and spread over the folds, against the
+number of labelled picks used.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from ..api import calibrated_options, stem_for, window_for
+from ..calibrate import CalibrationOptions, ProbedPicks, calibrate_windows, probed_picks
+from ..config import Config
+from ..errors import ConfigError, PedlocError
+from ..io import Dataset, Trial, read_dataset, read_pick
+from ..io.atomic import check_interrupted
+from ..solvers import DEFAULT_METHOD, get_method
+from .run import Evaluation, PickResult, _failure, _fit_all, _scored
+
+__all__ = ["LEARNING_CURVE_SIZES", "cv_folds", "evaluate_cv", "plot_learning_curve"]
+
+#: Labelled picks per calibration on the learning curve (and then all but the fold).
+LEARNING_CURVE_SIZES = (5, 10, 20, 40)
+
+
+def cv_folds(trials: Sequence[Trial], k: int) -> list[int]:
+    """Each trial's fold, 0 .. k-1: dealt round-robin per outcome in the trials' order."""
+    folds = [0] * len(trials)
+    seen: dict[str, int] = {}
+    for i, trial in enumerate(trials):
+        n = seen.get(trial.outcome, 0)
+        folds[i] = n % k
+        seen[trial.outcome] = n + 1
+    return folds
+
+
+def _dealt(trials: Sequence[Trial]) -> list[str]:
+    """Trial names interleaved by outcome in proportion (the first n keep the mix)."""
+    by: dict[str, list[str]] = {}
+    for t in trials:
+        by.setdefault(t.outcome, []).append(t.name)
+    order: list[tuple[float, int, str]] = []
+    for rank, names in enumerate(by.values()):
+        order += [((i + 0.5) / len(names), rank, n) for i, n in enumerate(names)]
+    return [n for _, _, n in sorted(order)]
+
+
+def _localise(dataset: Dataset, config: Config, trials: Sequence[Trial], method: str,
+              options: dict[str, Any], cache: dict[str, Any]) -> list[PickResult]:
+    """Window and fit `trials` under `config` (picks read once, through `cache`)."""
+    solver = get_method(method)
+    opts = calibrated_options(config, method, options)
+    out: list[PickResult | None] = [None] * len(trials)
+    pending = []
+    for i, trial in enumerate(trials):
+        try:
+            pick = cache.get(trial.name)
+            if pick is None:
+                pick = cache[trial.name] = read_pick(dataset.pick_path(trial), config)
+            window = window_for(pick, config, pull_start_s=trial.pull_start_s)
+            stem = stem_for(config, stiffness=trial.stiffness, rest_length=trial.rest_length)
+        except Exception as exc:  # one bad pick must not stop the others
+            out[i] = _failure(trial, method, exc, stage="read")
+        else:
+            pending.append((i, window, stem))
+    fitted = _fit_all(solver, [w for _, w, _ in pending], [s for _, _, s in pending], opts)
+    for (i, window, _), est in zip(pending, fitted, strict=True):
+        out[i] = (_failure(trials[i], method, est, stage="fit", window=window)
+                  if isinstance(est, BaseException) else _scored(trials[i], method, est))
+    return [r for r in out if r is not None]
+
+
+def _medians(results: Sequence[PickResult]) -> dict[str, float]:
+    out = {}
+    for outcome in ("success", "failed"):
+        errs = [float(r.loc_err_cm) for r in results
+                if r.scored and r.loc_err_cm is not None and r.outcome == outcome]
+        out[outcome] = float(np.median(errs)) if errs else float("nan")
+    return out
+
+
+def _calibrate(probed: ProbedPicks, names: Sequence[str], config: Config,
+               options: CalibrationOptions) -> Config:
+    sub = probed.subset(names)
+    probes = np.array([t.probe_w for t in sub.trials], dtype=float).reshape(-1, 3)
+    cal = calibrate_windows(list(sub.windows), probes, list(names), config, options=options)
+    return cal.apply(config)
+
+
+def evaluate_cv(
+    dataset: Dataset | str | Path,
+    k: int,
+    *,
+    method: str = DEFAULT_METHOD,
+    learning_curve: bool = True,
+    calibration: CalibrationOptions | None = None,
+    on_problem: Callable[[PickResult], None] | None = None,
+    **options: Any,
+) -> Evaluation:
+    """Cross-validated evaluation: each fold localised under a calibration of the others.
+
+    Returns
+    -------
+    Evaluation
+        Its ``cv`` holds ``k``, each trial's ``fold`` (by name), each fold's calibrated
+        values and, with `learning_curve`, the curve (see the module's text).
+
+    Raises
+    ------
+    ConfigError
+        If `k` < 2, or a fold's other folds hold too few probed picks to calibrate on.
+    """
+    started = time.perf_counter()
+    if not isinstance(dataset, Dataset):
+        dataset = read_dataset(dataset, strict=False)
+    if isinstance(k, bool) or not isinstance(k, int) or k < 2:
+        raise ConfigError(f"--cv: expected a number of folds of at least 2, found {k!r}")
+    calibration = calibration or CalibrationOptions()
+    config = dataset.config
+    trials = dataset.trials
+    folds = cv_folds(trials, k)
+    fold_of = {t.name: f for t, f in zip(trials, folds, strict=True)}
+    probed = probed_picks(dataset, config)
+    cache: dict[str, Any] = {t.name: p for t, p in zip(probed.trials, probed.picks, strict=True)}
+    results: dict[str, PickResult] = {}
+    per_fold: list[dict[str, Any]] = []
+    curve: dict[str, list[list[float]]] = {"success": [], "failed": [], "n": []}
+    for fold in range(k):
+        check_interrupted()
+        train = [t for t in probed.trials if fold_of[t.name] != fold]
+        test = [t for t in trials if fold_of[t.name] == fold]
+        try:
+            calibrated = _calibrate(probed, [t.name for t in train], config, calibration)
+        except PedlocError as exc:
+            raise ConfigError(f"--cv {k}: fold {fold + 1}: {exc}") from None
+        for r in _localise(dataset, calibrated, test, method, options, cache):
+            results[r.trial.name] = r
+        per_fold.append({"fold": fold, "calibrated_on": len(train),
+                         "fruit_in_sensor": list(calibrated.model.fruit_in_sensor),
+                         "rest_length": calibrated.model.rest_length,
+                         "stiffness": calibrated.model.stiffness,
+                         **calibrated.calibration.fused_options()})
+        if not learning_curve:
+            continue
+        order = _dealt(train)
+        sizes = [n for n in LEARNING_CURVE_SIZES if n < len(order)] + [len(order)]
+        row: dict[str, list[float]] = {"success": [], "failed": [], "n": []}
+        for n in sizes:
+            if n == len(order):
+                fold_results = [results[t.name] for t in test]
+            else:
+                try:
+                    cfg_n = _calibrate(probed, order[:n], config, calibration)
+                except PedlocError:
+                    cfg_n = None
+                fold_results = ([] if cfg_n is None else
+                                _localise(dataset, cfg_n, test, method, options, cache))
+            med = _medians(fold_results)
+            row["n"].append(float(n))
+            row["success"].append(med["success"])
+            row["failed"].append(med["failed"])
+        for key in curve:
+            curve[key].append(row[key])
+    done = tuple(results[t.name] for t in trials)
+    if on_problem is not None:
+        for r in done:
+            if not r.ok:
+                on_problem(r)
+    cv: dict[str, Any] = {"k": k, "folds": fold_of, "calibrations": per_fold,
+                          "stratified_by": "outcome"}
+    if learning_curve:
+        uncalibrated = _medians(_localise(dataset, config, list(trials), method, options,
+                                          cache))
+        cv["learning_curve"] = _curve_summary(curve, uncalibrated)
+    return Evaluation(dataset=dataset, method=method, results=done,
+                      options=MappingProxyType(calibrated_options(config, method, options)),
+                      elapsed_s=time.perf_counter() - started, cv=MappingProxyType(cv))
+
+
+def _curve_summary(curve: dict[str, list[list[float]]],
+                   uncalibrated: dict[str, float]) -> dict[str, Any]:
+    """Mean and spread over folds per size (the last size is "all but the fold")."""
+    width = min(len(r) for r in curve["n"])
+    # every fold has the same sizes but the last, all but the fold (about the same)
+    points = []
+    for j in range(width):
+        last = j == width - 1
+        col = {key: np.array([r[-1] if last else r[j] for r in curve[key]]) for key in curve}
+        points.append({
+            "labelled_picks": float(np.mean(col["n"])),
+            "all_but_fold": last,
+            **{f"{o}_median_loc_err_cm_mean": _nanmean(col[o]) for o in ("success", "failed")},
+            **{f"{o}_median_loc_err_cm_std": _nanstd(col[o]) for o in ("success", "failed")},
+        })
+    return {"points": points,
+            "uncalibrated": {f"{o}_median_loc_err_cm": v for o, v in uncalibrated.items()},
+            "sizes": list(LEARNING_CURVE_SIZES)}
+
+
+def _nanmean(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else float("nan")
+
+
+def _nanstd(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(x.std(ddof=1)) if x.size > 1 else float("nan")
+
+
+def plot_learning_curve(evaluation: Evaluation, path: str | Path) -> Path | None:
+    """``learning_curve.png``: held and failed median errors against labelled picks."""
+    if evaluation.cv is None or "learning_curve" not in evaluation.cv:
+        return None
+    from ..plots import _figure, _save
+
+    lc = evaluation.cv["learning_curve"]
+    fig = _figure(6.0, 4.0)
+    ax = fig.add_subplot()
+    n = [p["labelled_picks"] for p in lc["points"]]
+    for outcome, label, colour in (("success", "held", "tab:blue"),
+                                   ("failed", "failed", "tab:red")):
+        mean = [np.nan if p[f"{outcome}_median_loc_err_cm_mean"] is None
+                else p[f"{outcome}_median_loc_err_cm_mean"] for p in lc["points"]]
+        std = [p[f"{outcome}_median_loc_err_cm_std"] for p in lc["points"]]
+        ax.errorbar(n, mean, yerr=[0.0 if s is None or not np.isfinite(s) else s for s in std],
+                    marker="o", capsize=3, color=colour, label=f"{label}, calibrated")
+        base = lc["uncalibrated"][f"{outcome}_median_loc_err_cm"]
+        if base is not None and np.isfinite(base):
+            ax.axhline(base, color=colour, linestyle="--", linewidth=1,
+                       label=f"{label}, uncalibrated")
+    ax.set_xscale("log")
+    ax.set_xticks(n, [f"{v:.0f}" for v in n])
+    ax.minorticks_off()
+    ax.set_xlabel("labelled (probed) picks calibrated on")
+    ax.set_ylabel("median localization error [cm]")
+    ax.set_title(f"Learning curve, {evaluation.cv['k']}-fold cross-validated "
+                 f"(mean ± std over folds)")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    out = Path(path)
+    _save(fig, out)
+    return out
+
