@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import tomllib
@@ -17,6 +18,7 @@ from pedloc.calibrate.residuals import N_GLOBAL, Priors, calibration_data, jacob
 from pedloc.cli import main
 from pedloc.config import config_from_mapping, read_config
 from pedloc.errors import ConfigError
+from pedloc.evaluate.cv import cv_folds
 from pedloc.io import read_dataset, read_pick
 from pedloc.simulate.generate import simulate_dataset
 from pedloc.simulate.params import SimParams
@@ -261,3 +263,51 @@ def test_calibrate_refuses_a_file_it_did_not_write(tmp_path: Path, known_errors:
     assert main(["calibrate", str(known_errors), "--out",
                  str(known_errors / "dataset.toml")]) == 2
     assert "is the configuration being calibrated" in capsys.readouterr().err
+
+
+# --- evaluate --cv K ----------------------------------------------------------------------
+
+def test_folds_are_dealt_per_outcome_and_deterministic(known_errors: Path) -> None:
+    trials = read_dataset(known_errors).trials
+    folds = cv_folds(trials, 3)
+    assert folds == cv_folds(trials, 3)
+    for f in range(3):
+        outcomes = {t.outcome for t, g in zip(trials, folds, strict=True) if g == f}
+        assert outcomes == {"success", "failed"}
+    sizes = [folds.count(f) for f in range(3)]
+    assert max(sizes) - min(sizes) <= 2
+
+
+def test_evaluate_cv_is_cross_validated_and_beats_uncalibrated(
+        tmp_path: Path, known_errors: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cv"
+    assert main(["evaluate", str(known_errors), "--cv", "2", "--out", str(out),
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["cv"] == 2
+    detail = summary["cv_detail"]
+    trials = read_dataset(known_errors).trials
+    folds = cv_folds(trials, 2)
+    # each fold's calibration saw only the other fold's probed picks
+    assert [c["calibrated_on"] for c in detail["calibrations"]] == [
+        folds.count(1), folds.count(0)]
+    with open(out / "estimates.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["fold"]) - 1 for r in rows] == folds
+    curve = detail["learning_curve"]
+    assert [p["labelled_picks"] for p in curve["points"]] == [5.0, 10.0]
+    assert curve["points"][-1]["all_but_fold"] is True
+    held = summary["success"]["loc_err_cm"]["median"]
+    assert held == pytest.approx(curve["points"][-1]["success_median_loc_err_cm_mean"],
+                                 rel=0.5)
+    assert held < 0.5 * curve["uncalibrated"]["success_median_loc_err_cm"]
+    assert (out / "learning_curve.png").stat().st_size > 0
+    assert "learning_curve.png" in summary["figures"]
+
+
+def test_cv_needs_two_folds(known_errors: Path, tmp_path: Path,
+                            capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["evaluate", str(known_errors), "--cv", "1", "--out", str(tmp_path / "o"),
+                 "--no-figures", "--no-progress"]) == 2
+    assert "--cv: expected a number of folds of at least 2, found 1" in capsys.readouterr().err
