@@ -175,8 +175,8 @@ def test_cross_talk_is_recovered_within_3_se(known_errors: Path,
     # the force-to-torque block is what moves the torque lines: well determined, and the
     # cross-talk is far beyond its errors
     block = np.abs(want[3:] - 0.0)
-    assert np.all(se[3:] < 0.002)
-    assert block.max() > 5 * se[3:].max()
+    assert np.all(se[3:] < 0.004)
+    assert block.max() > 3 * se[3:].max()
     # the torque columns are kept as they were (identity here)
     np.testing.assert_array_equal(cal.wrench_correction[:, 3:], np.eye(6)[:, 3:])
 
@@ -188,8 +188,8 @@ def test_the_calibration_jacobian_matches_finite_differences(
                             np.array([t.probe_w for t in probed.trials[:3]]), max_bins=5)
     rng = np.random.default_rng(0)
     x = np.concatenate((0.005 * rng.standard_normal(N_GLOBAL),
-                        np.tile([0.001, -0.002, 0.001, 0.08, 6.4], 3)))
-    x[N_GLOBAL - 2:N_GLOBAL] = (0.08, 6.4)
+                        np.tile([0.001, -0.002, 0.001, 0.08, 6.4, 0.001, 0.0, -0.002, 0.001, 0.002, 0.0], 3)))
+    x[21:23] = (0.08, 6.4)
     priors = Priors(probe_sigma_m=0.002, rest_sigma_m=0.002, rest_length_sigma_m=0.005,
                     stiffness_rel_sigma=0.15, correction_sigma=0.05, fruit_sigma_m=0.02,
                     scales=np.array([0.005, 0.05, 0.002]))

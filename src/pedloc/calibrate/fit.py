@@ -30,6 +30,7 @@ from .residuals import (
     calibration_data,
     jacobian,
     residuals,
+    robust_rows,
     rows_per_pick,
 )
 
@@ -64,7 +65,7 @@ class CalibrationOptions:
     probe_sigma_m: float = 0.002
     rest_sigma_m: float = 0.002
     correction_sigma: float = 0.05
-    fruit_sigma_m: float = 0.02
+    fruit_sigma_m: float = 0.005
     loss_scale: float = 1.0
     passes: int = 3
     min_picks: int = 3
@@ -189,10 +190,14 @@ def _weights(x: Array, data: CalibrationData, priors: Priors, scale: float) -> A
     return np.asarray(np.minimum(data_w, probe_w))
 
 
-def _soft_l1(r: Array, scale: float) -> tuple[float, Array]:
-    """The soft-L1 cost, sum 2 f^2 (sqrt(1 + (r/f)^2) - 1), and its IRLS weights."""
-    z = np.sqrt(1.0 + (r / scale) ** 2)
-    return float(2.0 * scale**2 * np.sum(z - 1.0)), 1.0 / z
+def _soft_l1(r: Array, scale: float, robust: NDArray[np.bool_]) -> tuple[float, Array]:
+    """The cost, soft-L1 on the `robust` rows (sum 2 f^2 (sqrt(1 + (r/f)^2) - 1)) and
+    quadratic on the others (the priors), and its IRLS weights."""
+    z = np.sqrt(1.0 + (r[robust] / scale) ** 2)
+    w = np.ones_like(r)
+    w[robust] = 1.0 / z
+    quad = r[~robust]
+    return float(2.0 * scale**2 * np.sum(z - 1.0) + np.dot(quad, quad)), w
 
 
 def _robust_gauss_newton(x: Array, data: CalibrationData, priors: Priors,
@@ -205,8 +210,9 @@ def _robust_gauss_newton(x: Array, data: CalibrationData, priors: Priors,
     Returns x, the inverse of the reweighted normal matrix there (the covariance of x for
     whitened residuals) and the number of residual evaluations.
     """
+    robust = robust_rows(data.n_picks, int(data.mask.shape[1]))
     r = residuals(x, data, priors)
-    cost, w = _soft_l1(r, scale)
+    cost, w = _soft_l1(r, scale, robust)
     damping = 1e-6
     n_eval = 1
     hessian = np.eye(x.size)
@@ -221,7 +227,7 @@ def _robust_gauss_newton(x: Array, data: CalibrationData, priors: Priors,
             x_new = x + step
             r_new = residuals(x_new, data, priors)
             n_eval += 1
-            cost_new, w_new = _soft_l1(r_new, scale)
+            cost_new, w_new = _soft_l1(r_new, scale, robust)
             if np.isfinite(cost_new) and cost_new <= cost:
                 damping = max(damping / 10.0, 1e-9)
                 break
@@ -247,7 +253,7 @@ def _inverse(a: Array) -> Array:
 
 
 #: Steps per solve at most, and the relative cost decrease at which a solve stops.
-_MAX_STEPS = 60
+_MAX_STEPS = 30
 _RTOL = 1e-9
 
 

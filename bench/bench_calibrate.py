@@ -1,0 +1,171 @@
+"""Benchmark ``pedloc calibrate`` and ``evaluate --cv`` (a script, not a test).
+
+For each dataset it prints Table I's medians (localization error, cm; orientation error,
+degrees) per outcome for the default method uncalibrated and 5-fold cross-validated
+(each pick localised under a calibration of the other folds' probed picks only), the
+learning curve's held median at 10 and 20 labelled picks, and the calibration's time on
+all probed picks as a multiple of one batch fit of the same picks. On simulated datasets
+it also prints what the calibration recovered against what was drawn: the systematic
+grasp offset (``fruit_in_sensor``'s error) and the identifiable part of the sensor's
+cross-talk (the force columns of M^-1, the torque columns folded in through
+tau = a x F, less the common gain: see ``pedloc.calibrate.residuals``).
+
+Datasets: the reference dataset (``pedloc simulate`` defaults, seed 0: 70 + 35 picks),
+the ``orchard`` preset (seed 0, 70 + 35: its 3 mm grasp offset and 1 % cross-talk are
+known), and a folder given as ``--validation DIR`` (e.g. ``mujoco_orchard``; validation
+only, nothing is chosen by it; skipped with a note when absent).
+
+Targets: on the validation set held <= 1.0 cm / 7 deg, failed <= 1.8 cm / 9 deg
+cross-validated; the held median at 20 labelled picks at least halfway from the
+uncalibrated value to the all-picks calibration's; on the reference dataset the
+cross-validated held median at most 0.05 cm worse than uncalibrated; calibrating 105
+picks at most 100 batch fits.
+
+Run::
+
+    python bench/bench_calibrate.py [--validation DIR] [--folds 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pedloc.calibrate import calibrate_dataset, probed_picks
+from pedloc.evaluate import evaluate_dataset, summarize
+from pedloc.evaluate.cv import evaluate_cv
+from pedloc.io import read_dataset
+from pedloc.simulate import simulate_dataset
+from pedloc.simulate.params import preset_params
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _identifiable(c: np.ndarray, fruit: np.ndarray) -> np.ndarray:
+    eff = c[:, :3] + (c[:, 3:] - np.vstack((np.zeros((3, 3)), np.eye(3)))) @ _skew(fruit)
+    gain = (np.trace(eff[:3]) - 3.0) / 3.0
+    return np.asarray(eff - gain * np.vstack((np.eye(3), _skew(fruit))))
+
+
+def _medians(summary: dict[str, Any]) -> dict[str, float]:
+    out = {}
+    for o in ("success", "failed"):
+        out[f"{o}_cm"] = summary[o]["loc_err_cm"]["median"]
+        out[f"{o}_deg"] = summary[o]["orient_err_deg"]["median"]
+    return out
+
+
+def bench(name: str, root: Path, folds: int) -> dict[str, Any]:
+    ds = read_dataset(root, strict=False)
+    raw = evaluate_dataset(ds, progress=False)
+    probed = probed_picks(ds)
+    # one batch fit of the probed picks (the unit the calibration's cost is counted in)
+    started = time.perf_counter()
+    from pedloc.api import localize_many, stem_for
+
+    localize_many(list(probed.windows), [stem_for(ds.config)] * len(probed.windows))
+    batch_s = time.perf_counter() - started
+    cal, _ = calibrate_dataset(ds, probed=probed)
+    all_cfg = cal.apply(ds.config)
+    cal_all = evaluate_dataset(ds.__class__(root=ds.root, config=all_cfg, trials=ds.trials),
+                               progress=False)
+    cv = evaluate_cv(ds, folds)
+    row: dict[str, Any] = {"name": name, "n": len(probed.trials), "raw": _medians(summarize(raw)),
+                           "cv": _medians(summarize(cv)),
+                           "in_sample": _medians(summarize(cal_all)),
+                           "calibrate_s": cal.elapsed_s, "batch_s": batch_s,
+                           "down_weighted": cal.down_weighted()}
+    assert cv.cv is not None
+    points = cv.cv["learning_curve"]["points"]
+    for p in points:
+        if not p["all_but_fold"]:
+            row[f"lc{int(p['labelled_picks'])}"] = p["success_median_loc_err_cm_mean"]
+    row["lc_all"] = points[-1]["success_median_loc_err_cm_mean"]
+    sim = root / "simulation.toml"
+    if sim.exists():
+        with open(sim, "rb") as fh:
+            drawn = tomllib.load(fh).get("drawn")
+        if drawn is not None:
+            nominal = np.asarray(ds.config.model.fruit_in_sensor)
+            offset = np.asarray(drawn["grasp_offset_s"])
+            row["fruit_found_mm"] = (cal.fruit_in_sensor - nominal) * 1e3
+            row["fruit_se_mm"] = cal.fruit_in_sensor_se * 1e3
+            row["fruit_drawn_mm"] = offset * 1e3
+            want = _identifiable(np.linalg.inv(np.asarray(drawn["sensor_matrix"])),
+                                 nominal + offset)
+            got = cal.wrench_correction[:, :3]
+            se = cal.wrench_correction_se[:, :3]
+            row["f2t_z"] = np.abs((got[3:] - want[3:]) / se[3:])
+            row["f2t_rms_true_cm"] = float(np.sqrt(np.mean(want[3:] ** 2)) * 100)
+            row["f2t_rms_err_cm"] = float(np.sqrt(np.mean((got[3:] - want[3:]) ** 2)) * 100)
+    return row
+
+
+def _print(rows: list[dict[str, Any]], folds: int) -> None:
+    print(f"\nTable I medians, fused: uncalibrated -> {folds}-fold cross-validated "
+          "(in-sample calibration on all picks in brackets)")
+    print(f"{'dataset':16s} {'held cm':>22s} {'held deg':>20s} {'failed cm':>22s} "
+          f"{'failed deg':>20s}")
+    for r in rows:
+        cells = []
+        for key in ("success_cm", "success_deg", "failed_cm", "failed_deg"):
+            cells.append(f"{r['raw'][key]:.2f} -> {r['cv'][key]:.2f} [{r['in_sample'][key]:.2f}]")
+        print(f"{r['name']:16s} {cells[0]:>22s} {cells[1]:>20s} {cells[2]:>22s} {cells[3]:>20s}")
+    print("\nLearning curve (held median cm, mean over folds) and cost")
+    print(f"{'dataset':16s} {'uncal':>6s} {'10':>6s} {'20':>6s} {'all':>6s} {'halfway@20':>10s} "
+          f"{'cal s':>6s} {'batch s':>8s} {'x batch':>8s}")
+    for r in rows:
+        half = (r["raw"]["success_cm"] + r["lc_all"]) / 2
+        ok = "yes" if r.get("lc20", np.nan) <= half else "no"
+        print(f"{r['name']:16s} {r['raw']['success_cm']:6.2f} {r.get('lc10', np.nan):6.2f} "
+              f"{r.get('lc20', np.nan):6.2f} {r['lc_all']:6.2f} {ok:>10s} "
+              f"{r['calibrate_s']:6.2f} {r['batch_s']:8.3f} "
+              f"{r['calibrate_s'] / r['batch_s']:8.1f}")
+    for r in rows:
+        if "fruit_found_mm" in r:
+            print(f"\n{r['name']}: fruit_in_sensor error found "
+                  f"{np.round(r['fruit_found_mm'], 2)} mm (se {np.round(r['fruit_se_mm'], 2)}),"
+                  f" drawn {np.round(r['fruit_drawn_mm'], 2)} mm")
+            print(f"{r['name']}: force-to-torque block: rms {r['f2t_rms_true_cm']:.2f} cm "
+                  f"(N m per N), error {r['f2t_rms_err_cm']:.2f} cm, max |z| "
+                  f"{r['f2t_z'].max():.1f}")
+        if r["down_weighted"]:
+            print(f"{r['name']}: down-weighted {len(r['down_weighted'])}: "
+                  + ", ".join(f"{n} ({w:.2f})" for n, w, _ in r["down_weighted"]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--validation", type=Path, default=None, metavar="DIR")
+    parser.add_argument("--folds", type=int, default=5)
+    parser.add_argument("--skip-simulated", action="store_true")
+    args = parser.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        if not args.skip_simulated:
+            ref = Path(tmp) / "reference"
+            simulate_dataset(ref, seed=0, progress=False)
+            rows.append(bench("reference", ref, args.folds))
+            orchard = Path(tmp) / "orchard"
+            simulate_dataset(orchard, seed=0, params=preset_params("orchard"), progress=False)
+            rows.append(bench("orchard", orchard, args.folds))
+        if args.validation is None or not (args.validation / "trials.csv").exists():
+            print(f"note: validation set {args.validation} absent: its row is skipped",
+                  file=sys.stderr)
+        else:
+            rows.append(bench(args.validation.name, args.validation, args.folds))
+    _print(rows, args.folds)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
