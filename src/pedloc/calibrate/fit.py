@@ -126,9 +126,12 @@ class Calibration:
     elapsed_s: float
 
     def down_weighted(self, below: float = 0.5) -> list[tuple[str, float, float]]:
-        """(pick, weight, probe offset m) of the picks the loss weighed below `below`."""
+        """(pick, weight, probe offset m) of the picks the loss weighed below `below`
+        times the median pick's weight (every pick's model error is down-weighted a
+        little; these stand out)."""
+        cut = below * float(np.median(self.weights)) if self.weights.size else 0.0
         return [(p, float(w), float(o)) for p, w, o in
-                zip(self.picks, self.weights, self.probe_offset_m, strict=True) if w < below]
+                zip(self.picks, self.weights, self.probe_offset_m, strict=True) if w < cut]
 
     def apply(self, config: Config) -> Config:
         """`config` with this calibration in ``[model]`` and ``[calibration]``."""
