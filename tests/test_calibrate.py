@@ -1,0 +1,313 @@
+"""``[calibration]`` in dataset.toml, the wrench correction's place in the window, and
+``pedloc calibrate`` / ``evaluate --cv`` on small simulated datasets with known errors."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pedloc.api import window_for
+from pedloc.calibrate import Calibration, ProbedPicks, calibrate_dataset
+from pedloc.calibrate.residuals import N_GLOBAL, Priors, calibration_data, jacobian, residuals
+from pedloc.cli import main
+from pedloc.config import config_from_mapping, read_config
+from pedloc.errors import ConfigError
+from pedloc.evaluate.cv import cv_folds
+from pedloc.io import read_dataset, read_pick
+from pedloc.simulate.generate import simulate_dataset
+from pedloc.simulate.params import SimParams
+
+MODEL = {"stiffness": 632.0, "rest_length": 0.08, "fruit_in_sensor": [0.0, 0.0, 0.12]}
+
+
+def _quiet_params(**changes: object) -> SimParams:
+    """The ideal simulator (exact model) with a little sensor noise and the given changes."""
+    given: dict[str, object] = {"force_noise_n": (0.01, 0.01),
+                                "torque_noise_nm": (0.0005, 0.0005), **changes}
+    return dataclasses.replace(SimParams().idealised(), **given)  # type: ignore[arg-type]
+
+
+def _drawn_matrix(root: Path) -> np.ndarray:
+    with open(root / "simulation.toml", "rb") as fh:
+        return np.asarray(tomllib.load(fh)["drawn"]["sensor_matrix"], dtype=float)
+
+
+# --- [calibration] in dataset.toml ------------------------------------------------------
+
+def test_calibration_section_is_read() -> None:
+    c = np.eye(6)
+    c[3, 1] = 0.01
+    cfg = config_from_mapping({"model": MODEL, "calibration": {
+        "wrench_correction": c.ravel().tolist(), "rest_length_sigma_m": 0.004,
+        "stiffness_rel_sigma": 0.2}})
+    assert np.array_equal(cfg.calibration.correction_matrix, c)
+    assert cfg.calibration.fused_options() == {"rest_length_sigma_m": 0.004,
+                                               "stiffness_rel_sigma": 0.2}
+    rows = config_from_mapping({"model": MODEL, "calibration": {
+        "wrench_correction": c.tolist()}})
+    assert np.array_equal(rows.calibration.correction_matrix, c)
+
+
+def test_no_calibration_section_is_the_identity() -> None:
+    cfg = config_from_mapping({"model": MODEL})
+    assert np.array_equal(cfg.calibration.correction_matrix, np.eye(6))
+    assert cfg.calibration.fused_options() == {}
+
+
+@pytest.mark.parametrize(("table", "match"), [
+    ({"wrench_correction": [1.0] * 35}, r"\[calibration\] wrench_correction: expected a 6x6"),
+    ({"wrench_correction": (np.eye(6) * 3).ravel().tolist()},
+     r"wrench_correction: expected a correction within 0.5 of the identity per entry, found "
+     r"an entry 2 off"),
+    ({"wrench_correction": [[1.0] * 6] * 5 + [[1.0] * 5 + ["x"]]},
+     r"wrench_correction\[5\]\[5\]: expected a number"),
+    ({"rest_length_sigma_m": 5.0}, r"rest_length_sigma_m: expected a number from 0 to 0.1 m"),
+    ({"stiffness_rel_sigma": -0.1}, r"stiffness_rel_sigma: expected a number from 0 to 2"),
+])
+def test_bad_calibration_is_refused(table: dict[str, object], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        config_from_mapping({"model": MODEL, "calibration": table}, source="d.toml")
+
+
+def test_the_inverse_of_the_sensor_matrix_gives_the_clean_window(tmp_path: Path) -> None:
+    # the same picks recorded through an exact sensor and through M (W_recorded = M W_true):
+    # with C = M^-1 in [calibration] the corrupted pick's window is the clean one
+    clean = tmp_path / "clean"
+    mixed = tmp_path / "mixed"
+    simulate_dataset(clean, n_success=2, n_failed=0, seed=3, params=_quiet_params(
+        force_noise_n=(0.0, 0.0), torque_noise_nm=(0.0, 0.0)), progress=False)
+    simulate_dataset(mixed, n_success=2, n_failed=0, seed=3, params=_quiet_params(
+        force_noise_n=(0.0, 0.0), torque_noise_nm=(0.0, 0.0), sensor_crosstalk=0.01),
+        progress=False)
+    m = _drawn_matrix(mixed)
+    assert np.abs(m - np.eye(6)).max() > 0.005
+    ds_clean, ds_mixed = read_dataset(clean), read_dataset(mixed)
+    corrected = dataclasses.replace(ds_mixed.config, calibration=dataclasses.replace(
+        ds_mixed.config.calibration, wrench_correction=tuple(np.linalg.inv(m).ravel())))
+    for trial in ds_clean.trials:
+        want = window_for(read_pick(ds_clean.pick_path(trial), ds_clean.config), ds_clean.config)
+        pick = read_pick(ds_mixed.pick_path(trial), ds_mixed.config)
+        got = window_for(pick, corrected)
+        raw = window_for(pick, ds_mixed.config)
+        assert (got.start_index, got.end_index) == (want.start_index, want.end_index)
+        np.testing.assert_allclose(got.force_w, want.force_w, atol=1e-6)
+        np.testing.assert_allclose(got.torque_w, want.torque_w, atol=1e-6)
+        # and the uncorrected one is measurably off (the test could fail)
+        assert np.abs(raw.torque_w[-1] - want.torque_w[-1]).max() > 1e-3 * 0.5
+
+
+def test_the_correction_is_read_from_dataset_toml(tmp_path: Path) -> None:
+    path = tmp_path / "dataset.toml"
+    c = np.eye(6)
+    c[4, 0] = -0.02
+    path.write_text("[model]\nstiffness = 632.0\nrest_length = 0.08\n"
+                    "fruit_in_sensor = [0.0, 0.0, 0.12]\n[calibration]\n"
+                    f"wrench_correction = {c.ravel().tolist()}\n")
+    assert read_config(path).calibration.correction_matrix[4, 0] == -0.02
+
+
+# --- pedloc calibrate on a dataset with known systematic errors ---------------------------
+
+#: The error of the configuration's fruit_in_sensor the calibration must find, m.
+FRUIT_ERROR_M = np.array([0.004, -0.002, 0.003])
+TRUE_FRUIT_M = np.array([0.0, 0.0, 0.12])
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def identifiable_force_columns(c: np.ndarray, fruit: np.ndarray) -> np.ndarray:
+    """What the data can see of a true correction C: its force columns with the torque
+    columns folded in through tau = a x F, less the wrench's common gain (see
+    pedloc.calibrate.residuals), (6, 3)."""
+    eff = c[:, :3] + (c[:, 3:] - np.vstack((np.zeros((3, 3)), np.eye(3)))) @ _skew(fruit)
+    gain = (np.trace(eff[:3]) - 3.0) / 3.0
+    return np.asarray(eff - gain * np.vstack((np.eye(3), _skew(fruit))))
+
+
+def _known_errors_dataset(root: Path, *, seed: int = 1, n_success: int = 14,
+                          n_failed: int = 6) -> Path:
+    """An exact-model dataset recorded through a 1 % cross-talk sensor, whose
+    dataset.toml puts the fruit FRUIT_ERROR_M from where it is."""
+    simulate_dataset(root, n_success=n_success, n_failed=n_failed, seed=seed,
+                     params=_quiet_params(sensor_crosstalk=0.01), progress=False)
+    wrong = np.round(TRUE_FRUIT_M - FRUIT_ERROR_M, 6)
+    toml = root / "dataset.toml"
+    text = toml.read_text()
+    assert "fruit_in_sensor = [0.0, 0.0, 0.12]" in text
+    toml.write_text(text.replace("fruit_in_sensor = [0.0, 0.0, 0.12]",
+                                 f"fruit_in_sensor = {wrong.tolist()}"))
+    return root
+
+
+@pytest.fixture(scope="module")
+def known_errors(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _known_errors_dataset(tmp_path_factory.mktemp("calib") / "known")
+
+
+@pytest.fixture(scope="module")
+def calibrated(known_errors: Path) -> tuple[Calibration, ProbedPicks]:
+    return calibrate_dataset(read_dataset(known_errors))
+
+
+def test_fruit_in_sensor_error_is_recovered_within_3_se(
+        calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    cal, _ = calibrated
+    z = (cal.fruit_in_sensor - TRUE_FRUIT_M) / cal.fruit_in_sensor_se
+    assert np.all(np.abs(z) < 3.0), z
+    assert np.all(cal.fruit_in_sensor_se < 0.0015)      # and the test has teeth: 4 mm off
+
+
+def test_cross_talk_is_recovered_within_3_se(known_errors: Path,
+                                             calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    cal, _ = calibrated
+    want = identifiable_force_columns(np.linalg.inv(_drawn_matrix(known_errors)), TRUE_FRUIT_M)
+    se = cal.wrench_correction_se[:, :3]
+    z = (cal.wrench_correction[:, :3] - want) / se
+    assert np.all(np.abs(z) < 3.0), z
+    # the force-to-torque block is what moves the torque lines: well determined, and the
+    # cross-talk is far beyond its errors
+    block = np.abs(want[3:] - 0.0)
+    assert np.all(se[3:] < 0.004)
+    assert block.max() > 3 * se[3:].max()
+    # the torque columns are kept as they were (identity here)
+    np.testing.assert_array_equal(cal.wrench_correction[:, 3:], np.eye(6)[:, 3:])
+
+
+def test_the_calibration_jacobian_matches_finite_differences(
+        calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    _, probed = calibrated
+    data = calibration_data(list(probed.windows[:3]),
+                            np.array([t.probe_w for t in probed.trials[:3]]), max_bins=5)
+    rng = np.random.default_rng(0)
+    x = np.concatenate((0.005 * rng.standard_normal(N_GLOBAL),
+                        np.tile([0.001, -0.002, 0.001, 0.08, 6.4, 0.001, 0.0, -0.002, 0.001, 0.002, 0.0], 3)))
+    x[21:23] = (0.08, 6.4)
+    priors = Priors(probe_sigma_m=0.002, rest_sigma_m=0.002, rest_length_sigma_m=0.005,
+                    stiffness_rel_sigma=0.15, correction_sigma=0.05, fruit_sigma_m=0.02,
+                    scales=np.array([0.005, 0.05, 0.002]))
+    jac = jacobian(x, data, priors).toarray()
+    h = 1e-7
+    numeric = np.empty_like(jac)
+    for i in range(x.size):
+        step = np.zeros_like(x)
+        step[i] = h
+        numeric[:, i] = (residuals(x + step, data, priors)
+                         - residuals(x - step, data, priors)) / (2 * h)
+    np.testing.assert_allclose(jac, numeric, atol=1e-4 * np.abs(numeric).max())
+
+
+def test_a_probe_typo_is_down_weighted_and_cannot_drag_it(tmp_path: Path,
+                                                          known_errors: Path) -> None:
+    ds = read_dataset(known_errors)
+    bad = dataclasses.replace(ds.trials[2], probe_w=ds.trials[2].probe_w + [0.05, 0.0, 0.0])
+    typo = dataclasses.replace(ds, trials=(*ds.trials[:2], bad, *ds.trials[3:]))
+    cal, _ = calibrate_dataset(typo)
+    assert [name for name, _, _ in cal.down_weighted()] == [bad.name]
+    z = (cal.fruit_in_sensor - TRUE_FRUIT_M) / cal.fruit_in_sensor_se
+    assert np.all(np.abs(z) < 3.0), z
+
+
+def test_calibrate_writes_a_complete_config_that_fit_reads(
+        tmp_path: Path, known_errors: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "calibrated.toml"
+    assert main(["calibrate", str(known_errors), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "fruit_in_sensor x" in printed
+    assert "C[Tx,Fy]" in printed
+    assert f"wrote {out}" in printed
+    text = out.read_text()
+    assert text.startswith("# written by pedloc calibrate")
+    cfg = read_config(out)
+    original = read_config(known_errors / "dataset.toml")
+    assert cfg.signal == original.signal
+    assert cfg.robot == original.robot
+    assert cfg.ros == original.ros
+    np.testing.assert_allclose(cfg.model.fruit_in_sensor, TRUE_FRUIT_M, atol=0.0015)
+    assert cfg.calibration.rest_length_sigma_m is not None
+    assert cfg.calibration.stiffness_rel_sigma is not None
+    assert "# m; se [" in text
+    assert "was [-0.004, 0.002, 0.117]" in text
+    # and it is used: evaluate --config scores better than the dataset's own config
+    raw_dir, cal_dir = tmp_path / "raw", tmp_path / "cal"
+    assert main(["evaluate", str(known_errors), "--out", str(raw_dir), "--no-figures",
+                 "--no-progress"]) == 0
+    assert main(["evaluate", str(known_errors), "--config", str(out), "--out", str(cal_dir),
+                 "--no-figures", "--no-progress"]) == 0
+    capsys.readouterr()
+    raw = json.loads((raw_dir / "summary.json").read_text())
+    cal = json.loads((cal_dir / "summary.json").read_text())
+
+    def held_median(summary: dict[str, object]) -> float:
+        return float(summary["success"]["loc_err_cm"]["median"])  # type: ignore[index]
+
+    assert held_median(cal) < 0.5 * held_median(raw)
+    # run again: a file pedloc wrote is replaced
+    assert main(["calibrate", str(known_errors), "--out", str(out)]) == 0
+
+
+def test_calibrate_refuses_a_file_it_did_not_write(tmp_path: Path, known_errors: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "mine.toml"
+    out.write_text("# my notes\n")
+    assert main(["calibrate", str(known_errors), "--out", str(out)]) == 2
+    assert "was not written by pedloc calibrate; refusing to replace it" in capsys.readouterr().err
+    assert out.read_text() == "# my notes\n"
+    assert main(["calibrate", str(known_errors), "--out",
+                 str(known_errors / "dataset.toml")]) == 2
+    assert "is the configuration being calibrated" in capsys.readouterr().err
+
+
+# --- evaluate --cv K ----------------------------------------------------------------------
+
+def test_folds_are_dealt_per_outcome_and_deterministic(known_errors: Path) -> None:
+    trials = read_dataset(known_errors).trials
+    folds = cv_folds(trials, 3)
+    assert folds == cv_folds(trials, 3)
+    for f in range(3):
+        outcomes = {t.outcome for t, g in zip(trials, folds, strict=True) if g == f}
+        assert outcomes == {"success", "failed"}
+    sizes = [folds.count(f) for f in range(3)]
+    assert max(sizes) - min(sizes) <= 2
+
+
+def test_evaluate_cv_is_cross_validated_and_beats_uncalibrated(
+        tmp_path: Path, known_errors: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cv"
+    assert main(["evaluate", str(known_errors), "--cv", "2", "--out", str(out),
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["cv"] == 2
+    detail = summary["cv_detail"]
+    trials = read_dataset(known_errors).trials
+    folds = cv_folds(trials, 2)
+    # each fold's calibration saw only the other fold's probed picks
+    assert [c["calibrated_on"] for c in detail["calibrations"]] == [
+        folds.count(1), folds.count(0)]
+    with open(out / "estimates.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["fold"]) - 1 for r in rows] == folds
+    curve = detail["learning_curve"]
+    assert [p["labelled_picks"] for p in curve["points"]] == [5.0, 10.0]
+    assert curve["points"][-1]["all_but_fold"] is True
+    held = summary["success"]["loc_err_cm"]["median"]
+    assert held == pytest.approx(curve["points"][-1]["success_median_loc_err_cm_mean"],
+                                 rel=0.5)
+    assert held < 0.5 * curve["uncalibrated"]["success_median_loc_err_cm"]
+    assert (out / "learning_curve.png").stat().st_size > 0
+    assert "learning_curve.png" in summary["figures"]
+
+
+def test_cv_needs_two_folds(known_errors: Path, tmp_path: Path,
+                            capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["evaluate", str(known_errors), "--cv", "1", "--out", str(tmp_path / "o"),
+                 "--no-figures", "--no-progress"]) == 2
+    assert "--cv: expected a number of folds of at least 2, found 1" in capsys.readouterr().err
