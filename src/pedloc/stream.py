@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -50,7 +50,16 @@ from .io.align import interpolate_pose
 from .model import StemModel
 from .pick import Pick
 from .solvers import DEFAULT_METHOD, Estimate, get_method
-from .window import _REFERENCE_S, Window, WindowError, extract_window, find_pull_start
+from .window import (
+    REFERENCE_S,
+    Window,
+    WindowError,
+    kept_samples,
+    pull_start_and_tare,
+    saturated_samples,
+    still_reference,
+    window_end,
+)
 
 __all__ = ["STOP_CONSECUTIVE", "EventKind", "State", "StreamEvent", "StreamingLocalizer"]
 
@@ -238,7 +247,9 @@ class StreamingLocalizer:
         self._force_w = np.empty((1024, 3))
         self._torque_w = np.empty((1024, 3))
         self._fruit_w = np.empty((1024, 3))
-        self._tared = np.empty((1024, 3))
+        self._ref: Array | None = None   # the still hand's reference position
+        self._checked = 0            # rows [0, _checked) are not yet motion_threshold away
+        self._saturated = np.zeros(0, dtype=bool)   # over the final window's rows
         # wrench waiting for a pose after it (push_wrench / push_pose)
         self._pending: list[tuple[float, tuple[float, ...], tuple[float, ...]]] = []
         self._pose_t: list[float] = []
@@ -414,14 +425,14 @@ class StreamingLocalizer:
         self._n = i + 1
         if self._f0 is None:
             self._f0 = (fx, fy, fz)
-            self._next_detect = t + _REFERENCE_S
+            self._next_detect = t + REFERENCE_S
             self._t0 = t
         if self.state == "pulling":
             return self._pulling(i, t, fx, fy, fz)
         # waiting for the pull: look for its start at detect_hz, or at once when the raw
         # force has moved half the threshold
         events: tuple[StreamEvent, ...] = _NO_EVENTS
-        if self.state == "waiting" and t - self._t0 >= _REFERENCE_S and \
+        if self.state == "waiting" and t - self._t0 >= REFERENCE_S and \
                 self._n >= self._signal.min_still_samples:
             self.state = "still"
             events = (StreamEvent("still", t, i),)
@@ -458,51 +469,79 @@ class StreamingLocalizer:
                     sensor2world_rot=b.rot[:n], sensor2world_pos=b.pos[:n], source="stream")
 
     def _detect(self) -> tuple[StreamEvent, ...]:
-        """Run the batch window's rules on the buffer for the pull's start and the tare.
+        """Look for the pull's start in the rows pushed since the last look.
 
-        :func:`~pedloc.window.find_pull_start` on the positions alone says whether the
-        hand has moved yet; once it has, :func:`~pedloc.window.extract_window` decides the
-        start and the tare (with a zero threshold, so that it stops at the start).
+        The still hand's reference (:func:`~pedloc.window.still_reference`) is taken once;
+        each look then tests only the new rows' distance from it, so its cost does not grow
+        with a long still phase. On the first row `motion_threshold` away,
+        :func:`~pedloc.window.pull_start_and_tare` (the batch window's own rules, which use
+        nothing after that row) decides the start and the tare, once.
         """
         n = self._n
+        b = self._buf
         if self._mode == "joints":
             self._poses(n)
-        b = self._buf
-        if find_pull_start(b.stamp_s[:n], b.pos[:n],
-                           motion_threshold=self._signal.motion_threshold) is None:
-            return _NO_EVENTS
-        probe = replace(self._signal, tension_threshold=0.0, min_window_samples=1)
-        try:
-            w = extract_window(self.pick(), fruit_in_sensor=self._fruit, signal=probe)
-        except WindowError as exc:
-            if exc.status == "threshold_not_reached":     # the hand has not moved yet
+        if self._ref is None:
+            n_ref, ref = still_reference(b.stamp_s[:n], b.pos[:n])
+            if n_ref > n or b.stamp_s[n - 1] < self._t0 + REFERENCE_S:
                 return _NO_EVENTS
+            self._ref = ref
+        lo = self._checked
+        rel = b.pos[lo:n] - self._ref
+        moved = np.flatnonzero(np.einsum("ij,ij->i", rel, rel)
+                               > self._signal.motion_threshold ** 2)
+        if not moved.size:
+            self._checked = n
+            return _NO_EVENTS
+        first = lo + int(moved[0]) + 1
+        try:
+            ps = pull_start_and_tare(b.stamp_s[:first], b.force_s[:first], b.torque_s[:first],
+                                     b.pos[:first], self._signal, where="stream")
+        except WindowError as exc:
             return self._fail(exc)
-        start = w.start_index
+        start = ps.start
         self.pull_start_index = start
-        self._tare_f = tuple(float(v) for v in w.tare_force_s)  # type: ignore[assignment]
-        self._tare_tau = w.tare_torque_s
-        self._n_still = w.n_still
+        self._tare_f = tuple(float(v) for v in ps.tare_force_s)  # type: ignore[assignment]
+        self._tare_tau = ps.tare_torque_s
+        self._n_still = ps.n_still
         self._world = start
         self.state = "pulling"
-        t_start = float(self._buf.stamp_s[start])
+        t_start = float(b.stamp_s[start])
         self._next_estimate = t_start + 1.0 / self.estimate_hz if self.rates_estimate else math.inf
         events = [StreamEvent("pull_start", t_start, start, force_n=0.0)]
         # the samples since the start may already have reached the threshold
-        n = self._n
-        tared = np.linalg.norm(self._buf.force_s[start:n] - w.tare_force_s, axis=1)
-        reached = np.flatnonzero(tared >= self._threshold)
-        if reached.size:
-            end = start + int(reached[0])
-            events.append(self._finish(end, float(tared[reached[0]])))
-        elif n - 1 > start:
-            events.extend(self._after(n - 1, float(self._buf.stamp_s[n - 1]), float(tared[-1])))
+        tared = np.linalg.norm(b.force_s[start:n] - ps.tare_force_s, axis=1)
+        if (tared >= self._threshold).any():
+            end = self._window_end(n - 1)
+            if end is not None:
+                events.append(self._finish(end, float(tared[end - start])))
+                return tuple(events)
+        if n - 1 > start:
+            events.extend(self._after(n - 1, float(b.stamp_s[n - 1]), float(tared[-1])))
         return tuple(events)
+
+    def _tared(self, lo: int, hi: int) -> tuple[Array, Array]:
+        b = self._buf
+        return (b.force_s[lo:hi] - np.asarray(self._tare_f), b.torque_s[lo:hi] - self._tare_tau)
+
+    def _window_end(self, upto: int) -> int | None:
+        """The window's end among rows [start, upto] by the batch rule
+        (:func:`~pedloc.window.window_end`: a saturated sample does not end it), or None."""
+        start = self.pull_start_index
+        assert start is not None
+        b = self._buf
+        f, tau = self._tared(start, upto + 1)
+        end, saturated = window_end(f, tau, b.force_s[start:upto + 1], b.torque_s[start:upto + 1],
+                                    self._signal)
+        if end is None:
+            return None
+        self._saturated = saturated[: end + 1]
+        return start + end
 
     def _pulling(self, i: int, t: float, fx: float, fy: float, fz: float) -> tuple[StreamEvent, ...]:
         a, b, c = self._tare_f
         force = math.sqrt((fx - a) ** 2 + (fy - b) ** 2 + (fz - c) ** 2)
-        if force >= self._threshold:
+        if force >= self._threshold and self._window_end(i) == i:
             return (self._finish(i, force),)
         return self._after(i, t, force)
 
@@ -510,11 +549,16 @@ class StreamingLocalizer:
         if t < self._next_estimate:
             return _NO_EVENTS
         self._next_estimate = t + 1.0 / self.estimate_hz
-        assert self.pull_start_index is not None
-        if i - self.pull_start_index + 1 < self._signal.min_window_samples:
+        start = self.pull_start_index
+        assert start is not None
+        if i - start + 1 < self._signal.min_window_samples:
             return _NO_EVENTS
+        b = self._buf
+        f, tau = self._tared(start, i + 1)
+        saturated = saturated_samples(f, tau, b.force_s[start:i + 1], b.torque_s[start:i + 1],
+                                      self._signal)
         try:
-            est = self._fit(i)
+            est = self._fit(i, saturated)
         except PedlocError:
             return _NO_EVENTS
         self.estimates.append(est)
@@ -530,52 +574,52 @@ class StreamingLocalizer:
                 events.append(StreamEvent("stop", t, i, force_n=force, estimate=est))
         return tuple(events)
 
-    def _window(self, end: int) -> Window:
-        """The window from the pull's start to `end` (inclusive), tared, in {W}."""
-        start = self.pull_start_index
-        assert start is not None
-        n = end + 1
+    def _to_world(self, n: int) -> None:
+        """The tared wrench and the fruit centre in {W} for rows [_world, n), in one chunk."""
+        lo = self._world
+        if n <= lo:
+            return
         self._poses(n)
         b = self._buf
-        lo = self._world
         if n > self._force_w.shape[0]:
             size = max(n, 2 * self._force_w.shape[0])
-            for name in ("_force_w", "_torque_w", "_fruit_w", "_tared"):
+            for name in ("_force_w", "_torque_w", "_fruit_w"):
                 old = getattr(self, name)
                 new = np.empty((size, 3))
                 new[:lo] = old[:lo]
                 setattr(self, name, new)
-        if n > lo:
-            rot, pos = b.rot[lo:n], b.pos[lo:n]
-            tared = b.force_s[lo:n] - np.asarray(self._tare_f)
-            self._tared[lo:n] = tared
-            self._force_w[lo:n], self._torque_w[lo:n] = wrench_world_from_sensor(
-                rot, pos, tared, b.torque_s[lo:n] - self._tare_tau)
-            self._fruit_w[lo:n] = transform_points(rot, pos, self._fruit)
-            self._world = n
-        sl = slice(start, n)
+        rot, pos = b.rot[lo:n], b.pos[lo:n]
+        f, tau = self._tared(lo, n)
+        self._force_w[lo:n], self._torque_w[lo:n] = wrench_world_from_sensor(rot, pos, f, tau)
+        self._fruit_w[lo:n] = transform_points(rot, pos, self._fruit)
+        self._world = n
+
+    def _window(self, end: int, saturated: NDArray[np.bool_]) -> Window:
+        """The window from the pull's start to `end` (inclusive) without the `saturated`
+        samples (a mask over those rows), tared, in {W}: what the batch window holds."""
+        start = self.pull_start_index
+        assert start is not None
+        self._to_world(end + 1)
+        b = self._buf
+        kept = kept_samples(saturated, b.stamp_s[start:end + 1], self._signal, where="stream")
+        sl = start + kept
         return Window(
-            stamp_s=b.stamp_s[sl].copy(), force_w=self._force_w[sl].copy(),
-            torque_w=self._torque_w[sl].copy(), fruit_w=self._fruit_w[sl].copy(),
-            sensor2world_rot=b.rot[sl].copy(), sensor2world_pos=b.pos[sl].copy(),
+            stamp_s=b.stamp_s[sl], force_w=self._force_w[sl], torque_w=self._torque_w[sl],
+            fruit_w=self._fruit_w[sl], sensor2world_rot=b.rot[sl], sensor2world_pos=b.pos[sl],
             start_index=start, end_index=end, tare_force_s=np.asarray(self._tare_f),
             tare_torque_s=self._tare_tau.copy(), n_still=self._n_still, pull_start_given=False,
-            fruit_in_sensor=self._fruit.copy())
+            fruit_in_sensor=self._fruit.copy(),
+            saturated_index=tuple(int(j) for j in start + np.flatnonzero(saturated)))
 
-    def _fit(self, end: int) -> Estimate:
-        return self._method.fit(self._window(end), self.stem, **self.options)
+    def _fit(self, end: int, saturated: NDArray[np.bool_]) -> Estimate:
+        return self._method.fit(self._window(end, saturated), self.stem, **self.options)
 
     def _finish(self, end: int, force: float) -> StreamEvent:
+        """The final estimate on the window ending at `end` (:meth:`_window_end` found it)."""
         self.state = "done"
         t = float(self._buf.stamp_s[end])
-        assert self.pull_start_index is not None
-        n = end - self.pull_start_index + 1
-        if n < self._signal.min_window_samples:
-            return self._fail(WindowError(
-                f"the window holds {n} sample(s), need {self._signal.min_window_samples}",
-                status="window_too_short"))[0]
         try:
-            est = self._fit(end)
+            est = self._fit(end, self._saturated)
         except PedlocError as exc:
             return self._fail(exc)[0]
         self.final = est

@@ -21,20 +21,25 @@ from .pick import Pick
 
 __all__ = [
     "MAX_SATURATED_FRACTION",
+    "REFERENCE_S",
     "SPIKE_RATIO",
+    "PullStart",
     "Window",
     "WindowError",
     "extract_window",
     "find_pull_start",
+    "kept_samples",
+    "pull_start_and_tare",
     "robust_tare",
     "saturated_samples",
+    "still_reference",
     "window_end",
 ]
 
 Array = NDArray[np.float64]
 
 #: Seconds at the start of a recording taken as the still hand's reference position.
-_REFERENCE_S = 0.1
+REFERENCE_S = 0.1
 
 
 class WindowError(FitError):
@@ -153,6 +158,10 @@ def find_pull_start(
     still run is the stretch before the start whose smoothed position (from samples before
     the start alone) stays within twice the detection threshold of the still hand.
 
+    Nothing after the first sample `motion_threshold` away enters (the sampling interval
+    too is the median up to it), so a stream that has pushed that sample finds the start
+    the batch window finds.
+
     Returns
     -------
     (start, still_from) : tuple of int, or None
@@ -162,9 +171,7 @@ def find_pull_start(
     """
     t = np.asarray(stamp_s, dtype=float)
     pos = np.asarray(sensor2world_pos, dtype=float)
-    n = t.size
-    n_ref = max(3, int(np.searchsorted(t, t[0] + _REFERENCE_S)))
-    ref = np.median(pos[:n_ref], axis=0)
+    n_ref, ref = still_reference(t, pos)
     rel = pos - ref
     disp = np.linalg.norm(rel, axis=1)
     moved = np.flatnonzero(disp > motion_threshold)
@@ -172,7 +179,7 @@ def find_pull_start(
         return None
     first_moved = int(moved[0])
     sigma = _pose_noise(pos[: min(n_ref, first_moved)])
-    dt = float(np.median(np.diff(t))) if n > 1 else 1.0
+    dt = float(np.median(np.diff(t[: first_moved + 1]))) if first_moved > 0 else 1.0
     half = max(1, round(0.5 * _SMOOTH_S / dt)) if dt > 0 else 1
     # one σ of the smoothed position along an axis, and of its distance in 3-D
     thr = max(_DETECT_SIGMAS * sigma / np.sqrt(2 * half + 1), _DETECT_FLOOR_M)
@@ -200,6 +207,17 @@ def find_pull_start(
     outside = np.flatnonzero(still_dist > band)
     still_from = int(outside[-1]) + 1 if outside.size else 0
     return start, still_from
+
+
+def still_reference(stamp_s: Array, sensor2world_pos: Array) -> tuple[int, Array]:
+    """The still hand's reference: its samples in the recording's first :data:`REFERENCE_S`
+    (at least three) and their median position, shape (3,).
+
+    Fixed once a sample stamped :data:`REFERENCE_S` after the first has come, so a
+    stream can take it then and test each later sample's distance from it.
+    """
+    n_ref = max(3, int(np.searchsorted(stamp_s, stamp_s[0] + REFERENCE_S)))
+    return n_ref, np.median(sensor2world_pos[:n_ref], axis=0)
 
 
 def _pose_noise(pos: Array) -> float:
@@ -245,6 +263,134 @@ def _hinge_onset(s: Array) -> int:
     return int(np.argmin(sse))
 
 
+@dataclass(frozen=True)
+class PullStart:
+    """Where the pull starts and the still hand's tare (the window's first half).
+
+    Attributes
+    ----------
+    start : int
+        The pull's first sample.
+    tare_from : int
+        The first sample the tare averaged (``[tare_from, start)``).
+    tare_force_s, tare_torque_s : ndarray, shape (3,)
+        The still hand's mean force (N) and torque (N m) in {S}.
+    given : bool
+        Whether the start came from ``pull_start`` rather than the hand's motion.
+    """
+
+    start: int
+    tare_from: int
+    tare_force_s: Array
+    tare_torque_s: Array
+    given: bool
+
+    @property
+    def n_still(self) -> int:
+        """Samples the tare averaged."""
+        return self.start - self.tare_from
+
+
+def pull_start_and_tare(
+    stamp_s: Array,
+    force_s: Array,
+    torque_s: Array,
+    sensor2world_pos: Array,
+    signal: SignalConfig,
+    *,
+    pull_start_s: float | None = None,
+    where: str = "pick",
+) -> PullStart:
+    """The pull's start (:func:`find_pull_start`, or `pull_start_s`) and the tare before it.
+
+    The samples given may end anywhere after the hand's first clear motion: the answer
+    is the one the whole recording gives (a stream asks it as soon as the hand moved).
+
+    Parameters
+    ----------
+    stamp_s : ndarray, shape (n,)
+    force_s, torque_s : ndarray, shape (n, 3)
+        As recorded in {S} (``force_sign`` applied), N and N m.
+    sensor2world_pos : ndarray, shape (n, 3)
+    signal : SignalConfig
+    pull_start_s : float, optional
+    where : str
+        What to name in messages.
+
+    Raises
+    ------
+    WindowError
+        ``threshold_not_reached`` (the hand never moves, or `pull_start_s` is after the
+        samples), ``no_still_segment``, ``saturated`` (:func:`robust_tare`).
+    """
+    t = stamp_s
+    if pull_start_s is not None:
+        if not np.isfinite(pull_start_s):
+            raise WindowError(f"{where}: pull_start {pull_start_s} is not finite",
+                              status="no_still_segment")
+        start = int(np.searchsorted(t, pull_start_s, side="left"))
+        if start >= t.size:
+            raise WindowError(
+                f"{where}: pull_start = {pull_start_s:.4g} s is after the recording ends "
+                f"({t[-1]:.4g} s)", status="threshold_not_reached")
+        still_from = 0
+    else:
+        found = find_pull_start(t, sensor2world_pos, motion_threshold=signal.motion_threshold)
+        if found is None:
+            raise WindowError(
+                f"{where}: the hand never moves {signal.motion_threshold * 1000:.3g} mm: no pull "
+                f"found", status="threshold_not_reached")
+        start, still_from = found
+    tare_from = max(still_from, int(np.searchsorted(t, t[start] - signal.tare_duration)))
+    n_still = start - tare_from
+    if n_still < signal.min_still_samples:
+        raise WindowError(
+            f"{where}: {n_still} still sample(s) before the pull at t = {t[start]:.4g} s, need "
+            f"{signal.min_still_samples} to tare on", status="no_still_segment")
+    tare_f, tare_tau = robust_tare(force_s[tare_from:start], torque_s[tare_from:start],
+                                   signal, where=f"{where}: the still hand before t = "
+                                                 f"{t[start]:.4g} s")
+    return PullStart(start=start, tare_from=tare_from, tare_force_s=tare_f,
+                     tare_torque_s=tare_tau, given=pull_start_s is not None)
+
+
+def kept_samples(saturated: NDArray[np.bool_], stamp_s: Array, signal: SignalConfig,
+                 *, where: str = "pick") -> NDArray[np.intp]:
+    """The samples of a cut window that enter the fit: those not saturated.
+
+    Parameters
+    ----------
+    saturated : ndarray of bool, shape (m,)
+        Over the window's samples, its start to its end inclusive (:func:`window_end`).
+    stamp_s : ndarray, shape (m,)
+        Their stamps (for messages).
+
+    Returns
+    -------
+    ndarray of int, shape (k,)
+        Indices into the window's samples.
+
+    Raises
+    ------
+    WindowError
+        ``saturated`` (more than :data:`MAX_SATURATED_FRACTION` left out),
+        ``window_too_short`` (fewer than ``min_window_samples`` left).
+    """
+    m = saturated.size
+    kept = np.flatnonzero(~saturated)
+    n_saturated = m - kept.size
+    if n_saturated > m * MAX_SATURATED_FRACTION:
+        raise WindowError(
+            f"{where}: {n_saturated} of the window's {m} samples (t = "
+            f"{stamp_s[0]:.4g}–{stamp_s[-1]:.4g} s) are saturated, more than "
+            f"{MAX_SATURATED_FRACTION:.0%} can be left out", status="saturated")
+    if kept.size < signal.min_window_samples:
+        raise WindowError(
+            f"{where}: the window holds {kept.size} sample(s) (t = {stamp_s[0]:.4g}–"
+            f"{stamp_s[-1]:.4g} s), need {signal.min_window_samples}", status="window_too_short")
+    return kept
+
+
 def extract_window(
     pick: Pick,
     *,
@@ -275,32 +421,9 @@ def extract_window(
     """
     t = pick.stamp_s
     where = pick.source or "pick"
-    if pull_start_s is not None:
-        if not np.isfinite(pull_start_s):
-            raise WindowError(f"{where}: pull_start {pull_start_s} is not finite",
-                              status="no_still_segment")
-        start = int(np.searchsorted(t, pull_start_s, side="left"))
-        if start >= t.size:
-            raise WindowError(
-                f"{where}: pull_start = {pull_start_s:.4g} s is after the recording ends "
-                f"({t[-1]:.4g} s)", status="threshold_not_reached")
-        still_from = 0
-    else:
-        found = find_pull_start(t, pick.sensor2world_pos, motion_threshold=signal.motion_threshold)
-        if found is None:
-            raise WindowError(
-                f"{where}: the hand never moves {signal.motion_threshold * 1000:.3g} mm: no pull "
-                f"found", status="threshold_not_reached")
-        start, still_from = found
-    tare_from = max(still_from, int(np.searchsorted(t, t[start] - signal.tare_duration)))
-    n_still = start - tare_from
-    if n_still < signal.min_still_samples:
-        raise WindowError(
-            f"{where}: {n_still} still sample(s) before the pull at t = {t[start]:.4g} s, need "
-            f"{signal.min_still_samples} to tare on", status="no_still_segment")
-    tare_f, tare_tau = robust_tare(pick.force_s[tare_from:start], pick.torque_s[tare_from:start],
-                                   signal, where=f"{where}: the still hand before t = "
-                                                 f"{t[start]:.4g} s")
+    ps = pull_start_and_tare(t, pick.force_s, pick.torque_s, pick.sensor2world_pos, signal,
+                             pull_start_s=pull_start_s, where=where)
+    start, n_still, tare_f, tare_tau = ps.start, ps.n_still, ps.tare_force_s, ps.tare_torque_s
     force_s = pick.force_s[start:] - tare_f
     end_rel, saturated = window_end(force_s, pick.torque_s[start:] - tare_tau,
                                     pick.force_s[start:], pick.torque_s[start:], signal)
@@ -317,18 +440,7 @@ def extract_window(
             f"t = {t[start]:.4g} s, never reaching {signal.tension_threshold:g} N",
             status="threshold_not_reached")
     end = start + end_rel
-    kept = np.flatnonzero(~saturated[: end - start + 1])
-    n_saturated = end - start + 1 - kept.size
-    if n_saturated > (end - start + 1) * MAX_SATURATED_FRACTION:
-        raise WindowError(
-            f"{where}: {n_saturated} of the window's {end - start + 1} samples (t = "
-            f"{t[start]:.4g}–{t[end]:.4g} s) are saturated, more than "
-            f"{MAX_SATURATED_FRACTION:.0%} can be left out", status="saturated")
-    n = kept.size
-    if n < signal.min_window_samples:
-        raise WindowError(
-            f"{where}: the window holds {n} sample(s) (t = {t[start]:.4g}–{t[end]:.4g} s), need "
-            f"{signal.min_window_samples}", status="window_too_short")
+    kept = kept_samples(saturated[: end - start + 1], t[start: end + 1], signal, where=where)
     sl = start + kept
     rot = pick.sensor2world_rot[sl]
     pos = pick.sensor2world_pos[sl]
@@ -346,7 +458,7 @@ def extract_window(
         tare_force_s=tare_f,
         tare_torque_s=tare_tau,
         n_still=n_still,
-        pull_start_given=pull_start_s is not None,
+        pull_start_given=ps.given,
         fruit_in_sensor=r_a.copy(),
         saturated_index=tuple(int(i) for i in start + np.flatnonzero(saturated[: end - start + 1])),
     )
