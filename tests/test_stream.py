@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 import pedloc
 from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
-from pedloc.simulate import simulate_dataset
+from pedloc.simulate import SimParams, simulate_dataset
 from pedloc.stream import STOP_CONSECUTIVE, StreamingLocalizer, push_pick
 
 
@@ -20,6 +21,15 @@ def sim(tmp_path_factory: pytest.TempPathFactory) -> pedloc.Dataset:
     root = tmp_path_factory.mktemp("stream") / "ds"
     simulate_dataset(root, n_success=3, n_failed=0, seed=0, progress=False,
                      formats=("csv", "joint-csv", "mcap-pose"), pose_every=4)
+    return pedloc.read_dataset(root)
+
+
+@pytest.fixture(scope="module")
+def noisy(tmp_path_factory: pytest.TempPathFactory) -> pedloc.Dataset:
+    """Two simulated pose-CSV picks with pose noise (σ 50 µm per axis, 0.1 mrad)."""
+    root = tmp_path_factory.mktemp("stream_noisy") / "ds"
+    simulate_dataset(root, n_success=2, n_failed=0, seed=3, progress=False,
+                     params=SimParams(pose_noise_m=5e-5, orientation_noise_rad=1e-4))
     return pedloc.read_dataset(root)
 
 
@@ -65,6 +75,60 @@ def test_pose_pushes_pass_the_states_and_end_on_the_batch_window(sim: pedloc.Dat
         assert e.estimate.radius95_cm is not None
         assert e.estimate.quality is not None
     assert running[-1].estimate.radius95_cm < running[0].estimate.radius95_cm
+
+
+def _same_as_batch(pick: pedloc.Pick, config: pedloc.Config, **kw: object) -> pedloc.Estimate:
+    """Stream `pick` and check the final against the batch fit: same window, ≤ 0.1 mm."""
+    batch = pedloc.localize(pick, config)
+    loc = StreamingLocalizer(config, **kw)  # type: ignore[arg-type]
+    kinds = [e.kind for e in push_pick(loc, pick)]
+    assert kinds[-1] == "threshold", loc.message
+    w, got = batch.window, loc.final.window
+    assert (got.start_index, got.end_index) == (w.start_index, w.end_index)
+    assert got.saturated_index == w.saturated_index
+    np.testing.assert_allclose(got.tare_force_s, w.tare_force_s, atol=1e-12)
+    np.testing.assert_allclose(got.force_w, w.force_w, atol=1e-9)
+    assert np.linalg.norm(loc.final.position_w - batch.position_w) <= 1e-4
+    return batch
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_pose_noise_gives_the_batch_start_and_estimate(noisy: pedloc.Dataset, i: int) -> None:
+    pick = pedloc.read_pick(noisy.pick_path(noisy.trials[i]), noisy.config)
+    step = np.linalg.norm(np.diff(pick.sensor2world_pos[:50], axis=0), axis=1)
+    assert np.median(step) > 2e-5            # the still hand's position really is noisy
+    _same_as_batch(pick, noisy.config)
+
+
+def test_a_saturated_spike_neither_ends_the_window_nor_enters_the_fit(sim: pedloc.Dataset) -> None:
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    w = pedloc.localize(pick, sim.config).window
+    force = pick.force_s.copy()
+    mid = (w.start_index + w.end_index) // 2
+    force[mid] = (2000.0, -1500.0, 900.0)             # far above the threshold: a spike
+    force[w.start_index - 20] = (0.0, 0.0, 800.0)      # and one on the still hand
+    spiked = dataclasses.replace(pick, force_s=force)
+    batch = _same_as_batch(spiked, sim.config)
+    assert batch.window.saturated_index == (mid,)
+    assert batch.window.end_index == w.end_index
+    # with a rated range the rule is the range, and the stream follows it too
+    rated = dataclasses.replace(sim.config, signal=dataclasses.replace(
+        sim.config.signal, force_range_n=1000.0))
+    assert _same_as_batch(spiked, rated).window.saturated_index == (mid,)
+
+
+def test_a_long_still_hand_changes_nothing(sim: pedloc.Dataset) -> None:
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    dt = float(np.median(np.diff(pick.stamp_s)))
+    k = 5000                                           # ten more seconds of the still hand
+    rows = np.arange(k) % 50                           # its first 0.1 s, repeated
+    longer = dataclasses.replace(
+        pick, stamp_s=np.concatenate((np.arange(k) * dt, pick.stamp_s + k * dt)),
+        force_s=np.concatenate((pick.force_s[rows], pick.force_s)),
+        torque_s=np.concatenate((pick.torque_s[rows], pick.torque_s)),
+        sensor2world_rot=np.concatenate((pick.sensor2world_rot[rows], pick.sensor2world_rot)),
+        sensor2world_pos=np.concatenate((pick.sensor2world_pos[rows], pick.sensor2world_pos)))
+    assert _same_as_batch(longer, sim.config).window.start_index > k
 
 
 def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> None:

@@ -575,23 +575,27 @@ class StreamingLocalizer:
         return tuple(events)
 
     def _to_world(self, n: int) -> None:
-        """The tared wrench and the fruit centre in {W} for rows [_world, n), in one chunk."""
+        """The tared wrench and the fruit centre in {W} for rows [_world, n), in one chunk
+        (the {W} arrays hold the rows from the pull's start on)."""
         lo = self._world
         if n <= lo:
             return
+        start = self.pull_start_index
+        assert start is not None
         self._poses(n)
         b = self._buf
-        if n > self._force_w.shape[0]:
-            size = max(n, 2 * self._force_w.shape[0])
+        if n - start > self._force_w.shape[0]:
+            size = max(n - start, 2 * self._force_w.shape[0])
             for name in ("_force_w", "_torque_w", "_fruit_w"):
                 old = getattr(self, name)
                 new = np.empty((size, 3))
-                new[:lo] = old[:lo]
+                new[: lo - start] = old[: lo - start]
                 setattr(self, name, new)
         rot, pos = b.rot[lo:n], b.pos[lo:n]
         f, tau = self._tared(lo, n)
-        self._force_w[lo:n], self._torque_w[lo:n] = wrench_world_from_sensor(rot, pos, f, tau)
-        self._fruit_w[lo:n] = transform_points(rot, pos, self._fruit)
+        w = slice(lo - start, n - start)
+        self._force_w[w], self._torque_w[w] = wrench_world_from_sensor(rot, pos, f, tau)
+        self._fruit_w[w] = transform_points(rot, pos, self._fruit)
         self._world = n
 
     def _window(self, end: int, saturated: NDArray[np.bool_]) -> Window:
@@ -604,8 +608,8 @@ class StreamingLocalizer:
         kept = kept_samples(saturated, b.stamp_s[start:end + 1], self._signal, where="stream")
         sl = start + kept
         return Window(
-            stamp_s=b.stamp_s[sl], force_w=self._force_w[sl], torque_w=self._torque_w[sl],
-            fruit_w=self._fruit_w[sl], sensor2world_rot=b.rot[sl], sensor2world_pos=b.pos[sl],
+            stamp_s=b.stamp_s[sl], force_w=self._force_w[kept], torque_w=self._torque_w[kept],
+            fruit_w=self._fruit_w[kept], sensor2world_rot=b.rot[sl], sensor2world_pos=b.pos[sl],
             start_index=start, end_index=end, tare_force_s=np.asarray(self._tare_f),
             tare_torque_s=self._tare_tau.copy(), n_still=self._n_still, pull_start_given=False,
             fruit_in_sensor=self._fruit.copy(),
