@@ -156,9 +156,9 @@ def _line(event: StreamEvent) -> str:
 def _messages(pick: Pick, events: list[StreamEvent], config: Config, base_ns: int,
               types: Any) -> Iterator[tuple[str, int, Any]]:
     """(topic, stamp ns, message) of the recording and the running estimates, in time order."""
-    from .io.bag_writer import _Builder
+    from .io.bag_writer import MessageBuilder
 
-    build = _Builder(_Store(types), ros1=False)
+    build = MessageBuilder(_Store(types), ros1=False)
     world = config.ros.tf_parent or "base"
     quats = matrix_to_quat(pick.sensor2world_rot)
     stamps = base_ns + np.round(pick.stamp_s * 1e9).astype(np.int64)
@@ -204,7 +204,7 @@ def _messages(pick: Pick, events: list[StreamEvent], config: Config, base_ns: in
 
 
 class _Store:
-    """The ``types`` view :class:`~pedloc.io.bag_writer._Builder` expects."""
+    """The ``types`` view :class:`~pedloc.io.bag_writer.MessageBuilder` expects."""
 
     def __init__(self, types: Any) -> None:
         self.types = types
@@ -236,18 +236,18 @@ def write_annotated_bag(out: str | Path, pick: Pick, events: list[StreamEvent], 
 
     from .io.atomic import atomic_folder
     from .io.bag import POSE_STAMPED, WRENCH_STAMPED
-    from .io.bag_writer import _Message, _write_ros2
+    from .io.bag_writer import BagMessage, write_ros2_messages
 
     out = Path(out)
     _check_out(out)
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     msgtypes = {config.ros.wrench_topic: WRENCH_STAMPED, config.ros.pose_topic: POSE_STAMPED,
                 ESTIMATE_TOPIC: POINT_STAMPED, RADIUS_TOPIC: MARKER}
-    messages = [_Message(receive_ns=ns, topic=topic, msg=msg)
+    messages = [BagMessage(receive_ns=ns, topic=topic, msg=msg)
                 for topic, ns, msg in _messages(pick, events, config, base_ns, typestore.types)]
     with atomic_folder(out) as tmp:
         bag = tmp / out.name
-        _write_ros2(bag, typestore, msgtypes, messages, storage="mcap", compress=False, version=9)
+        write_ros2_messages(bag, typestore, msgtypes, messages, storage="mcap", compress=False, version=9)
         for item in bag.iterdir():
             item.rename(tmp / item.name)
         bag.rmdir()

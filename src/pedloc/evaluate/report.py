@@ -34,6 +34,7 @@ from .run import Evaluation, PickResult
 
 __all__ = [
     "ESTIMATE_COLUMNS",
+    "csv_cell",
     "estimate_row",
     "format_method_comparison",
     "format_paper_comparison",
@@ -58,7 +59,9 @@ RUNTIME_OUTLIER_RULE = "runtime above Q3 + 3 IQR (Tukey's far fence) of its outc
 _OUTCOME_TITLES = {"success": "Successes", "failed": "Failures"}
 
 
-def _num(value: float | int | None) -> str:
+def csv_cell(value: float | int | None) -> str:
+    """A number as an ``estimates.csv`` cell: empty for None or non-finite, bools as
+    ``true``/``false``."""
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -78,19 +81,19 @@ def estimate_row(result: PickResult) -> dict[str, str]:
                status=result.status, message=result.message)
     if win is not None:
         a0 = win.fruit0_w
-        row.update(n_samples=_num(win.n_samples), window_start_s=_num(win.start_s),
-                   window_end_s=_num(win.end_s), window_duration_s=_num(win.duration_s),
-                   a0_x=_num(a0[0]), a0_y=_num(a0[1]), a0_z=_num(a0[2]))
+        row.update(n_samples=csv_cell(win.n_samples), window_start_s=csv_cell(win.start_s),
+                   window_end_s=csv_cell(win.end_s), window_duration_s=csv_cell(win.duration_s),
+                   a0_x=csv_cell(a0[0]), a0_y=csv_cell(a0[1]), a0_z=csv_cell(a0[2]))
     if est is not None and result.ok:
         p, s0 = est.position_w, est.position_s0
         row.update(
-            x=_num(p[0]), y=_num(p[1]), z=_num(p[2]),
-            x_s0=_num(s0[0]), y_s0=_num(s0[1]), z_s0=_num(s0[2]),
-            final_mse=_num(est.final_mse), runtime_s=_num(est.runtime_s),
-            iterations=_num(est.iterations), restarts=_num(est.restarts),
-            converged=_num(bool(est.converged)),
-            radius95_cm=_num(est.radius95_cm), quality=_num(est.quality),
-            loc_err_cm=_num(result.loc_err_cm), orient_err_deg=_num(result.orient_err_deg),
+            x=csv_cell(p[0]), y=csv_cell(p[1]), z=csv_cell(p[2]),
+            x_s0=csv_cell(s0[0]), y_s0=csv_cell(s0[1]), z_s0=csv_cell(s0[2]),
+            final_mse=csv_cell(est.final_mse), runtime_s=csv_cell(est.runtime_s),
+            iterations=csv_cell(est.iterations), restarts=csv_cell(est.restarts),
+            converged=csv_cell(bool(est.converged)),
+            radius95_cm=csv_cell(est.radius95_cm), quality=csv_cell(est.quality),
+            loc_err_cm=csv_cell(result.loc_err_cm), orient_err_deg=csv_cell(result.orient_err_deg),
         )
     return row
 

@@ -35,6 +35,8 @@ __all__ = [
     "PickResult",
     "check_output_dir",
     "evaluate_dataset",
+    "failed_result",
+    "scored_result",
     "write_evaluation",
 ]
 
@@ -142,7 +144,7 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def _failure(trial: Trial, method: str, exc: BaseException, *, stage: str,
+def failed_result(trial: Trial, method: str, exc: BaseException, *, stage: str,
              window: Window | None = None) -> PickResult:
     """The result of a pick stopped by `exc` while `stage` (``read`` or ``fit``) ran."""
     if isinstance(exc, PedlocError):
@@ -161,7 +163,8 @@ def _failure(trial: Trial, method: str, exc: BaseException, *, stage: str,
                       window=window)
 
 
-def _scored(trial: Trial, method: str, est: Estimate) -> PickResult:
+def scored_result(trial: Trial, method: str, est: Estimate) -> PickResult:
+    """The result of a pick localised as `est`, scored against its probe when it has one."""
     loc = orient = None
     if trial.probe_w is not None and est.status == "ok":
         loc = float(localization_error_cm(est.position_w, trial.probe_w))
@@ -263,7 +266,7 @@ def evaluate_dataset(
                 window = window_for(pick, config, pull_start_s=trial.pull_start_s)
                 stem = stem_for(config, stiffness=trial.stiffness, rest_length=trial.rest_length)
             except Exception as exc:  # one bad pick must not stop the others
-                results[i] = problem(_failure(trial, method, exc, stage="read"))
+                results[i] = problem(failed_result(trial, method, exc, stage="read"))
             else:
                 pending.append((i, window, stem))
             check_interrupted()
@@ -282,9 +285,9 @@ def evaluate_dataset(
     for (i, window, _), fitted in zip(pending, estimates, strict=True):
         trial = trials[i]
         if isinstance(fitted, BaseException):
-            results[i] = problem(_failure(trial, method, fitted, stage="fit", window=window))
+            results[i] = problem(failed_result(trial, method, fitted, stage="fit", window=window))
         else:
-            result = _scored(trial, method, fitted)
+            result = scored_result(trial, method, fitted)
             results[i] = result if result.ok else problem(result)
     done = tuple(r for r in results if r is not None)
     return Evaluation(dataset=dataset, method=method, results=done,

@@ -40,7 +40,8 @@ from ..frames import matrix_to_quat
 from ..io import Dataset, read_pick
 from ..solvers import DEFAULT_METHOD, get_method
 from ..stream import StreamingLocalizer
-from .run import Evaluation, PickResult, _failure, _scored
+from .report import csv_cell
+from .run import Evaluation, PickResult, failed_result, scored_result
 
 __all__ = ["STREAM_COLUMNS", "evaluate_stream", "stream_figure"]
 
@@ -108,14 +109,14 @@ def evaluate_stream(
                 raise ValueError(trial.problem)
             loc, stats = _stream_one(dataset, trial, method, stop_radius_cm)
         except Exception as exc:  # one bad pick must not stop the others
-            result = _failure(trial, method, exc, stage="read")
+            result = failed_result(trial, method, exc, stage="read")
         else:
             if loc.final is None:
                 result = PickResult(trial=trial, method=method, status=loc.status,
                                     message=loc.message)
             else:
                 details = {**dict(loc.final.details), "stream": stats}
-                result = _scored(trial, method, dataclasses.replace(loc.final, details=details))
+                result = scored_result(trial, method, dataclasses.replace(loc.final, details=details))
         if not result.ok and on_problem is not None:
             on_problem(result)
         results.append(result)
@@ -126,10 +127,8 @@ def evaluate_stream(
 
 def stream_row(result: PickResult) -> dict[str, str]:
     """The streaming columns of one ``estimates.csv`` row (empty without an estimate)."""
-    from .report import _num
-
     stats = result.estimate.details.get("stream", {}) if result.estimate is not None else {}
-    return {c: _num(stats.get(c)) for c in STREAM_COLUMNS}
+    return {c: csv_cell(stats.get(c)) for c in STREAM_COLUMNS}
 
 
 def _median_err(results: Sequence[PickResult]) -> float:

@@ -33,11 +33,14 @@ from .bag import JOINT_STATE, POSE_STAMPED, TF_MESSAGE, TRANSFORM_STAMPED, WRENC
 
 __all__ = [
     "BagFormat",
+    "BagMessage",
     "JointNames",
+    "MessageBuilder",
     "PoseMessage",
     "Storage",
     "write_bag",
     "write_joint_csv",
+    "write_ros2_messages",
 ]
 
 Array = NDArray[np.float64]
@@ -66,7 +69,9 @@ _BASE_LINK_TO_BASE_QUAT = (0.0, 0.0, 1.0, 0.0)
 
 
 @dataclass(frozen=True)
-class _Message:
+class BagMessage:
+    """One message to write: its receive time (ns), topic and rosbags message object."""
+
     receive_ns: int
     topic: str
     msg: Any
@@ -87,8 +92,11 @@ def _to_ns(start_ns: int, rel_s: Array) -> NDArray[np.int64]:
     return out
 
 
-class _Builder:
-    """Message construction from one type store (ROS 2 or ROS 1 headers)."""
+class MessageBuilder:
+    """Message construction from one type store (ROS 2 or ROS 1 headers).
+
+    `typestore` is a rosbags type store (anything with its ``types`` mapping).
+    """
 
     def __init__(self, typestore: Any, *, ros1: bool) -> None:
         self.types = typestore.types
@@ -315,11 +323,11 @@ def write_bag(
     typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     if TF_MESSAGE not in typestore.fielddefs:
         typestore.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_MESSAGE))
-    build = _Builder(typestore, ros1=ros1)
+    build = MessageBuilder(typestore, ros1=ros1)
     parent = world_frame if world_frame is not None else ros.tf_parent
 
     messages = [
-        _Message(
+        BagMessage(
             int(w_recv[i]),
             ros.wrench_topic,
             build.wrench(build.header(int(w_ns[i]), sensor_frame, ros.wrench_topic), force[i], torque[i]),
@@ -336,7 +344,8 @@ def write_bag(
             position = np.array([extra.get(name, 0.0) for name in names])
             position[index] = q_joints[i]
             header = build.header(int(p_ns[i]), "", pose_topic)
-            messages.append(_Message(int(p_recv[i]), pose_topic, build.joint_state(header, names, position)))
+            messages.append(BagMessage(int(p_recv[i]), pose_topic,
+                                       build.joint_state(header, names, position)))
     elif pose_message == "tf":
         offset = np.asarray(flange_to_sensor, dtype=float).reshape(6)
         inv_rot, inv_pos = invert(rpy_to_matrix(offset[3:]), offset[:3])
@@ -363,7 +372,7 @@ def write_bag(
                     tool_quat[i],
                 )
             )
-            messages.append(_Message(int(p_recv[i]), pose_topic, build.tf(transforms)))
+            messages.append(BagMessage(int(p_recv[i]), pose_topic, build.tf(transforms)))
     else:
         pose_topic = ros.pose_topic
         for i in range(pose_t.size):
@@ -373,19 +382,20 @@ def write_bag(
                 if pose_message == "transform"
                 else build.pose(header, pos[i], quat[i])
             )
-            messages.append(_Message(int(p_recv[i]), pose_topic, msg))
+            messages.append(BagMessage(int(p_recv[i]), pose_topic, msg))
     messages.sort(key=lambda x: x.receive_ns)
 
     msgtypes = {ros.wrench_topic: WRENCH_STAMPED, pose_topic: _MSGTYPES[pose_message]}
     if ros1:
         _write_ros1(path, typestore, msgtypes, messages, compress=compress)
     else:
-        _write_ros2(path, typestore, msgtypes, messages, storage=storage, compress=compress, version=version)
+        write_ros2_messages(path, typestore, msgtypes, messages, storage=storage, compress=compress,
+                            version=version)
     return path
 
 
 def _write_messages(writer: Any, typestore: Any, msgtypes: Mapping[str, str],
-                    messages: Sequence[_Message], serialize: Any) -> None:
+                    messages: Sequence[BagMessage], serialize: Any) -> None:
     """One connection per topic, then every message at its receive time (an open rosbags
     writer of either ROS version; `serialize` is its typestore's CDR or ROS 1 encoder)."""
     conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
@@ -395,16 +405,18 @@ def _write_messages(writer: Any, typestore: Any, msgtypes: Mapping[str, str],
         writer.write(conn, item.receive_ns, serialize(item.msg, conn.msgtype))
 
 
-def _write_ros2(
+def write_ros2_messages(
     path: Path,
     typestore: Any,
     msgtypes: Mapping[str, str],
-    messages: Sequence[_Message],
+    messages: Sequence[BagMessage],
     *,
     storage: Storage,
     compress: bool,
     version: Literal[8, 9],
 ) -> None:
+    """Write `messages` (in order) as a ROS 2 bag at `path`, one connection per topic of
+    `msgtypes` (topic -> message type name), with rosbags' writer."""
     from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
     if storage not in ("sqlite3", "mcap"):
@@ -422,7 +434,7 @@ def _write_ros1(
     path: Path,
     typestore: Any,
     msgtypes: Mapping[str, str],
-    messages: Sequence[_Message],
+    messages: Sequence[BagMessage],
     *,
     compress: bool,
 ) -> None:
