@@ -87,7 +87,9 @@ def _same_as_batch(pick: pedloc.Pick, config: pedloc.Config, **kw: object) -> pe
     assert (got.start_index, got.end_index) == (w.start_index, w.end_index)
     assert got.saturated_index == w.saturated_index
     np.testing.assert_allclose(got.tare_force_s, w.tare_force_s, atol=1e-12)
-    np.testing.assert_allclose(got.force_w, w.force_w, atol=1e-9)
+    for name in ("stamp_s", "force_w", "torque_w", "fruit_w", "sensor2world_rot",
+                 "sensor2world_pos"):
+        np.testing.assert_allclose(getattr(got, name), getattr(w, name), atol=1e-9, err_msg=name)
     assert np.linalg.norm(loc.final.position_w - batch.position_w) <= 1e-4
     return batch
 
@@ -129,6 +131,22 @@ def test_a_long_still_hand_changes_nothing(sim: pedloc.Dataset) -> None:
         sensor2world_rot=np.concatenate((pick.sensor2world_rot[rows], pick.sensor2world_rot)),
         sensor2world_pos=np.concatenate((pick.sensor2world_pos[rows], pick.sensor2world_pos)))
     assert _same_as_batch(longer, sim.config).window.start_index > k
+
+
+def test_each_pull_sample_is_moved_to_the_world_frame_as_it_comes(sim: pedloc.Dataset) -> None:
+    """Hand-computed: {S} turned 90° about z and at p = (1, 2, 3) m; F_S = (1, 0, 0) N (tared)
+    gives F_W = (0, 1, 0) N and τ_W = p × F_W = (-3, 0, 1) N m; the fruit at (0, 0, 0.12) in
+    {S} lies at (1, 2, 3.12) m."""
+    loc = StreamingLocalizer(sim.config)
+    h = np.sqrt(0.5)
+    loc._tare_f, loc._tare_tau_t, loc._fruit_t = (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0, 0, 0.12)
+    loc.pull_start_index, loc._world = 0, 0
+    loc._world_row(0, (1.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 2 * h, 2 * h, 0, 0),
+                   (1.0, 2.0, 3.0), None)           # an unnormalised quaternion (norm 2)
+    np.testing.assert_allclose(loc._buf.rot[0], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
+    np.testing.assert_allclose(loc._force_w[0], (0, 1, 0), atol=1e-15)
+    np.testing.assert_allclose(loc._torque_w[0], (-3, 0, 1), atol=1e-15)
+    np.testing.assert_allclose(loc._fruit_w[0], (1, 2, 3.12), atol=1e-15)
 
 
 def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> None:

@@ -4,21 +4,25 @@ r"""Localising while the pull is still going: one sample at a time, as a robot's
 :class:`StreamEvent`\ s: the still hand, the pull's start, running estimates during the
 pull, an early stop when the running estimate is sure enough, and the final
 :class:`~pedloc.solvers.Estimate` on the sample whose tared |F| reaches the tension
-threshold. It applies the batch window's rules (:mod:`pedloc.window`) to what it has
+threshold. It asks the batch window's rules (:mod:`pedloc.window`) about what it has
 buffered, so the final estimate is the batch fit of the same window.
 
 How each part stays cheap per sample:
 
-- a push writes one row into preallocated buffers that double when full; quaternions
-  (and joint angles, through forward kinematics) become rotation matrices in chunks,
-  only when something needs them;
-- before the pull, :func:`pedloc.window.extract_window` itself runs on the buffer at
-  ``detect_hz`` (and at once when the raw force has moved half the threshold): it is the
-  one place the pull's start and the tare are decided. The start it finds depends only
-  on the samples up to the hand's first clear motion, so once found it is the batch
-  window's start;
-- during the pull the tared |F| of each sample is a few float operations, and the
-  window's arrays in {W} are filled in chunks at each running estimate.
+- a push writes one row into preallocated buffers that double when full; before the
+  pull, quaternions (and joint angles, through forward kinematics) become rotation
+  matrices in chunks, only when something needs them;
+- before the pull, each look for its start (at ``detect_hz``, and at once when the raw
+  force has moved half the threshold) tests only the rows pushed since the last look
+  against the still hand's reference (:func:`pedloc.window.still_reference`); on the
+  first row ``motion_threshold`` away, :func:`pedloc.window.pull_start_and_tare` (the
+  batch window's own rules, which use nothing after that row) decides the start and
+  the tare, once;
+- during the pull each sample is tared and moved to {W} as it comes (a few dozen float
+  operations), and the window ends where :func:`pedloc.window.window_end` would end it:
+  the first sample whose tared |F| reaches the threshold and that is not saturated (a
+  spike is left out of the window, as in the batch). At the threshold only the fit is
+  left to do.
 
 Wrench and pose on their own stamps (:meth:`StreamingLocalizer.push_wrench`,
 :meth:`StreamingLocalizer.push_pose`) are put together the way the readers do it
@@ -54,6 +58,7 @@ from .window import (
     REFERENCE_S,
     Window,
     WindowError,
+    beyond_spike_reach,
     kept_samples,
     pull_start_and_tare,
     saturated_samples,
@@ -236,8 +241,13 @@ class StreamingLocalizer:
         self.estimates: list[Estimate] = []
         self.dropped = 0
         self.pull_start_index: int | None = None
-        self._tare_f = (0.0, 0.0, 0.0)
+        self._tare_f: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._tare_tau = np.zeros(3)
+        self._tare_tau_t = (0.0, 0.0, 0.0)
+        self._max_f = self._max_tau = 0.0   # the pull's largest tared |F| and |τ| so far
+        self._rated = (config.signal.force_range_n is not None
+                       or config.signal.torque_range_nm is not None)
+        self._fruit_t = tuple(float(v) for v in self._fruit)
         self._f0: tuple[float, float, float] | None = None
         self._t0 = math.nan
         self._n_still = 0
@@ -428,7 +438,9 @@ class StreamingLocalizer:
             self._next_detect = t + REFERENCE_S
             self._t0 = t
         if self.state == "pulling":
-            return self._pulling(i, t, fx, fy, fz)
+            if self._world == i and self._mode != "joints":
+                self._world_row(i, (fx, fy, fz), (tx, ty, tz), raw, position_w, rot)
+            return self._pulling(i, t, (fx, fy, fz), (tx, ty, tz))
         # waiting for the pull: look for its start at detect_hz, or at once when the raw
         # force has moved half the threshold
         events: tuple[StreamEvent, ...] = _NO_EVENTS
@@ -501,7 +513,9 @@ class StreamingLocalizer:
             return self._fail(exc)
         start = ps.start
         self.pull_start_index = start
-        self._tare_f = tuple(float(v) for v in ps.tare_force_s)  # type: ignore[assignment]
+        fa, fb, fc = (float(v) for v in ps.tare_force_s)
+        ta, tb, tc = (float(v) for v in ps.tare_torque_s)
+        self._tare_f, self._tare_tau_t = (fa, fb, fc), (ta, tb, tc)
         self._tare_tau = ps.tare_torque_s
         self._n_still = ps.n_still
         self._world = start
@@ -509,8 +523,11 @@ class StreamingLocalizer:
         t_start = float(b.stamp_s[start])
         self._next_estimate = t_start + 1.0 / self.estimate_hz if self.rates_estimate else math.inf
         events = [StreamEvent("pull_start", t_start, start, force_n=0.0)]
+        self._to_world(n)
         # the samples since the start may already have reached the threshold
         tared = np.linalg.norm(b.force_s[start:n] - ps.tare_force_s, axis=1)
+        self._max_f = float(tared.max())
+        self._max_tau = float(np.linalg.norm(b.torque_s[start:n] - ps.tare_torque_s, axis=1).max())
         if (tared >= self._threshold).any():
             end = self._window_end(n - 1)
             if end is not None:
@@ -538,11 +555,24 @@ class StreamingLocalizer:
         self._saturated = saturated[: end + 1]
         return start + end
 
-    def _pulling(self, i: int, t: float, fx: float, fy: float, fz: float) -> tuple[StreamEvent, ...]:
+    def _pulling(self, i: int, t: float, force_s: tuple[float, float, float],
+                 torque_s: tuple[float, float, float]) -> tuple[StreamEvent, ...]:
         a, b, c = self._tare_f
-        force = math.sqrt((fx - a) ** 2 + (fy - b) ** 2 + (fz - c) ** 2)
-        if force >= self._threshold and self._window_end(i) == i:
-            return (self._finish(i, force),)
+        force = math.sqrt((force_s[0] - a) ** 2 + (force_s[1] - b) ** 2 + (force_s[2] - c) ** 2)
+        a, b, c = self._tare_tau_t
+        torque = math.sqrt((torque_s[0] - a) ** 2 + (torque_s[1] - b) ** 2
+                           + (torque_s[2] - c) ** 2)
+        self._max_f = max(self._max_f, force)
+        self._max_tau = max(self._max_tau, torque)
+        if force >= self._threshold:
+            # the batch rule ends here unless this or an earlier sample is saturated; when
+            # none can be (no rated range, and nothing within reach of the spike test) the
+            # rule's answer is known without asking it
+            if not self._rated and beyond_spike_reach(self._max_f, self._max_tau, self._signal):
+                self._saturated = np.zeros(i + 1 - (self.pull_start_index or 0), dtype=bool)
+                return (self._finish(i, force),)
+            if self._window_end(i) == i:
+                return (self._finish(i, force),)
         return self._after(i, t, force)
 
     def _after(self, i: int, t: float, force: float) -> tuple[StreamEvent, ...]:
@@ -574,6 +604,19 @@ class StreamingLocalizer:
                 events.append(StreamEvent("stop", t, i, force_n=force, estimate=est))
         return tuple(events)
 
+    def _reserve(self, rows: int) -> None:
+        """Room for `rows` rows in the {W} arrays (which hold the rows from the pull's start)."""
+        have = self._force_w.shape[0]
+        if rows <= have:
+            return
+        used = self._world - (self.pull_start_index or 0)
+        size = max(rows, 2 * have)
+        for name in ("_force_w", "_torque_w", "_fruit_w"):
+            old = getattr(self, name)
+            new = np.empty((size, 3))
+            new[:used] = old[:used]
+            setattr(self, name, new)
+
     def _to_world(self, n: int) -> None:
         """The tared wrench and the fruit centre in {W} for rows [_world, n), in one chunk
         (the {W} arrays hold the rows from the pull's start on)."""
@@ -584,19 +627,59 @@ class StreamingLocalizer:
         assert start is not None
         self._poses(n)
         b = self._buf
-        if n - start > self._force_w.shape[0]:
-            size = max(n - start, 2 * self._force_w.shape[0])
-            for name in ("_force_w", "_torque_w", "_fruit_w"):
-                old = getattr(self, name)
-                new = np.empty((size, 3))
-                new[: lo - start] = old[: lo - start]
-                setattr(self, name, new)
+        self._reserve(n - start)
         rot, pos = b.rot[lo:n], b.pos[lo:n]
         f, tau = self._tared(lo, n)
         w = slice(lo - start, n - start)
         self._force_w[w], self._torque_w[w] = wrench_world_from_sensor(rot, pos, f, tau)
         self._fruit_w[w] = transform_points(rot, pos, self._fruit)
         self._world = n
+
+    def _world_row(self, i: int, force_s: tuple[float, float, float],
+                   torque_s: tuple[float, float, float], raw: tuple[float, ...] | None,
+                   position_w: Vector | None, rot: Array | None) -> None:
+        r"""Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
+        only the fit remains.
+
+        One sample's arithmetic, the same maps as the vectorised
+        :func:`~pedloc.frames.quat_to_matrix` (for a pose push),
+        :func:`~pedloc.frames.wrench_world_from_sensor` (:math:`F_W = R F_S`,
+        :math:`\tau_W = R \tau_S + p \times F_W`, tared in {S} first) and
+        :func:`~pedloc.frames.transform_points` (:math:`r_a = R\,r_{a,S} + p`): a numpy
+        call per sample would cost more than all of it.
+        """
+        start = self.pull_start_index
+        assert start is not None
+        if rot is not None:
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
+        else:
+            assert raw is not None
+            x, y, z, w = raw[:4]
+            k = 2.0 / (x * x + y * y + z * z + w * w)   # normalises the quaternion too
+            r00, r01, r02 = 1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w)
+            r10, r11, r12 = k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w)
+            r20, r21, r22 = k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y)
+            self._buf.rot[i] = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
+        assert position_w is not None
+        px, py, pz = (float(v) for v in position_w)
+        a, b, c = self._tare_f
+        fx, fy, fz = force_s[0] - a, force_s[1] - b, force_s[2] - c
+        a, b, c = self._tare_tau_t
+        tx, ty, tz = torque_s[0] - a, torque_s[1] - b, torque_s[2] - c
+        gx = r00 * fx + r01 * fy + r02 * fz
+        gy = r10 * fx + r11 * fy + r12 * fz
+        gz = r20 * fx + r21 * fy + r22 * fz
+        a, b, c = self._fruit_t
+        j = i - start
+        self._reserve(j + 1)
+        self._force_w[j] = (gx, gy, gz)
+        self._torque_w[j] = (r00 * tx + r01 * ty + r02 * tz + py * gz - pz * gy,
+                             r10 * tx + r11 * ty + r12 * tz + pz * gx - px * gz,
+                             r20 * tx + r21 * ty + r22 * tz + px * gy - py * gx)
+        self._fruit_w[j] = (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
+                            r20 * a + r21 * b + r22 * c + pz)
+        self._ready = max(self._ready, i + 1)
+        self._world = i + 1
 
     def _window(self, end: int, saturated: NDArray[np.bool_]) -> Window:
         """The window from the pull's start to `end` (inclusive) without the `saturated`
@@ -605,11 +688,17 @@ class StreamingLocalizer:
         assert start is not None
         self._to_world(end + 1)
         b = self._buf
-        kept = kept_samples(saturated, b.stamp_s[start:end + 1], self._signal, where="stream")
-        sl = start + kept
+        found = kept_samples(saturated, b.stamp_s[start:end + 1], self._signal, where="stream")
+        kept: NDArray[np.intp] | slice
+        sl: NDArray[np.intp] | slice
+        if found.size == end + 1 - start:     # nothing left out: views (rows never change)
+            kept, sl = slice(0, end + 1 - start), slice(start, end + 1)
+        else:
+            kept, sl = found, start + found
         return Window(
-            stamp_s=b.stamp_s[sl], force_w=self._force_w[kept], torque_w=self._torque_w[kept],
-            fruit_w=self._fruit_w[kept], sensor2world_rot=b.rot[sl], sensor2world_pos=b.pos[sl],
+            stamp_s=_frozen(b.stamp_s[sl]), force_w=_frozen(self._force_w[kept]),
+            torque_w=_frozen(self._torque_w[kept]), fruit_w=_frozen(self._fruit_w[kept]),
+            sensor2world_rot=_frozen(b.rot[sl]), sensor2world_pos=_frozen(b.pos[sl]),
             start_index=start, end_index=end, tare_force_s=np.asarray(self._tare_f),
             tare_torque_s=self._tare_tau.copy(), n_still=self._n_still, pull_start_given=False,
             fruit_in_sensor=self._fruit.copy(),
@@ -654,6 +743,12 @@ class StreamingLocalizer:
         i = self._n - 1
         return (StreamEvent("error", float(self._buf.stamp_s[i]), i, status=self.status,
                             message=self.message),)
+
+
+def _frozen(a: Array) -> Array:
+    """`a` made read-only (a window's arrays may be views of the localiser's buffers)."""
+    a.flags.writeable = False
+    return a
 
 
 def push_pick(loc: StreamingLocalizer, pick: Pick) -> list[StreamEvent]:

@@ -26,6 +26,7 @@ __all__ = [
     "PullStart",
     "Window",
     "WindowError",
+    "beyond_spike_reach",
     "extract_window",
     "find_pull_start",
     "kept_samples",
@@ -522,12 +523,26 @@ def saturated_samples(force_tared_s: ArrayLike, torque_tared_s: ArrayLike,
         tmag = np.linalg.norm(np.asarray(torque_tared_s, dtype=float), axis=1)
     stop = mag.size if end is None else end + 1
     floor = 0.5 * signal.tension_threshold
+    out = np.zeros(mag.size, dtype=bool)
+    if not stop or beyond_spike_reach(float(mag[:stop].max()), float(tmag[:stop].max()), signal):
+        return out
     med_f = max(float(np.median(mag[:stop])), floor)
     med_t = max(float(np.median(tmag[:stop])), floor * _LEVER_M)
-    out = np.zeros(mag.size, dtype=bool)
     with np.errstate(over="ignore", invalid="ignore"):
         out[:stop] = (mag[:stop] > SPIKE_RATIO * med_f) | (tmag[:stop] > SPIKE_RATIO * med_t)
     return out
+
+
+def beyond_spike_reach(max_force_n: float, max_torque_nm: float, signal: SignalConfig) -> bool:
+    """Whether no sample can be a spike when the tared |F| and |τ| stay within these maxima.
+
+    The spike test's medians are at least their floors, so a sample is a spike only above
+    :data:`SPIKE_RATIO` times them (250 N and 62.5 N m at 5 N). Without a rated range,
+    :func:`window_end` then ends at the first sample that reaches the threshold and
+    leaves nothing out (a stream that tracks the maxima need not ask it).
+    """
+    floor = 0.5 * signal.tension_threshold
+    return max_force_n <= SPIKE_RATIO * floor and max_torque_nm <= SPIKE_RATIO * floor * _LEVER_M
 
 
 def window_end(force_tared_s: Array, torque_tared_s: Array, force_s: Array, torque_s: Array,
