@@ -1,8 +1,10 @@
 """Benchmark the streaming localiser (a script, not a test).
 
 For the reference dataset (``pedloc simulate`` defaults, seed 0: 70 held + 35 failed
-grasps, simulated here twice, as pose CSV and as joint CSV) and any dataset given as a
-path (e.g. ``../shared/data/mujoco_orchard``; skipped with a note when absent), every pick
+grasps, simulated here twice, as pose CSV and as joint CSV), the ``orchard`` preset
+(``pedloc simulate --preset orchard``, seed 0: every real-tree effect of PHYSICS.md) and
+any dataset given as a path (e.g. ``../shared/data/mujoco_orchard``; skipped with a note
+when absent), every pick
 is pushed sample by sample through :class:`pedloc.StreamingLocalizer` (fused method, 20 Hz
 running estimates) and this one run prints:
 
@@ -44,6 +46,7 @@ import numpy as np
 
 import pedloc
 from pedloc.simulate import simulate_dataset
+from pedloc.simulate.params import preset_params
 from pedloc.stream import StreamingLocalizer
 
 RADII_CM = (1.0, 2.0, 3.0)
@@ -259,7 +262,10 @@ def main(argv: list[str] | None = None) -> int:
         ref_j = Path(tmp) / "reference_joints"
         simulate_dataset(ref, seed=0, progress=False)
         simulate_dataset(ref_j, seed=0, progress=False, formats=("joint-csv",))
-        sets: list[tuple[str, Path, Path | None]] = [("reference (simulate, seed 0)", ref, ref_j)]
+        orchard = Path(tmp) / "orchard"
+        simulate_dataset(orchard, seed=0, progress=False, params=preset_params("orchard"))
+        sets: list[tuple[str, Path, Path | None]] = [("reference (simulate, seed 0)", ref, ref_j),
+                                                     ("orchard preset (seed 0)", orchard, None)]
         for path in args.datasets:
             if not (path / "dataset.toml").exists():
                 print(f"note: {path}: not found, skipped")

@@ -225,7 +225,7 @@ class StreamingLocalizer:
         self._detect_period = 1.0 / detect_hz
         self._signal = config.signal
         self._threshold = float(config.signal.tension_threshold)
-        self._fruit = np.asarray(config.model.fruit_in_sensor, dtype=float)
+        self._fruit = _frozen(np.array(config.model.fruit_in_sensor, dtype=float))
         self._robot: Any = None
         self._flange = np.asarray(config.robot.flange_to_sensor, dtype=float)
         self._buf = _Buffers(1024)
@@ -243,6 +243,7 @@ class StreamingLocalizer:
         self.pull_start_index: int | None = None
         self._tare_f: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._tare_tau = np.zeros(3)
+        self._tare_f_w = np.zeros(3)
         self._tare_tau_t = (0.0, 0.0, 0.0)
         self._max_f = self._max_tau = 0.0   # the pull's largest tared |F| and |τ| so far
         self._rated = (config.signal.force_range_n is not None
@@ -516,7 +517,8 @@ class StreamingLocalizer:
         fa, fb, fc = (float(v) for v in ps.tare_force_s)
         ta, tb, tc = (float(v) for v in ps.tare_torque_s)
         self._tare_f, self._tare_tau_t = (fa, fb, fc), (ta, tb, tc)
-        self._tare_tau = ps.tare_torque_s
+        self._tare_f_w = _frozen(np.array(ps.tare_force_s))    # shared by the windows
+        self._tare_tau = _frozen(np.array(ps.tare_torque_s))
         self._n_still = ps.n_still
         self._world = start
         self.state = "pulling"
@@ -691,18 +693,19 @@ class StreamingLocalizer:
         found = kept_samples(saturated, b.stamp_s[start:end + 1], self._signal, where="stream")
         kept: NDArray[np.intp] | slice
         sl: NDArray[np.intp] | slice
+        left_out: tuple[int, ...] = ()
         if found.size == end + 1 - start:     # nothing left out: views (rows never change)
             kept, sl = slice(0, end + 1 - start), slice(start, end + 1)
         else:
             kept, sl = found, start + found
+            left_out = tuple(int(j) for j in start + np.flatnonzero(saturated))
         return Window(
             stamp_s=_frozen(b.stamp_s[sl]), force_w=_frozen(self._force_w[kept]),
             torque_w=_frozen(self._torque_w[kept]), fruit_w=_frozen(self._fruit_w[kept]),
             sensor2world_rot=_frozen(b.rot[sl]), sensor2world_pos=_frozen(b.pos[sl]),
-            start_index=start, end_index=end, tare_force_s=np.asarray(self._tare_f),
-            tare_torque_s=self._tare_tau.copy(), n_still=self._n_still, pull_start_given=False,
-            fruit_in_sensor=self._fruit.copy(),
-            saturated_index=tuple(int(j) for j in start + np.flatnonzero(saturated)))
+            start_index=start, end_index=end, tare_force_s=self._tare_f_w, tare_torque_s=self._tare_tau,
+            n_still=self._n_still, pull_start_given=False, fruit_in_sensor=self._fruit,
+            saturated_index=left_out)
 
     def _fit(self, end: int, saturated: NDArray[np.bool_]) -> Estimate:
         return self._method.fit(self._window(end, saturated), self.stem, **self.options)
