@@ -23,6 +23,10 @@ running estimates) and this one run prints:
   fused and the paper method's at 5 N on the same picks, and the coverage of r_O by the
   95 % radius at the stop;
 
+* the still phase: the pushes before the pull's start is found (the looks for it at
+  50 Hz among them), on the first reference pick as recorded and with 20 s more of
+  still hand before it: the cost of a look must not grow with the still phase;
+
 then checks the targets. Errors are against the simulator's true r_O (``truth.csv``)
 where there is one, else against the probe.
 
@@ -133,6 +137,37 @@ def _timed(cfg: pedloc.Config, rows: list[tuple], *, joints: bool
         best = times if best is None else np.minimum(best, times)
     assert best is not None
     return loc, best
+
+
+def still_phase(root: Path, extra_s: float = 20.0) -> None:
+    """Push costs before the pull's start, with and without `extra_s` more still hand."""
+    ds = pedloc.read_dataset(root)
+    cfg = ds.config
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[0]), cfg)
+    rows = _rows(pick, cfg.signal.force_sign)
+    dt = float(np.median(np.diff(pick.stamp_s)))
+    k = round(extra_s / dt)
+    still = [rows[i % 50] for i in range(k)]                 # the first 0.1 s, repeated
+    longer = [(i * dt, *r[1:]) for i, r in enumerate(still)] + \
+             [(r[0] + k * dt, *r[1:]) for r in rows]
+    print("\n| still phase (µs per push, least of 3 passes) | pushes | median | p99 | max |")
+    print("|---|---|---|---|---|")
+    for name, stream in (("as recorded", rows), (f"+{extra_s:g} s of still hand", longer)):
+        best: np.ndarray | None = None
+        for _ in range(REPEATS):
+            loc = StreamingLocalizer(cfg)
+            times = []
+            for row in stream:
+                t0 = CLOCK()
+                loc.push(*row)
+                times.append(CLOCK() - t0)
+                if loc.pull_start_index is not None:
+                    break
+            a = np.array(times[:-1])          # the pushes before the one that found it
+            best = a if best is None else np.minimum(best, a)
+        assert best is not None
+        print(f"| {name} | {best.size} | {_us(np.median(best))} | {_us(np.percentile(best, 99))} "
+              f"| {_us(best.max())} |")
 
 
 def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
@@ -271,6 +306,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"note: {path}: not found, skipped")
                 continue
             sets.append((str(path), path, None))
+        still_phase(ref)
         for name, root, joints in sets:
             res = run_dataset(root, args.small, joints)
             all_checks += [(name, *c) for c in report(name, res)]
