@@ -8,7 +8,13 @@ import pytest
 from pedloc.config import SignalConfig
 from pedloc.errors import DataError
 from pedloc.pick import make_pick
-from pedloc.window import WindowError, extract_window, find_pull_start
+from pedloc.window import (
+    WindowError,
+    extract_window,
+    find_pull_start,
+    pull_start_and_tare,
+    still_reference,
+)
 
 RATE = 500.0
 
@@ -140,3 +146,26 @@ def test_pose_noise_level_is_measured_from_first_differences():
     assert _pose_noise(drift + 3e-5 * rng.standard_normal((2000, 3))) == pytest.approx(
         3e-5, rel=0.1)
     assert _pose_noise(drift) == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("pos_noise", [0.0, 5e-5])
+def test_the_start_and_tare_need_nothing_after_the_first_clear_motion(pos_noise):
+    """What a stream asks as soon as the hand has moved is what the whole recording says,
+    even where the stamps after it come at another rate."""
+    pick = _pick(still_s=0.6, accel=0.2, pos_noise=pos_noise, force_noise=0.05, seed=2)
+    t = pick.stamp_s.copy()
+    _, ref = still_reference(t, pick.sensor2world_pos)
+    moved = np.linalg.norm(pick.sensor2world_pos - ref, axis=1)
+    first = int(np.flatnonzero(moved > SignalConfig().motion_threshold)[0])
+    t[first + 1:] = t[first] + np.cumsum(np.full(t.size - first - 1, 1.0 / 125.0))  # slower
+    whole = pull_start_and_tare(t, pick.force_s, pick.torque_s, pick.sensor2world_pos,
+                                SignalConfig())
+    for k in (first + 1, first + 2, first + 40):
+        part = pull_start_and_tare(t[:k], pick.force_s[:k], pick.torque_s[:k],
+                                   pick.sensor2world_pos[:k], SignalConfig())
+        assert (part.start, part.tare_from) == (whole.start, whole.tare_from)
+        np.testing.assert_array_equal(part.tare_force_s, whole.tare_force_s)
+    with pytest.raises(WindowError, match="stream: the hand never moves 1 mm") as info:
+        pull_start_and_tare(t[:first], pick.force_s[:first], pick.torque_s[:first],
+                            pick.sensor2world_pos[:first], SignalConfig(), where="stream")
+    assert info.value.status == "threshold_not_reached"
