@@ -1,8 +1,10 @@
 """Benchmark the streaming localiser (a script, not a test).
 
 For the reference dataset (``pedloc simulate`` defaults, seed 0: 70 held + 35 failed
-grasps, simulated here twice, as pose CSV and as joint CSV) and any dataset given as a
-path (e.g. ``../shared/data/mujoco_orchard``; skipped with a note when absent), every pick
+grasps, simulated here twice, as pose CSV and as joint CSV), the ``orchard`` preset
+(``pedloc simulate --preset orchard``, seed 0: every real-tree effect of PHYSICS.md) and
+any dataset given as a path (e.g. ``../shared/data/mujoco_orchard``; skipped with a note
+when absent), every pick
 is pushed sample by sample through :class:`pedloc.StreamingLocalizer` (fused method, 20 Hz
 running estimates) and this one run prints:
 
@@ -20,6 +22,10 @@ running estimates) and this one run prints:
   that did not stop) against the median time to 5 N, the held median error against the
   fused and the paper method's at 5 N on the same picks, and the coverage of r_O by the
   95 % radius at the stop;
+
+* the still phase: the pushes before the pull's start is found (the looks for it at
+  50 Hz among them), on the first reference pick as recorded and with 20 s more of
+  still hand before it: the cost of a look must not grow with the still phase;
 
 then checks the targets. Errors are against the simulator's true r_O (``truth.csv``)
 where there is one, else against the probe.
@@ -44,6 +50,7 @@ import numpy as np
 
 import pedloc
 from pedloc.simulate import simulate_dataset
+from pedloc.simulate.params import preset_params
 from pedloc.stream import StreamingLocalizer
 
 RADII_CM = (1.0, 2.0, 3.0)
@@ -130,6 +137,37 @@ def _timed(cfg: pedloc.Config, rows: list[tuple], *, joints: bool
         best = times if best is None else np.minimum(best, times)
     assert best is not None
     return loc, best
+
+
+def still_phase(root: Path, extra_s: float = 20.0) -> None:
+    """Push costs before the pull's start, with and without `extra_s` more still hand."""
+    ds = pedloc.read_dataset(root)
+    cfg = ds.config
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[0]), cfg)
+    rows = _rows(pick, cfg.signal.force_sign)
+    dt = float(np.median(np.diff(pick.stamp_s)))
+    k = round(extra_s / dt)
+    still = [rows[i % 50] for i in range(k)]                 # the first 0.1 s, repeated
+    longer = [(i * dt, *r[1:]) for i, r in enumerate(still)] + \
+             [(r[0] + k * dt, *r[1:]) for r in rows]
+    print("\n| still phase (µs per push, least of 3 passes) | pushes | median | p99 | max |")
+    print("|---|---|---|---|---|")
+    for name, stream in (("as recorded", rows), (f"+{extra_s:g} s of still hand", longer)):
+        best: np.ndarray | None = None
+        for _ in range(REPEATS):
+            loc = StreamingLocalizer(cfg)
+            times = []
+            for row in stream:
+                t0 = CLOCK()
+                loc.push(*row)
+                times.append(CLOCK() - t0)
+                if loc.pull_start_index is not None:
+                    break
+            a = np.array(times[:-1])          # the pushes before the one that found it
+            best = a if best is None else np.minimum(best, a)
+        assert best is not None
+        print(f"| {name} | {best.size} | {_us(np.median(best))} | {_us(np.percentile(best, 99))} "
+              f"| {_us(best.max())} |")
 
 
 def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
@@ -259,12 +297,16 @@ def main(argv: list[str] | None = None) -> int:
         ref_j = Path(tmp) / "reference_joints"
         simulate_dataset(ref, seed=0, progress=False)
         simulate_dataset(ref_j, seed=0, progress=False, formats=("joint-csv",))
-        sets: list[tuple[str, Path, Path | None]] = [("reference (simulate, seed 0)", ref, ref_j)]
+        orchard = Path(tmp) / "orchard"
+        simulate_dataset(orchard, seed=0, progress=False, params=preset_params("orchard"))
+        sets: list[tuple[str, Path, Path | None]] = [("reference (simulate, seed 0)", ref, ref_j),
+                                                     ("orchard preset (seed 0)", orchard, None)]
         for path in args.datasets:
             if not (path / "dataset.toml").exists():
                 print(f"note: {path}: not found, skipped")
                 continue
             sets.append((str(path), path, None))
+        still_phase(ref)
         for name, root, joints in sets:
             res = run_dataset(root, args.small, joints)
             all_checks += [(name, *c) for c in report(name, res)]

@@ -4,21 +4,25 @@ r"""Localising while the pull is still going: one sample at a time, as a robot's
 :class:`StreamEvent`\ s: the still hand, the pull's start, running estimates during the
 pull, an early stop when the running estimate is sure enough, and the final
 :class:`~pedloc.solvers.Estimate` on the sample whose tared |F| reaches the tension
-threshold. It applies the batch window's rules (:mod:`pedloc.window`) to what it has
+threshold. It asks the batch window's rules (:mod:`pedloc.window`) about what it has
 buffered, so the final estimate is the batch fit of the same window.
 
 How each part stays cheap per sample:
 
-- a push writes one row into preallocated buffers that double when full; quaternions
-  (and joint angles, through forward kinematics) become rotation matrices in chunks,
-  only when something needs them;
-- before the pull, :func:`pedloc.window.extract_window` itself runs on the buffer at
-  ``detect_hz`` (and at once when the raw force has moved half the threshold): it is the
-  one place the pull's start and the tare are decided. The start it finds depends only
-  on the samples up to the hand's first clear motion, so once found it is the batch
-  window's start;
-- during the pull the tared |F| of each sample is a few float operations, and the
-  window's arrays in {W} are filled in chunks at each running estimate.
+- a push writes one row into preallocated buffers that double when full; before the
+  pull, quaternions (and joint angles, through forward kinematics) become rotation
+  matrices in chunks, only when something needs them;
+- before the pull, each look for its start (at ``detect_hz``, and at once when the raw
+  force has moved half the threshold) tests only the rows pushed since the last look
+  against the still hand's reference (:func:`pedloc.window.still_reference`); on the
+  first row ``motion_threshold`` away, :func:`pedloc.window.pull_start_and_tare` (the
+  batch window's own rules, which use nothing after that row) decides the start and
+  the tare, once;
+- during the pull each sample is tared and moved to {W} as it comes (a few dozen float
+  operations), and the window ends where :func:`pedloc.window.window_end` would end it:
+  the first sample whose tared |F| reaches the threshold and that is not saturated (a
+  spike is left out of the window, as in the batch). At the threshold only the fit is
+  left to do.
 
 Wrench and pose on their own stamps (:meth:`StreamingLocalizer.push_wrench`,
 :meth:`StreamingLocalizer.push_pose`) are put together the way the readers do it
@@ -31,7 +35,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -50,7 +54,17 @@ from .io.align import interpolate_pose
 from .model import StemModel
 from .pick import Pick
 from .solvers import DEFAULT_METHOD, Estimate, get_method
-from .window import _REFERENCE_S, Window, WindowError, extract_window, find_pull_start
+from .window import (
+    REFERENCE_S,
+    Window,
+    WindowError,
+    beyond_spike_reach,
+    kept_samples,
+    pull_start_and_tare,
+    saturated_samples,
+    still_reference,
+    window_end,
+)
 
 __all__ = ["STOP_CONSECUTIVE", "EventKind", "State", "StreamEvent", "StreamingLocalizer"]
 
@@ -211,7 +225,7 @@ class StreamingLocalizer:
         self._detect_period = 1.0 / detect_hz
         self._signal = config.signal
         self._threshold = float(config.signal.tension_threshold)
-        self._fruit = np.asarray(config.model.fruit_in_sensor, dtype=float)
+        self._fruit = _frozen(np.array(config.model.fruit_in_sensor, dtype=float))
         self._robot: Any = None
         self._flange = np.asarray(config.robot.flange_to_sensor, dtype=float)
         self._buf = _Buffers(1024)
@@ -227,8 +241,14 @@ class StreamingLocalizer:
         self.estimates: list[Estimate] = []
         self.dropped = 0
         self.pull_start_index: int | None = None
-        self._tare_f = (0.0, 0.0, 0.0)
+        self._tare_f: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._tare_tau = np.zeros(3)
+        self._tare_f_w = np.zeros(3)
+        self._tare_tau_t = (0.0, 0.0, 0.0)
+        self._max_f = self._max_tau = 0.0   # the pull's largest tared |F| and |τ| so far
+        self._rated = (config.signal.force_range_n is not None
+                       or config.signal.torque_range_nm is not None)
+        self._fruit_t = tuple(float(v) for v in self._fruit)
         self._f0: tuple[float, float, float] | None = None
         self._t0 = math.nan
         self._n_still = 0
@@ -238,7 +258,9 @@ class StreamingLocalizer:
         self._force_w = np.empty((1024, 3))
         self._torque_w = np.empty((1024, 3))
         self._fruit_w = np.empty((1024, 3))
-        self._tared = np.empty((1024, 3))
+        self._ref: Array | None = None   # the still hand's reference position
+        self._checked = 0            # rows [0, _checked) are not yet motion_threshold away
+        self._saturated = np.zeros(0, dtype=bool)   # over the final window's rows
         # wrench waiting for a pose after it (push_wrench / push_pose)
         self._pending: list[tuple[float, tuple[float, ...], tuple[float, ...]]] = []
         self._pose_t: list[float] = []
@@ -414,14 +436,16 @@ class StreamingLocalizer:
         self._n = i + 1
         if self._f0 is None:
             self._f0 = (fx, fy, fz)
-            self._next_detect = t + _REFERENCE_S
+            self._next_detect = t + REFERENCE_S
             self._t0 = t
         if self.state == "pulling":
-            return self._pulling(i, t, fx, fy, fz)
+            if self._world == i and self._mode != "joints":
+                self._world_row(i, (fx, fy, fz), (tx, ty, tz), raw, position_w, rot)
+            return self._pulling(i, t, (fx, fy, fz), (tx, ty, tz))
         # waiting for the pull: look for its start at detect_hz, or at once when the raw
         # force has moved half the threshold
         events: tuple[StreamEvent, ...] = _NO_EVENTS
-        if self.state == "waiting" and t - self._t0 >= _REFERENCE_S and \
+        if self.state == "waiting" and t - self._t0 >= REFERENCE_S and \
                 self._n >= self._signal.min_still_samples:
             self.state = "still"
             events = (StreamEvent("still", t, i),)
@@ -458,63 +482,115 @@ class StreamingLocalizer:
                     sensor2world_rot=b.rot[:n], sensor2world_pos=b.pos[:n], source="stream")
 
     def _detect(self) -> tuple[StreamEvent, ...]:
-        """Run the batch window's rules on the buffer for the pull's start and the tare.
+        """Look for the pull's start in the rows pushed since the last look.
 
-        :func:`~pedloc.window.find_pull_start` on the positions alone says whether the
-        hand has moved yet; once it has, :func:`~pedloc.window.extract_window` decides the
-        start and the tare (with a zero threshold, so that it stops at the start).
+        The still hand's reference (:func:`~pedloc.window.still_reference`) is taken once;
+        each look then tests only the new rows' distance from it, so its cost does not grow
+        with a long still phase. On the first row `motion_threshold` away,
+        :func:`~pedloc.window.pull_start_and_tare` (the batch window's own rules, which use
+        nothing after that row) decides the start and the tare, once.
         """
         n = self._n
+        b = self._buf
         if self._mode == "joints":
             self._poses(n)
-        b = self._buf
-        if find_pull_start(b.stamp_s[:n], b.pos[:n],
-                           motion_threshold=self._signal.motion_threshold) is None:
-            return _NO_EVENTS
-        probe = replace(self._signal, tension_threshold=0.0, min_window_samples=1)
-        try:
-            w = extract_window(self.pick(), fruit_in_sensor=self._fruit, signal=probe)
-        except WindowError as exc:
-            if exc.status == "threshold_not_reached":     # the hand has not moved yet
+        if self._ref is None:
+            n_ref, ref = still_reference(b.stamp_s[:n], b.pos[:n])
+            if n_ref > n or b.stamp_s[n - 1] < self._t0 + REFERENCE_S:
                 return _NO_EVENTS
+            self._ref = ref
+        lo = self._checked
+        rel = b.pos[lo:n] - self._ref
+        moved = np.flatnonzero(np.einsum("ij,ij->i", rel, rel)
+                               > self._signal.motion_threshold ** 2)
+        if not moved.size:
+            self._checked = n
+            return _NO_EVENTS
+        first = lo + int(moved[0]) + 1
+        try:
+            ps = pull_start_and_tare(b.stamp_s[:first], b.force_s[:first], b.torque_s[:first],
+                                     b.pos[:first], self._signal, where="stream")
+        except WindowError as exc:
             return self._fail(exc)
-        start = w.start_index
+        start = ps.start
         self.pull_start_index = start
-        self._tare_f = tuple(float(v) for v in w.tare_force_s)  # type: ignore[assignment]
-        self._tare_tau = w.tare_torque_s
-        self._n_still = w.n_still
+        fa, fb, fc = (float(v) for v in ps.tare_force_s)
+        ta, tb, tc = (float(v) for v in ps.tare_torque_s)
+        self._tare_f, self._tare_tau_t = (fa, fb, fc), (ta, tb, tc)
+        self._tare_f_w = _frozen(np.array(ps.tare_force_s))    # shared by the windows
+        self._tare_tau = _frozen(np.array(ps.tare_torque_s))
+        self._n_still = ps.n_still
         self._world = start
         self.state = "pulling"
-        t_start = float(self._buf.stamp_s[start])
+        t_start = float(b.stamp_s[start])
         self._next_estimate = t_start + 1.0 / self.estimate_hz if self.rates_estimate else math.inf
         events = [StreamEvent("pull_start", t_start, start, force_n=0.0)]
+        self._to_world(n)
         # the samples since the start may already have reached the threshold
-        n = self._n
-        tared = np.linalg.norm(self._buf.force_s[start:n] - w.tare_force_s, axis=1)
-        reached = np.flatnonzero(tared >= self._threshold)
-        if reached.size:
-            end = start + int(reached[0])
-            events.append(self._finish(end, float(tared[reached[0]])))
-        elif n - 1 > start:
-            events.extend(self._after(n - 1, float(self._buf.stamp_s[n - 1]), float(tared[-1])))
+        tared = np.linalg.norm(b.force_s[start:n] - ps.tare_force_s, axis=1)
+        self._max_f = float(tared.max())
+        self._max_tau = float(np.linalg.norm(b.torque_s[start:n] - ps.tare_torque_s, axis=1).max())
+        if (tared >= self._threshold).any():
+            end = self._window_end(n - 1)
+            if end is not None:
+                events.append(self._finish(end, float(tared[end - start])))
+                return tuple(events)
+        if n - 1 > start:
+            events.extend(self._after(n - 1, float(b.stamp_s[n - 1]), float(tared[-1])))
         return tuple(events)
 
-    def _pulling(self, i: int, t: float, fx: float, fy: float, fz: float) -> tuple[StreamEvent, ...]:
+    def _tared(self, lo: int, hi: int) -> tuple[Array, Array]:
+        b = self._buf
+        return (b.force_s[lo:hi] - np.asarray(self._tare_f), b.torque_s[lo:hi] - self._tare_tau)
+
+    def _window_end(self, upto: int) -> int | None:
+        """The window's end among rows [start, upto] by the batch rule
+        (:func:`~pedloc.window.window_end`: a saturated sample does not end it), or None."""
+        start = self.pull_start_index
+        assert start is not None
+        b = self._buf
+        f, tau = self._tared(start, upto + 1)
+        end, saturated = window_end(f, tau, b.force_s[start:upto + 1], b.torque_s[start:upto + 1],
+                                    self._signal)
+        if end is None:
+            return None
+        self._saturated = saturated[: end + 1]
+        return start + end
+
+    def _pulling(self, i: int, t: float, force_s: tuple[float, float, float],
+                 torque_s: tuple[float, float, float]) -> tuple[StreamEvent, ...]:
         a, b, c = self._tare_f
-        force = math.sqrt((fx - a) ** 2 + (fy - b) ** 2 + (fz - c) ** 2)
+        force = math.sqrt((force_s[0] - a) ** 2 + (force_s[1] - b) ** 2 + (force_s[2] - c) ** 2)
+        a, b, c = self._tare_tau_t
+        torque = math.sqrt((torque_s[0] - a) ** 2 + (torque_s[1] - b) ** 2
+                           + (torque_s[2] - c) ** 2)
+        self._max_f = max(self._max_f, force)
+        self._max_tau = max(self._max_tau, torque)
         if force >= self._threshold:
-            return (self._finish(i, force),)
+            # the batch rule ends here unless this or an earlier sample is saturated; when
+            # none can be (no rated range, and nothing within reach of the spike test) the
+            # rule's answer is known without asking it
+            if not self._rated and beyond_spike_reach(self._max_f, self._max_tau, self._signal):
+                self._saturated = np.zeros(i + 1 - (self.pull_start_index or 0), dtype=bool)
+                return (self._finish(i, force),)
+            if self._window_end(i) == i:
+                return (self._finish(i, force),)
         return self._after(i, t, force)
 
     def _after(self, i: int, t: float, force: float) -> tuple[StreamEvent, ...]:
         if t < self._next_estimate:
             return _NO_EVENTS
         self._next_estimate = t + 1.0 / self.estimate_hz
-        assert self.pull_start_index is not None
-        if i - self.pull_start_index + 1 < self._signal.min_window_samples:
+        start = self.pull_start_index
+        assert start is not None
+        if i - start + 1 < self._signal.min_window_samples:
             return _NO_EVENTS
+        b = self._buf
+        f, tau = self._tared(start, i + 1)
+        saturated = saturated_samples(f, tau, b.force_s[start:i + 1], b.torque_s[start:i + 1],
+                                      self._signal)
         try:
-            est = self._fit(i)
+            est = self._fit(i, saturated)
         except PedlocError:
             return _NO_EVENTS
         self.estimates.append(est)
@@ -530,52 +606,116 @@ class StreamingLocalizer:
                 events.append(StreamEvent("stop", t, i, force_n=force, estimate=est))
         return tuple(events)
 
-    def _window(self, end: int) -> Window:
-        """The window from the pull's start to `end` (inclusive), tared, in {W}."""
+    def _reserve(self, rows: int) -> None:
+        """Room for `rows` rows in the {W} arrays (which hold the rows from the pull's start)."""
+        have = self._force_w.shape[0]
+        if rows <= have:
+            return
+        used = self._world - (self.pull_start_index or 0)
+        size = max(rows, 2 * have)
+        for name in ("_force_w", "_torque_w", "_fruit_w"):
+            old = getattr(self, name)
+            new = np.empty((size, 3))
+            new[:used] = old[:used]
+            setattr(self, name, new)
+
+    def _to_world(self, n: int) -> None:
+        """The tared wrench and the fruit centre in {W} for rows [_world, n), in one chunk
+        (the {W} arrays hold the rows from the pull's start on)."""
+        lo = self._world
+        if n <= lo:
+            return
         start = self.pull_start_index
         assert start is not None
-        n = end + 1
         self._poses(n)
         b = self._buf
-        lo = self._world
-        if n > self._force_w.shape[0]:
-            size = max(n, 2 * self._force_w.shape[0])
-            for name in ("_force_w", "_torque_w", "_fruit_w", "_tared"):
-                old = getattr(self, name)
-                new = np.empty((size, 3))
-                new[:lo] = old[:lo]
-                setattr(self, name, new)
-        if n > lo:
-            rot, pos = b.rot[lo:n], b.pos[lo:n]
-            tared = b.force_s[lo:n] - np.asarray(self._tare_f)
-            self._tared[lo:n] = tared
-            self._force_w[lo:n], self._torque_w[lo:n] = wrench_world_from_sensor(
-                rot, pos, tared, b.torque_s[lo:n] - self._tare_tau)
-            self._fruit_w[lo:n] = transform_points(rot, pos, self._fruit)
-            self._world = n
-        sl = slice(start, n)
-        return Window(
-            stamp_s=b.stamp_s[sl].copy(), force_w=self._force_w[sl].copy(),
-            torque_w=self._torque_w[sl].copy(), fruit_w=self._fruit_w[sl].copy(),
-            sensor2world_rot=b.rot[sl].copy(), sensor2world_pos=b.pos[sl].copy(),
-            start_index=start, end_index=end, tare_force_s=np.asarray(self._tare_f),
-            tare_torque_s=self._tare_tau.copy(), n_still=self._n_still, pull_start_given=False,
-            fruit_in_sensor=self._fruit.copy())
+        self._reserve(n - start)
+        rot, pos = b.rot[lo:n], b.pos[lo:n]
+        f, tau = self._tared(lo, n)
+        w = slice(lo - start, n - start)
+        self._force_w[w], self._torque_w[w] = wrench_world_from_sensor(rot, pos, f, tau)
+        self._fruit_w[w] = transform_points(rot, pos, self._fruit)
+        self._world = n
 
-    def _fit(self, end: int) -> Estimate:
-        return self._method.fit(self._window(end), self.stem, **self.options)
+    def _world_row(self, i: int, force_s: tuple[float, float, float],
+                   torque_s: tuple[float, float, float], raw: tuple[float, ...] | None,
+                   position_w: Vector | None, rot: Array | None) -> None:
+        r"""Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
+        only the fit remains.
+
+        One sample's arithmetic, the same maps as the vectorised
+        :func:`~pedloc.frames.quat_to_matrix` (for a pose push),
+        :func:`~pedloc.frames.wrench_world_from_sensor` (:math:`F_W = R F_S`,
+        :math:`\tau_W = R \tau_S + p \times F_W`, tared in {S} first) and
+        :func:`~pedloc.frames.transform_points` (:math:`r_a = R\,r_{a,S} + p`): a numpy
+        call per sample would cost more than all of it.
+        """
+        start = self.pull_start_index
+        assert start is not None
+        if rot is not None:
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
+        else:
+            assert raw is not None
+            x, y, z, w = raw[:4]
+            k = 2.0 / (x * x + y * y + z * z + w * w)   # normalises the quaternion too
+            r00, r01, r02 = 1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w)
+            r10, r11, r12 = k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w)
+            r20, r21, r22 = k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y)
+            self._buf.rot[i] = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
+        assert position_w is not None
+        px, py, pz = (float(v) for v in position_w)
+        a, b, c = self._tare_f
+        fx, fy, fz = force_s[0] - a, force_s[1] - b, force_s[2] - c
+        a, b, c = self._tare_tau_t
+        tx, ty, tz = torque_s[0] - a, torque_s[1] - b, torque_s[2] - c
+        gx = r00 * fx + r01 * fy + r02 * fz
+        gy = r10 * fx + r11 * fy + r12 * fz
+        gz = r20 * fx + r21 * fy + r22 * fz
+        a, b, c = self._fruit_t
+        j = i - start
+        self._reserve(j + 1)
+        self._force_w[j] = (gx, gy, gz)
+        self._torque_w[j] = (r00 * tx + r01 * ty + r02 * tz + py * gz - pz * gy,
+                             r10 * tx + r11 * ty + r12 * tz + pz * gx - px * gz,
+                             r20 * tx + r21 * ty + r22 * tz + px * gy - py * gx)
+        self._fruit_w[j] = (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
+                            r20 * a + r21 * b + r22 * c + pz)
+        self._ready = max(self._ready, i + 1)
+        self._world = i + 1
+
+    def _window(self, end: int, saturated: NDArray[np.bool_]) -> Window:
+        """The window from the pull's start to `end` (inclusive) without the `saturated`
+        samples (a mask over those rows), tared, in {W}: what the batch window holds."""
+        start = self.pull_start_index
+        assert start is not None
+        self._to_world(end + 1)
+        b = self._buf
+        found = kept_samples(saturated, b.stamp_s[start:end + 1], self._signal, where="stream")
+        kept: NDArray[np.intp] | slice
+        sl: NDArray[np.intp] | slice
+        left_out: tuple[int, ...] = ()
+        if found.size == end + 1 - start:     # nothing left out: views (rows never change)
+            kept, sl = slice(0, end + 1 - start), slice(start, end + 1)
+        else:
+            kept, sl = found, start + found
+            left_out = tuple(int(j) for j in start + np.flatnonzero(saturated))
+        return Window(
+            stamp_s=_frozen(b.stamp_s[sl]), force_w=_frozen(self._force_w[kept]),
+            torque_w=_frozen(self._torque_w[kept]), fruit_w=_frozen(self._fruit_w[kept]),
+            sensor2world_rot=_frozen(b.rot[sl]), sensor2world_pos=_frozen(b.pos[sl]),
+            start_index=start, end_index=end, tare_force_s=self._tare_f_w, tare_torque_s=self._tare_tau,
+            n_still=self._n_still, pull_start_given=False, fruit_in_sensor=self._fruit,
+            saturated_index=left_out)
+
+    def _fit(self, end: int, saturated: NDArray[np.bool_]) -> Estimate:
+        return self._method.fit(self._window(end, saturated), self.stem, **self.options)
 
     def _finish(self, end: int, force: float) -> StreamEvent:
+        """The final estimate on the window ending at `end` (:meth:`_window_end` found it)."""
         self.state = "done"
         t = float(self._buf.stamp_s[end])
-        assert self.pull_start_index is not None
-        n = end - self.pull_start_index + 1
-        if n < self._signal.min_window_samples:
-            return self._fail(WindowError(
-                f"the window holds {n} sample(s), need {self._signal.min_window_samples}",
-                status="window_too_short"))[0]
         try:
-            est = self._fit(end)
+            est = self._fit(end, self._saturated)
         except PedlocError as exc:
             return self._fail(exc)[0]
         self.final = est
@@ -606,6 +746,12 @@ class StreamingLocalizer:
         i = self._n - 1
         return (StreamEvent("error", float(self._buf.stamp_s[i]), i, status=self.status,
                             message=self.message),)
+
+
+def _frozen(a: Array) -> Array:
+    """`a` made read-only (a window's arrays may be views of the localiser's buffers)."""
+    a.flags.writeable = False
+    return a
 
 
 def push_pick(loc: StreamingLocalizer, pick: Pick) -> list[StreamEvent]:
