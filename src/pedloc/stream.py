@@ -41,6 +41,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .api import calibrated_options
 from .config import Config
 from .errors import ConfigError, DataError, PedlocError
 from .frames import (
@@ -215,7 +216,13 @@ class StreamingLocalizer:
         self.config = config
         self.method = method
         self._method = get_method(method)
-        self.options: Mapping[str, Any] = dict(options)
+        # the calibrated priors ([calibration]) under the caller's options, as localize does
+        self.options: Mapping[str, Any] = calibrated_options(config, method, dict(options))
+        # C in W = C W_recorded ([calibration] wrench_correction), applied to each sample
+        # on arrival as the batch window applies it to the recording
+        self._correction = (None if config.calibration.wrench_correction is None
+                            else np.asarray(config.calibration.wrench_correction,
+                                            dtype=float).reshape(6, 6))
         self.stem = StemModel(
             stiffness=config.model.stiffness if stiffness is None else float(stiffness),
             rest_length=config.model.rest_length if rest_length is None else float(rest_length))
@@ -416,6 +423,9 @@ class StreamingLocalizer:
         tx, ty, tz = (sign * float(v) for v in torque_s)
         if not all(map(math.isfinite, (t, fx, fy, fz, tx, ty, tz))):
             raise DataError(f"sample at t = {stamp_s!r} s: stamp, force or torque is not finite")
+        if self._correction is not None:
+            fx, fy, fz, tx, ty, tz = (float(v) for v in
+                                      self._correction @ (fx, fy, fz, tx, ty, tz))
         b = self._buf
         if i == b.capacity:
             b.grow()

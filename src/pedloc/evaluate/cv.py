@@ -27,7 +27,7 @@ from ..errors import ConfigError, PedlocError
 from ..io import Dataset, Trial, read_dataset, read_pick
 from ..io.atomic import check_interrupted
 from ..solvers import DEFAULT_METHOD, get_method
-from .run import Evaluation, PickResult, _failure, _fit_all, _scored
+from .run import Evaluation, PickResult, _fit_all, failed_result, scored_result
 
 __all__ = ["LEARNING_CURVE_SIZES", "cv_folds", "evaluate_cv", "plot_learning_curve"]
 
@@ -72,13 +72,13 @@ def _localise(dataset: Dataset, config: Config, trials: Sequence[Trial], method:
             window = window_for(pick, config, pull_start_s=trial.pull_start_s)
             stem = stem_for(config, stiffness=trial.stiffness, rest_length=trial.rest_length)
         except Exception as exc:  # one bad pick must not stop the others
-            out[i] = _failure(trial, method, exc, stage="read")
+            out[i] = failed_result(trial, method, exc, stage="read")
         else:
             pending.append((i, window, stem))
     fitted = _fit_all(solver, [w for _, w, _ in pending], [s for _, _, s in pending], opts)
     for (i, window, _), est in zip(pending, fitted, strict=True):
-        out[i] = (_failure(trials[i], method, est, stage="fit", window=window)
-                  if isinstance(est, BaseException) else _scored(trials[i], method, est))
+        out[i] = (failed_result(trials[i], method, est, stage="fit", window=window)
+                  if isinstance(est, BaseException) else scored_result(trials[i], method, est))
     return [r for r in out if r is not None]
 
 
