@@ -85,6 +85,9 @@ def estimate_record(est: Estimate) -> dict[str, Any]:
         "converged": est.converged,
         "radius95_cm": _finite(est.radius95_cm),
         "quality": _finite(est.quality),
+        "stem_direction_w": [_finite(float(v)) if ok else None for v in est.stem_direction_w],
+        "stem_direction_s0": [_finite(float(v)) if ok else None for v in est.stem_direction_s0],
+        "direction_radius95_deg": _finite(est.direction_radius95_deg) if ok else None,
         "message": est.message,
         "window": {
             "start_s": w.start_s, "end_s": w.end_s, "n_samples": w.n_samples,

@@ -49,7 +49,9 @@ ESTIMATE_COLUMNS: tuple[str, ...] = (
     "trial", "outcome", "method", "x", "y", "z", "final_mse", "loc_err_cm", "orient_err_deg",
     "runtime_s", "n_samples", "iterations", "converged", "status",
     "radius95_cm", "quality", "restarts", "x_s0", "y_s0", "z_s0", "a0_x", "a0_y", "a0_z",
-    "window_start_s", "window_end_s", "window_duration_s", "message",
+    "window_start_s", "window_end_s", "window_duration_s",
+    "dir_x", "dir_y", "dir_z", "dir_x_s0", "dir_y_s0", "dir_z_s0", "dir_radius95_deg",
+    "message",
 )
 
 #: The rule that marks a runtime as an outlier in the supplementary runtime statistics.
@@ -92,6 +94,10 @@ def estimate_row(result: PickResult) -> dict[str, str]:
             radius95_cm=_num(est.radius95_cm), quality=_num(est.quality),
             loc_err_cm=_num(result.loc_err_cm), orient_err_deg=_num(result.orient_err_deg),
         )
+        # the stem's direction (r_a0 to r_O) in {W} and {S0}, and its 95 % angular radius
+        for suffix, u in (("", est.stem_direction_w), ("_s0", est.stem_direction_s0)):
+            row.update({f"dir_{a}{suffix}": _num(v) for a, v in zip("xyz", u, strict=True)})
+        row["dir_radius95_deg"] = _num(est.direction_radius95_deg)
     return row
 
 

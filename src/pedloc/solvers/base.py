@@ -85,6 +85,9 @@ class Estimate:
     objective : float or None
         The method's own minimised objective where it is not ``final_mse`` (see
         :attr:`cost`).
+    direction_radius95_deg : float or None
+        95 % angular radius of :attr:`stem_direction_w` (the cone about it holding the
+        true direction with 95 % probability), degrees, where the method estimates one.
     """
 
     method: str
@@ -106,6 +109,20 @@ class Estimate:
     cost_path: Array = field(default_factory=lambda: np.zeros(0))
     details: Mapping[str, Any] = field(default_factory=dict)
     objective: float | None = None
+    direction_radius95_deg: float | None = None
+
+    @property
+    def stem_direction_w(self) -> Array:
+        """The stem's direction: the unit vector from the fruit centre r_a0 to r_O, in {W}
+        (NaN where r_O coincides with r_a0 or is not finite)."""
+        v = np.asarray(self.position_w, dtype=float) - self.window.fruit0_w
+        n = float(np.linalg.norm(v))
+        return v / n if n > 0.0 else np.full(3, np.nan)
+
+    @property
+    def stem_direction_s0(self) -> Array:
+        """:attr:`stem_direction_w` in {S0}'s axes (a direction: rotated, not shifted)."""
+        return np.asarray(self.window.sensor2world_rot[0].T @ self.stem_direction_w)
 
     @property
     def success(self) -> bool:

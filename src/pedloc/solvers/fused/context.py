@@ -354,12 +354,26 @@ def build_context(p: Packed, opts: FusedOptions) -> Context:
     # of that size); w_T = 1 / (sigma_tau^2 + sigma_F^2 |r_T - p_i|^2)
     lever = r_start[:, :, None] - pos
     lever2 = dot(lever, lever)
-    w_torque = (1.0 / (torque_var + force_var * lever2) if mask is None
-                else mask / (torque_var + force_var * lever2))
+    # End moments (PHYSICS.md §3): the stem's ends carry a moment M (dry friction, bending)
+    # besides the tension, so tau_i = r_O x F_i + M_i; a moment of size sigma_M moves a
+    # torque line by sigma_M / |F| (1 cm at 5 N for 0.05 N m), which no nuisance of the
+    # block absorbs. It enters as a model-error variance of the torque, per axis:
+    # w_T = 1 / (sigma_tau^2 + sigma_M^2 + sigma_F^2 |r_T - p_i|^2)
+    moment_var = opts.end_moment_sigma_nm ** 2
+    torque_model_var = torque_var + moment_var
+    w_torque = (1.0 / (torque_model_var + force_var * lever2) if mask is None
+                else mask / (torque_model_var + force_var * lever2))
     stem = r_start[:, :, None] - fruit
     stem2 = np.maximum(dot(stem, stem), 1e-18)
-    # direction: w_D = |F|^2 / (sigma_F^2 |d|^2); with u = F / |F| it enters as w_D / |F|^2
-    w_dir_f = inv_force_var / stem2
+    # The same moments tilt the force off the stem: a moment M over the stem's length L_s
+    # is a shear V = M / L_s across it (0.05 N m / 25 mm = 2 N), a force error across u
+    # that does not shrink with |F|. Its variance adds to the force noise's across u:
+    # w_D = |F|^2 / ((sigma_F^2 + sigma_V^2) |d|^2), sigma_V = sigma_M / L_s; with
+    # u = F / |F| it enters as w_D / |F|^2
+    shear_var = moment_var / max(opts.stem_length_m, 1e-3) ** 2
+    w_dir_f = 1.0 / ((force_var + shear_var) * stem2)
+    if mask is not None:
+        w_dir_f *= mask
     # errors in variables, direction: its noise (sigma_F / |F| across u) adds
     # kappa_i (|d_i|^2 + (u_i.d_i)^2) to E[chi2], kappa_i = w_D,i sigma_F^2 / |F_i|^2
     kappa = white_var * w_dir_f

@@ -34,7 +34,7 @@ from .layout import (
 from .options import DEFAULT_OPTIONS, FusedOptions
 from .signal import flatten, sample_noise
 from .spring import paper_mse, paper_terms, spring_start
-from .uncertainty import Uncertainty, uncertainty
+from .uncertainty import Uncertainty, direction_radius95_deg, uncertainty
 
 __all__ = ["FusedMethod"]
 
@@ -200,6 +200,8 @@ class FusedMethod:
             conv = res.unc.converged.tolist()
             quality, r95 = res.unc.quality.tolist(), (100.0 * res.unc.radius95_m).tolist()
             step_mm = (1e3 * res.step.step_m).tolist()
+            # the stem's direction r_a0 -> r_O: its 95 % cone from the widened covariance
+            cone = direction_radius95_deg(res.x[:, R_O] - res.origin, res.unc.widened).tolist()
             cost = res.cost.tolist()
             for j, i in enumerate(g):
                 converged = conv[j]
@@ -212,6 +214,7 @@ class FusedMethod:
                     restarts=0, runtime_s=runtime, converged=converged, window=windows[i],
                     stem=stems[i], message=message, objective=cost[j],
                     covariance_w=res.unc.covariance[j], radius95_cm=r95[j],
-                    quality=quality[j], details=_Details(res, j, windows[i], stems[i]),
+                    quality=quality[j], direction_radius95_deg=cone[j],
+                    details=_Details(res, j, windows[i], stems[i]),
                 )
         return [e for e in out if e is not None]

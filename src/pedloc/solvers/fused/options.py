@@ -57,6 +57,13 @@ class FusedOptions:
         Prior σ of a shift of the lines' meeting point along their mean direction, m:
         nearly parallel lines fix it poorly, and it is what noise on their directions
         disturbs most.
+    end_moment_sigma_nm : float
+        σ of the moment at the stem's ends (dry friction, bending; PHYSICS.md §3), N m: a
+        model error of the torque lines, and, over ``stem_length_m``, of the force's
+        direction (the shear it puts across the stem).
+    stem_length_m : float
+        Typical length of the stem itself (its fruit end to r_O), m: the lever over which
+        an end moment becomes a shear across the stem.
     gravity_w : tuple of 3 floats
         Gravity in {W}, m/s² (its direction only).
     force_noise_floor_n, torque_noise_floor_nm : float
@@ -113,6 +120,8 @@ class FusedOptions:
     gravity_shift_sigma_m: float = 0.03
     line_drift_sigma_m: float = 0.003
     line_shift_sigma_m: float = 0.03
+    end_moment_sigma_nm: float = 0.0
+    stem_length_m: float = 0.025
     gravity_w: tuple[float, float, float] = (0.0, 0.0, -9.80665)
     max_iterations: int = 2
     scale_iterations: int = 2

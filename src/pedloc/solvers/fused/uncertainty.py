@@ -42,17 +42,37 @@ from .gauss_newton import Step, normal_equations
 from .layout import N_PARAMS, R_O, REST, TORQUE
 from .options import FusedOptions
 
-__all__ = ["CHI2_3_95", "Uncertainty", "chi2_3_cdf", "uncertainty"]
+__all__ = ["CHI2_2_95", "CHI2_3_95", "Uncertainty", "chi2_3_cdf", "direction_radius95_deg",
+           "uncertainty"]
 
 Array = NDArray[np.float64]
 
 #: The chi-square(3) 95 % quantile.
 CHI2_3_95 = 7.814727903251178
+#: The chi-square(2) 95 % quantile, -2 ln 0.05.
+CHI2_2_95 = 5.991464547107979
 #: Width of the smooth max(D^2 / 3 - 1, 0) that inflates the covariance behind quality.
 _INFLATE_WIDTH = 0.25
 #: Regularisation of the parts' normal matrices (relative to their diagonal).
 _PART_RIDGE = 1e-9
 _RHS_RO = np.eye(N_PARAMS)[:, :3]
+
+
+def direction_radius95_deg(stem: Array, covariance: Array) -> Array:
+    r"""95 % angular radius of the stem's direction :math:`u = v/|v|`, :math:`v = r_O - r_{a0}`
+    (`stem`, (m, 3)), from the covariance of r_O (`covariance`, (m, 3, 3)), degrees.
+
+    Only the error across :math:`u` turns the direction: with
+    :math:`P = I - uu^T`, the across part :math:`P\Sigma P` (rank 2) has largest
+    eigenvalue :math:`\lambda_\perp`, and, as for ``radius95_cm``, the 95 % cone's
+    half-angle is bounded by :math:`\arctan(\sqrt{\chi^2_2(0.95)\,\lambda_\perp}/|v|)`.
+    """
+    length = np.sqrt(vecdot(stem, stem))
+    u = stem / np.maximum(length, TINY)[:, None]
+    across = np.eye(3) - u[:, :, None] * u[:, None, :]
+    lam = eigvalsh(across @ covariance @ across)[:, -1]
+    return np.asarray(np.degrees(np.arctan2(np.sqrt(CHI2_2_95 * np.maximum(lam, 0.0)),
+                                            length)))
 
 
 def chi2_3_cdf(x: Array) -> Array:

@@ -1,0 +1,44 @@
+"""The stem's direction (r_a0 to r_O) and its 95 % cone, on every method's estimate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pedloc.solvers import METHODS
+from pedloc.solvers.fused.uncertainty import CHI2_2_95, direction_radius95_deg
+
+from ..synthetic import R_O, STEM, make_window
+
+
+def test_cone_by_hand() -> None:
+    # stem along x, 5 cm; only the across-x variances turn it: the larger is 4e-6 m^2
+    stem = np.array([[0.05, 0.0, 0.0]])
+    cov = np.diag([9e-4, 4e-6, 1e-6])[None]
+    expected = math.degrees(math.atan(math.sqrt(CHI2_2_95 * 4e-6) / 0.05))
+    assert direction_radius95_deg(stem, cov)[0] == pytest.approx(expected, rel=1e-9)
+    # a rotated copy gives the same cone
+    c, s = math.cos(0.7), math.sin(0.7)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    assert direction_radius95_deg((rot @ stem[0])[None], (rot @ cov[0] @ rot.T)[None])[0] \
+        == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("method", ["fused", "paper"])
+def test_direction_in_world_and_s0(method: str) -> None:
+    window = make_window(angle_deg=30.0)
+    est = METHODS[method].fit(window, STEM)
+    truth = (R_O - window.fruit0_w) / np.linalg.norm(R_O - window.fruit0_w)
+    u = est.stem_direction_w
+    assert np.linalg.norm(u) == pytest.approx(1.0)
+    assert math.degrees(math.acos(min(1.0, float(u @ truth)))) < 0.1
+    # {S0}: the same direction in the sensor's axes at sample 0 (a rotation, no shift)
+    rot0 = window.sensor2world_rot[0]
+    np.testing.assert_allclose(rot0 @ est.stem_direction_s0, u, atol=1e-12)
+    if method == "fused":
+        assert est.direction_radius95_deg is not None
+        assert 0.0 < est.direction_radius95_deg < 5.0
+    else:
+        assert est.direction_radius95_deg is None
