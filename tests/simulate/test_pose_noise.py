@@ -79,5 +79,7 @@ def test_no_pick_lost_to_pose_noise_and_estimates_stay_put() -> None:
             x0 = pedloc.localize(to_pick(a), config, method=method).position_w
             x1 = pedloc.localize(to_pick(b), config, method=method).position_w
             shifts.append(float(np.linalg.norm(x1 - x0)))
-        assert np.median(shifts) < 2e-3, (method, shifts)
+        # fused's priors on l and on the stem's exit are as wide as real trees need
+        # (PHYSICS.md §2), so r_O is pinned by the data more, and by nominal values less
+        assert np.median(shifts) < 2.5e-3, (method, shifts)
         assert max(shifts) < 1e-2, (method, shifts)

@@ -33,6 +33,9 @@ from ..synthetic import R_O as TRUE_R_O
 from ..synthetic import STEM, make_window, stem_direction
 
 NOISY = dict(force_noise_n=0.05, torque_noise_nm=0.003)
+#: The torque block's end-moment nuisances on (PHYSICS.md's magnitudes).
+MOMENTS = dict(end_bending_sigma_nm_rad=0.3, end_friction_sigma_nm=0.05)
+WITH_AND_WITHOUT_MOMENTS = pytest.mark.parametrize("moments", [{}, MOMENTS])
 
 
 def _setup(angle: float, seed: int = 0, **options: object) -> tuple[Context, np.ndarray]:
@@ -56,7 +59,11 @@ def _blocks(ctx: Context, x: np.ndarray) -> dict[int, Callable[[np.ndarray], np.
     def flat(f: Callable[[np.ndarray, Context], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
         return lambda xi: np.ravel(f(xi[None], ctx))
 
-    return {TORQUE: flat(torque.residuals), DIRECTION: flat(direction.residuals),
+    def torque_block(xi: np.ndarray) -> np.ndarray:      # the lines, then the moments' prior
+        return np.concatenate((np.ravel(torque.residuals(xi[None], ctx)),
+                               np.ravel(torque.moment_residuals(xi[None], ctx))))
+
+    return {TORQUE: torque_block, DIRECTION: flat(direction.residuals),
             MAGNITUDE: lambda xi: np.ravel(magnitude.residuals(xi[None], ctx, weights_x=x)),
             REST: flat(rest.residuals)}
 
@@ -80,20 +87,22 @@ def _gradient(f: Callable[[np.ndarray], float], x: np.ndarray, eps: float = 1e-7
     return out
 
 
+@WITH_AND_WITHOUT_MOMENTS
 @pytest.mark.parametrize("angle", [10.0, 70.0])
-def test_chi_squares_are_the_plain_residuals(angle: float) -> None:
-    ctx, x = _setup(angle)
+def test_chi_squares_are_the_plain_residuals(angle: float, moments: dict) -> None:
+    ctx, x = _setup(angle, **moments)
     chi2 = linearise(ctx, x).chi2[0]
     for block, f in _blocks(ctx, x).items():
         r = f(x[0])
         assert chi2[block] == pytest.approx(r @ r, rel=1e-9, abs=1e-12), block
 
 
+@WITH_AND_WITHOUT_MOMENTS
 @pytest.mark.parametrize("angle", [10.0, 70.0])
-def test_gauss_newton_normals_match_finite_differences(angle: float) -> None:
+def test_gauss_newton_normals_match_finite_differences(angle: float, moments: dict) -> None:
     """J^T W J and J^T W r of every block are those of the plain residuals' Jacobian
     (with no errors-in-variables curvature; their gradient correction is the next test's)."""
-    ctx, x = _setup(angle, eiv_curvature=0.0)
+    ctx, x = _setup(angle, eiv_curvature=0.0, **moments)
     h, g = block_normals(ctx, linearise(ctx, x))
     for block, f in _blocks(ctx, x).items():
         jac = _jacobian(f, x[0])
@@ -105,10 +114,12 @@ def test_gauss_newton_normals_match_finite_differences(angle: float) -> None:
             np.testing.assert_allclose(g[0, block], jac.T @ r, rtol=0, atol=1e-6 * gscale)
 
 
+@WITH_AND_WITHOUT_MOMENTS
 @pytest.mark.parametrize("angle", [10.0, 70.0])
-def test_gradients_are_corrected_by_the_errors_in_variables_terms(angle: float) -> None:
+def test_gradients_are_corrected_by_the_errors_in_variables_terms(angle: float,
+                                                                  moments: dict) -> None:
     """The torque and direction blocks' J^T W r is half the gradient of chi2 - E."""
-    ctx, x = _setup(angle)
+    ctx, x = _setup(angle, **moments)
     _, g = block_normals(ctx, linearise(ctx, x))
     blocks = _blocks(ctx, x)
     for block, module in ((TORQUE, torque), (DIRECTION, direction)):

@@ -23,7 +23,7 @@ METHOD = METHODS["fused"]
 NOISE_ONLY = dict(fruit_offset_sigma_m=0.0, rest_length_sigma_m=0.0, rest_sigma_m=0.0,
                   stem_end_offset_sigma_m=0.0, gravity_shift_sigma_m=0.0,
                   line_drift_sigma_m=0.0, line_shift_sigma_m=0.0, stiffness_rel_sigma=0.0,
-                  compliance_sigma_ratio=0.0)
+                  compliance_sigma_ratio=0.0, end_friction_sigma_nm=0.0)
 
 
 @pytest.mark.parametrize("angle", [0.0, 45.0, 90.0])
@@ -145,7 +145,9 @@ def test_batch_and_single_agree_to_1e9() -> None:
         np.testing.assert_allclose(b.position_s0, s.position_s0, rtol=0, atol=1e-9)
         np.testing.assert_allclose(b.covariance_w, s.covariance_w, rtol=1e-6, atol=1e-15)
         assert b.quality == pytest.approx(s.quality, abs=1e-9)
-        assert b.final_mse == pytest.approx(s.final_mse, rel=1e-9)
+        # the MSE is steep in r_O: 1e-9 m of rounding (padded bins sum in another order,
+        # through the end moments' 4x4 solve) moves it by a few 1e-9 of itself
+        assert b.final_mse == pytest.approx(s.final_mse, rel=1e-8)
         np.testing.assert_allclose(b.details["parts"]["spring"], s.details["parts"]["spring"],
                                    rtol=0, atol=1e-9)
 
@@ -177,11 +179,12 @@ def test_good_pick_gets_high_quality() -> None:
 
 def test_force_that_barely_changes_is_located_within_its_radius() -> None:
     """A force that barely changes (constant along the stem): the torque lines and the
-    direction still point at r_O, and the 95 % radius covers the error."""
+    direction still point at r_O, and the 95 % radius covers the error. (No end moment:
+    at 0.08 N one of 0.02 N m would move the lines by 25 cm, and the radius says so.)"""
     for seed in (4, 5):
         window = make_window(angle_deg=45.0, constant_force_n=0.08, force_noise_n=0.05,
                              torque_noise_nm=0.003, rng=np.random.default_rng(seed))
-        est = METHOD.fit(window, STEM)
+        est = METHOD.fit(window, STEM, end_friction_sigma_nm=0.0)
         error_cm = 100 * np.linalg.norm(est.position_w - R_O)
         assert est.radius95_cm is not None
         assert error_cm < est.radius95_cm < 5.0

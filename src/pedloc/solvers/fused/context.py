@@ -126,6 +126,8 @@ class Context:
     start: Array               # (m, 14) the closed-form start (centred coordinates)
     force_sigma: Array         # (m,) sigma_F (floored)
     torque_sigma: Array        # (m,) sigma_tau (floored)
+    moment_regressors: Array   # (m, 3, 4, n) W_i: the end moments' shapes (see _end_moments)
+    moment_prior: Array        # (4,) their priors' 1/sigma^2
 
 
 def _sym3(s6: Array) -> Array:
@@ -406,6 +408,13 @@ def build_context(p: Packed, opts: FusedOptions) -> Context:
     # ubar: the |F| / sigma_F^2 weighted mean force direction
     ubar = matvec(force, force_norm * inv_force_var)
     ubar /= np.sqrt(vecdot(ubar, ubar) + TINY)[:, None]
+    # the end moments, profiled out of the torque block (_end_moments)
+    regressors = moment_regressors(r_start, fruit, taut)
+    moment_prior = np.array([_sigma_weight(opts.end_bending_sigma_nm_rad)]
+                            + 3 * [_sigma_weight(opts.end_friction_sigma_nm)])
+    if moment_prior.min() < 1e17:        # both sigmas 0 (off): the block as it was, exactly
+        _end_moments(regressors, moment_prior, w_torque, force, torque, phi, torque_form,
+                     torque_gradient_map, torque_normal_y, joint_forms, joint_gradient_map)
     torque_map = np.empty((m, 6, N_PARAMS))
     torque_map[:] = _TORQUE_MAP
     torque_map[:, :3, GRAVITY_SHIFT] = tpl.up
@@ -443,7 +452,95 @@ def build_context(p: Packed, opts: FusedOptions) -> Context:
         residual_counts=n_samples[:, None] * _DIMS,
         within_counts=(n_samples - n_bins)[:, None] * _DIMS,
         n_samples=n_samples, start=start,
-        force_sigma=p.sigma[:, 0], torque_sigma=p.sigma[:, 1])
+        force_sigma=p.sigma[:, 0], torque_sigma=p.sigma[:, 1],
+        moment_regressors=regressors, moment_prior=moment_prior)
+
+
+def _sigma_weight(sigma: float) -> float:
+    return float(max(sigma, 1e-9) ** -2)
+
+
+def moment_regressors(r_start: Array, fruit: Array, taut: Array) -> Array:
+    r"""The shapes of the moments at the stem's ends in the torque, per bin, (m, 3, 4, n).
+
+    The torque about r_O is the node's moment, :math:`\tau_i = r_O\times F_i + M_i`
+    (PHYSICS.md §3). Two kinds, each linear in its own unknown:
+
+    * bending: the stem's bending stiffness :math:`\kappa` resists its rotation from
+      rest, :math:`M_i = \kappa\,(\hat b_0 \times \hat b_i)`, :math:`\hat b_i` the
+      direction from the fruit to r_O at bin i (from the start's r_O and the fruit's
+      measured path, not from the force, which the moments tilt off the stem): it grows
+      as the pull turns the stem;
+    * dry friction: a constant moment :math:`m_0` once the stem moves (taut, the smooth
+      gate :math:`\gamma_i` of :mod:`.magnitude`), :math:`M_i = \gamma_i m_0`. A shift of
+      r_O gives :math:`\delta r \times F_i`, which grows with :math:`|F_i|`, so the two
+      are told apart by the rise of the force (the moment shifts the line by
+      :math:`|m_0|/|F_i|`, falling off as :math:`1/|F|`).
+    """
+    m, _, n = fruit.shape
+    out = np.zeros((m, 3, 4, n))
+    b = r_start[:, :, None] - fruit
+    b /= np.maximum(np.sqrt(dot(b, b)), TINY)[:, None, :]
+    b0 = b[:, :, 0]
+    # b0 x b_i
+    out[:, 0, 0] = b0[:, 1, None] * b[:, 2] - b0[:, 2, None] * b[:, 1]
+    out[:, 1, 0] = b0[:, 2, None] * b[:, 0] - b0[:, 0, None] * b[:, 2]
+    out[:, 2, 0] = b0[:, 0, None] * b[:, 1] - b0[:, 1, None] * b[:, 0]
+    for k in range(3):
+        out[:, k, 1 + k] = taut
+    return out
+
+
+def _end_moments(regressors: Array, prior: Array, w_torque: Array, force: Array,
+                 torque: Array, phi: Array, torque_form: Array, torque_gradient_map: Array,
+                 torque_normal_y: Array, joint_forms: Array, joint_gradient_map: Array) -> None:
+    r"""Profile the end moments :math:`\mu` (bending, friction; :func:`moment_regressors`)
+    out of the torque block, in place.
+
+    With them the block's residual is :math:`r_i = \tau_i - r_{T,i}\times F_i - W_i\mu`
+    and the prior :math:`\mu \sim N(0, P^{-1})`. :math:`r_{T,i} \times F_i` is linear in
+    :math:`y = (r_T, o)`, so :math:`\sum_i w_{T,i}W_i^T(\tau_i - r_{T,i}\times F_i) =
+    a - By` with :math:`a = \sum w_T W_i^T\tau_i` and the rows of :math:`B` over
+    :math:`(r, o)`: :math:`\sum w_T (F_i \times W_{ik},\ \phi_i F_i \times W_{ik})`.
+    The best :math:`\mu` is :math:`\hat\mu = A(a - By)`, :math:`A = (C + P)^{-1}`,
+    :math:`C = \sum w_T W_i^TW_i`, and the profiled chi-square is
+
+    .. math::
+        \chi^2_T(y) - (a - By)^T A (a - By),
+
+    a rank-4 update of its form in :math:`(1, y)`: :math:`V = [a, -B]`,
+    form :math:`-= V^TAV`; half-gradient map :math:`+= B^TAV`; normal matrix
+    :math:`-= B^TAB`. The errors-in-variables terms are left as they were (the moments'
+    own regressors carry the force's noise only through its direction).
+    """
+    wr = regressors * w_torque[:, None, None, :]                    # w_T W_i
+    # sums over the bins as products (as every other sum here: the same per pick in a
+    # batch as alone)
+    c = (wr[:, 0] @ regressors[:, 0].transpose(0, 2, 1)
+         + wr[:, 1] @ regressors[:, 1].transpose(0, 2, 1)
+         + wr[:, 2] @ regressors[:, 2].transpose(0, 2, 1))
+    a = (wr[:, 0] @ torque[:, 0, :, None] + wr[:, 1] @ torque[:, 1, :, None]
+         + wr[:, 2] @ torque[:, 2, :, None])[..., 0]
+    # F_i x W_ik, (m, 3, 4, n)
+    fx = np.empty_like(regressors)
+    f0, f1, f2 = force[:, 0, None], force[:, 1, None], force[:, 2, None]
+    w0, w1, w2 = regressors[:, 0], regressors[:, 1], regressors[:, 2]
+    fx[:, 0] = f1 * w2 - f2 * w1
+    fx[:, 1] = f2 * w0 - f0 * w2
+    fx[:, 2] = f0 * w1 - f1 * w0
+    fxw = fx * w_torque[:, None, None, :]
+    b = np.concatenate((fxw.sum(axis=3).transpose(0, 2, 1),
+                        (fxw @ phi[:, None, :, None])[..., 0].transpose(0, 2, 1)),
+                       axis=2)                                      # (m, 4, 6)
+    amat = np.linalg.inv(c + np.diag(prior)[None])
+    v = np.concatenate((a[:, :, None], -b), axis=2)                 # (m, 4, 7)
+    av = amat @ v
+    bt = b.transpose(0, 2, 1)
+    torque_form -= v.transpose(0, 2, 1) @ av
+    torque_gradient_map += bt @ av
+    torque_normal_y -= bt @ (amat @ b)
+    joint_forms[:, 0, :7, :7] = torque_form
+    joint_gradient_map[:, :6, :7] = torque_gradient_map
 
 
 def prepare(windows: Sequence[Window], stems: Sequence[StemModel],

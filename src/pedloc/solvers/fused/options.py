@@ -23,9 +23,12 @@ class FusedOptions:
     blocks : tuple of str
         Data blocks used (:data:`BLOCKS`); the priors are always on.
     fruit_offset_sigma_m : float
-        Prior σ per axis of the stem's fruit end about the nominal fruit centre, m.
+        Prior σ per axis of the stem's fruit end about the nominal fruit centre, m: the
+        grasp's scatter (a few mm) and the stem's exit from its cavity off the centre
+        line, R sin(beta) = 5–20 mm on apples (PHYSICS.md §2).
     rest_length_sigma_m : float
-        Prior σ of l about its nominal value, m.
+        Prior σ of l about its nominal value, m: fruit radius and stem length spread it by
+        1–2 cm from fruit to fruit (PHYSICS.md §2).
     stiffness_rel_sigma : float
         Relative σ of the stem's stiffness (bounds how much *stiffer* than nominal the
         series can be).
@@ -61,6 +64,10 @@ class FusedOptions:
         σ of the moment at the stem's ends (dry friction, bending; PHYSICS.md §3), N m: a
         model error of the torque lines, and, over ``stem_length_m``, of the force's
         direction (the shear it puts across the stem).
+    end_bending_sigma_nm_rad, end_friction_sigma_nm : float
+        Prior σ of the stem's bending stiffness at its tree end (its moment turns with the
+        stem, N m/rad) and of a constant dry-friction moment there (N m, per axis): the
+        torque block's moment nuisances (PHYSICS.md §3: 0.016–0.7 N m/rad, ~0.05 N m).
     stem_length_m : float
         Typical length of the stem itself (its fruit end to r_O), m: the lever over which
         an end moment becomes a shear across the stem.
@@ -91,6 +98,10 @@ class FusedOptions:
         step that small moves the estimate by much less than its uncertainty.
     max_step_m : float
         Cap on the step length in r_O, m.
+    disagreement_share : float
+        How much of the parts' disagreement (the outer product of the difference between the torque lines
+        part and the direction and magnitude part) the widened covariance behind ``radius95_cm`` and
+        ``quality`` takes.
     bad_error_m : float
         The localisation error that ``quality`` rates against (bad above it), m.
     quality_samples_scale : float
@@ -102,8 +113,8 @@ class FusedOptions:
     """
 
     blocks: tuple[str, ...] = BLOCKS
-    fruit_offset_sigma_m: float = 0.003
-    rest_length_sigma_m: float = 0.005
+    fruit_offset_sigma_m: float = 0.008
+    rest_length_sigma_m: float = 0.01
     stiffness_rel_sigma: float = 0.15
     compliance_sigma_ratio: float = 10.0
     rest_sigma_m: float = 0.002
@@ -121,6 +132,8 @@ class FusedOptions:
     line_drift_sigma_m: float = 0.003
     line_shift_sigma_m: float = 0.03
     end_moment_sigma_nm: float = 0.0
+    end_bending_sigma_nm_rad: float = 0.0
+    end_friction_sigma_nm: float = 0.02
     stem_length_m: float = 0.025
     gravity_w: tuple[float, float, float] = (0.0, 0.0, -9.80665)
     max_iterations: int = 2
@@ -130,6 +143,7 @@ class FusedOptions:
     tolerance_m: float = 1e-5
     tolerance_sigma: float = 0.5
     max_step_m: float = 0.05
+    disagreement_share: float = 1.0
     bad_error_m: float = 0.05
     quality_samples_scale: float = 20.0
     max_bins: int = 96

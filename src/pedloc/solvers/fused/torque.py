@@ -40,7 +40,8 @@ from .arrays import cross, dot
 from .context import Context
 from .layout import GRAVITY_SHIFT, LINE_DRIFT, LINE_SHIFT, R_O
 
-__all__ = ["errors_in_variables", "meeting_points", "residuals"]
+__all__ = ["end_moments", "errors_in_variables", "meeting_points", "moment_residuals",
+           "residuals"]
 
 Array = NDArray[np.float64]
 
@@ -52,11 +53,33 @@ def meeting_points(x: Array, ctx: Context) -> Array:
     return np.asarray(point[:, :, None] + ctx.phi[:, None, :] * x[:, LINE_DRIFT, None])
 
 
-def residuals(x: Array, ctx: Context) -> Array:
-    """sqrt(w_T) (tau_i - r_T,i x F_i), (m, 3, n)."""
+def _line_residuals(x: Array, ctx: Context) -> Array:
+    """sqrt(w_T) (tau_i - r_T,i x F_i), (m, 3, n), before the end moments."""
     bins = ctx.bins
     moment = cross(meeting_points(x, ctx), bins.force)
     return np.asarray(np.sqrt(ctx.torque_weight)[:, None] * (bins.torque - moment))
+
+
+def end_moments(x: Array, ctx: Context) -> Array:
+    """The end moments' best values mu at `x` (bending N m/rad, friction N m), (m, 4):
+    ``argmin |r - W mu|^2 + mu' P mu`` over the whitened residuals r and shapes W."""
+    r = _line_residuals(x, ctx)
+    w = np.sqrt(ctx.torque_weight)[:, None, None, :] * ctx.moment_regressors
+    normal = np.einsum("mjkn,mjln->mkl", w, w) + np.diag(ctx.moment_prior)[None]
+    return np.asarray(np.linalg.solve(normal, np.einsum("mjkn,mjn->mk", w, r)[..., None])[..., 0])
+
+
+def residuals(x: Array, ctx: Context) -> Array:
+    """sqrt(w_T) (tau_i - r_T,i x F_i - W_i mu), (m, 3, n), mu the best end moments
+    (:func:`end_moments`); with :func:`moment_residuals` the block's chi-square."""
+    mu = end_moments(x, ctx)
+    w = np.sqrt(ctx.torque_weight)[:, None, None, :] * ctx.moment_regressors
+    return np.asarray(_line_residuals(x, ctx) - np.einsum("mjkn,mk->mjn", w, mu))
+
+
+def moment_residuals(x: Array, ctx: Context) -> Array:
+    """The end moments' prior, whitened, sqrt(P) mu, (m, 4)."""
+    return np.asarray(np.sqrt(ctx.moment_prior) * end_moments(x, ctx))
 
 
 def errors_in_variables(x: Array, ctx: Context) -> Array:

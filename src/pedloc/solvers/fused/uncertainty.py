@@ -14,7 +14,8 @@ Where the model does not hold, the two independent parts (torque lines vs
 direction/magnitude: one linearised step from the last linearisation with only their
 blocks, plus the rest length and the priors) disagree beyond it, so ``radius95_cm`` and
 ``quality`` use a widened covariance (``details["covariance_widened_w"]``): the fit's
-scaled by :math:`\max(1, D^2/3)` (smoothly) plus :math:`\tfrac14\Delta\Delta^T`,
+scaled by :math:`\max(1, D^2/3)` (smoothly) plus
+:math:`\frac{D^2}{D^2+3}\Delta\Delta^T` (``disagreement_share`` of it, 1),
 :math:`\Delta` the difference between the parts and :math:`D^2` its Mahalanobis length
 under their covariances (:math:`\chi^2_3`, mean 3, when both hold). ``radius95_cm`` is
 :math:`\sqrt{\chi^2_3(0.95)\,\lambda_\max}` of it — a Monte-Carlo-free *upper bound* on
@@ -146,8 +147,13 @@ def uncertainty(ctx: Context, step: Step, opts: FusedOptions) -> Uncertainty:
     # covariance is too small: scale it by that excess, smoothly (at least 1)
     excess = maha / 3.0 - 1.0
     inflate = 1.0 + 0.5 * (excess + np.sqrt(excess * excess + _INFLATE_WIDTH**2))
-    # Sigma_w = Sigma max(1, D^2 / 3) + Delta Delta' / 4
-    widened = cov * inflate[:, None, None] + 0.25 * diff[:, :, None] * diff[:, None, :]
+    # Sigma_w = Sigma max(1, D^2 / 3) + share D^2 / (D^2 + 3) Delta Delta': a difference the
+    # parts' own covariances explain (D^2 about 3 or less: one part is loose, e.g. torque
+    # lines of a force that barely changes, whose end moment then cannot be told from a
+    # shift of r_O) says little; one far beyond them says both may be off by about Delta
+    share = opts.disagreement_share * maha / (maha + 3.0)
+    widened = cov * inflate[:, None, None] + share[:, None, None] * (
+        diff[:, :, None] * diff[:, None, :])
     lam_fit, lam = eigvalsh(np.concatenate((cov, widened)))[:, -1].reshape(2, m)
     # radius95 = sqrt(chi2_3(0.95) lambda_max)
     radius95 = np.sqrt(CHI2_3_95 * np.maximum(lam, 0.0))
