@@ -42,3 +42,15 @@ def test_direction_in_world_and_s0(method: str) -> None:
         assert 0.0 < est.direction_radius95_deg < 5.0
     else:
         assert est.direction_radius95_deg is None
+
+
+def test_direction_in_the_json_record() -> None:
+    from pedloc.cli import estimate_record
+
+    est = METHODS["fused"].fit(make_window(angle_deg=30.0), STEM)
+    record = estimate_record(est)
+    np.testing.assert_allclose(record["stem_direction_w"], est.stem_direction_w)
+    np.testing.assert_allclose(record["stem_direction_s0"], est.stem_direction_s0)
+    assert record["direction_radius95_deg"] == pytest.approx(est.direction_radius95_deg)
+    paper = estimate_record(METHODS["paper"].fit(make_window(angle_deg=30.0), STEM))
+    assert paper["direction_radius95_deg"] is None
