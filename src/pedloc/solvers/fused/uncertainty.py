@@ -14,7 +14,8 @@ Where the model does not hold, the two independent parts (torque lines vs
 direction/magnitude: one linearised step from the last linearisation with only their
 blocks, plus the rest length and the priors) disagree beyond it, so ``radius95_cm`` and
 ``quality`` use a widened covariance (``details["covariance_widened_w"]``): the fit's
-scaled by :math:`\max(1, D^2/3)` (smoothly) plus :math:`\tfrac14\Delta\Delta^T`,
+scaled by :math:`\max(1, D^2/3)` (smoothly) plus
+:math:`\frac{D^2}{D^2+3}\Delta\Delta^T` (``disagreement_share`` of it, 1),
 :math:`\Delta` the difference between the parts and :math:`D^2` its Mahalanobis length
 under their covariances (:math:`\chi^2_3`, mean 3, when both hold). ``radius95_cm`` is
 :math:`\sqrt{\chi^2_3(0.95)\,\lambda_\max}` of it — a Monte-Carlo-free *upper bound* on
@@ -42,17 +43,37 @@ from .gauss_newton import Step, normal_equations
 from .layout import N_PARAMS, R_O, REST, TORQUE
 from .options import FusedOptions
 
-__all__ = ["CHI2_3_95", "Uncertainty", "chi2_3_cdf", "uncertainty"]
+__all__ = ["CHI2_2_95", "CHI2_3_95", "Uncertainty", "chi2_3_cdf", "direction_radius95_deg",
+           "uncertainty"]
 
 Array = NDArray[np.float64]
 
 #: The chi-square(3) 95 % quantile.
 CHI2_3_95 = 7.814727903251178
+#: The chi-square(2) 95 % quantile, -2 ln 0.05.
+CHI2_2_95 = 5.991464547107979
 #: Width of the smooth max(D^2 / 3 - 1, 0) that inflates the covariance behind quality.
 _INFLATE_WIDTH = 0.25
 #: Regularisation of the parts' normal matrices (relative to their diagonal).
 _PART_RIDGE = 1e-9
 _RHS_RO = np.eye(N_PARAMS)[:, :3]
+
+
+def direction_radius95_deg(stem: Array, covariance: Array) -> Array:
+    r"""95 % angular radius of the stem's direction :math:`u = v/|v|`, :math:`v = r_O - r_{a0}`
+    (`stem`, (m, 3)), from the covariance of r_O (`covariance`, (m, 3, 3)), degrees.
+
+    Only the error across :math:`u` turns the direction: with
+    :math:`P = I - uu^T`, the across part :math:`P\Sigma P` (rank 2) has largest
+    eigenvalue :math:`\lambda_\perp`, and, as for ``radius95_cm``, the 95 % cone's
+    half-angle is bounded by :math:`\arctan(\sqrt{\chi^2_2(0.95)\,\lambda_\perp}/|v|)`.
+    """
+    length = np.sqrt(vecdot(stem, stem))
+    u = stem / np.maximum(length, TINY)[:, None]
+    across = np.eye(3) - u[:, :, None] * u[:, None, :]
+    lam = eigvalsh(across @ covariance @ across)[:, -1]
+    return np.asarray(np.degrees(np.arctan2(np.sqrt(CHI2_2_95 * np.maximum(lam, 0.0)),
+                                            length)))
 
 
 def chi2_3_cdf(x: Array) -> Array:
@@ -126,8 +147,13 @@ def uncertainty(ctx: Context, step: Step, opts: FusedOptions) -> Uncertainty:
     # covariance is too small: scale it by that excess, smoothly (at least 1)
     excess = maha / 3.0 - 1.0
     inflate = 1.0 + 0.5 * (excess + np.sqrt(excess * excess + _INFLATE_WIDTH**2))
-    # Sigma_w = Sigma max(1, D^2 / 3) + Delta Delta' / 4
-    widened = cov * inflate[:, None, None] + 0.25 * diff[:, :, None] * diff[:, None, :]
+    # Sigma_w = Sigma max(1, D^2 / 3) + share D^2 / (D^2 + 3) Delta Delta': a difference the
+    # parts' own covariances explain (D^2 about 3 or less: one part is loose, e.g. torque
+    # lines of a force that barely changes, whose end moment then cannot be told from a
+    # shift of r_O) says little; one far beyond them says both may be off by about Delta
+    share = opts.disagreement_share * maha / (maha + 3.0)
+    widened = cov * inflate[:, None, None] + share[:, None, None] * (
+        diff[:, :, None] * diff[:, None, :])
     lam_fit, lam = eigvalsh(np.concatenate((cov, widened)))[:, -1].reshape(2, m)
     # radius95 = sqrt(chi2_3(0.95) lambda_max)
     radius95 = np.sqrt(CHI2_3_95 * np.maximum(lam, 0.0))
