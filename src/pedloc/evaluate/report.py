@@ -99,8 +99,8 @@ def estimate_row(result: PickResult) -> dict[str, str]:
         )
         # the stem's direction (r_a0 to r_O) in {W} and {S0}, and its 95 % angular radius
         for suffix, u in (("", est.stem_direction_w), ("_s0", est.stem_direction_s0)):
-            row.update({f"dir_{a}{suffix}": _num(v) for a, v in zip("xyz", u, strict=True)})
-        row["dir_radius95_deg"] = _num(est.direction_radius95_deg)
+            row.update({f"dir_{a}{suffix}": csv_cell(v) for a, v in zip("xyz", u, strict=True)})
+        row["dir_radius95_deg"] = csv_cell(est.direction_radius95_deg)
     return row
 
 
