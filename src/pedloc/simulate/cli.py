@@ -75,6 +75,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         doc = DEFAULTS[f.name]
         help_text = f"{doc.help} ({_describe(doc.default, doc.unit)}"
         help_text += f"; {doc.source})" if doc.source else ")"
+        help_text = help_text.replace("%", "%%")  # argparse formats help with %
         flag = f"--{option_name(f.name)}"
         hint = hints[f.name]
         if hint is bool:

@@ -439,7 +439,8 @@ def _staircase(alpha: Array, slide: Array, step: Array) -> tuple[Array, Array]:
 
 
 def _return_map(
-    w: Array, slip: Array, alpha: Array, grasp: _Grasp, slide: Array, step: Array,
+    w: Array, slip: Array, alpha: Array, grasp: _Grasp | _TreeConsts, slide: Array,
+    step: Array,
 ) -> tuple[Array, Array, Array, Array]:
     """The grasp's radial return with yield ``f_y + H α + Δf S(α/δ)``: σ, its consistent
     tangent dσ/dw (P, 3, 3), the slip increment Δγ and its direction (P, 3)."""
@@ -530,6 +531,69 @@ class _TreeState:
     cavity_slip: Array  # the cavity friction's slip, (P, 3)
 
 
+def _skew(v: Array) -> Array:
+    """``[v]x`` of rows ``(..., 3)`` in two numpy calls (cheaper than frames.skew here)."""
+    out = np.zeros((*v.shape[:-1], 9))
+    out[..., [7, 2, 3]] = v
+    out[..., [5, 6, 1]] = -v
+    return out.reshape(*v.shape[:-1], 3, 3)
+
+
+@dataclass(frozen=True)
+class _TreeConsts:
+    """Everything the 9-unknown residual needs that does not change during a pull, one
+    row per pick, computed once per batch (internal); :meth:`take` selects rows."""
+
+    tree_w: Array
+    rest: Array
+    k: Array
+    fc: Array
+    kf: Array
+    b0: Array            # attach offset at rest
+    e0: Array            # stem direction at rest
+    skew_e0: Array
+    kb: Array            # K_b, rigid rows the identity
+    branch_rigid: NDArray[np.bool_]
+    pivot_kb: Array      # (P, 2): node, cavity bending
+    pivot_mf: Array      # (P, 2): node, cavity friction
+    pivot_kst: Array     # (P, 2): stick stiffness
+    slide: Array
+    step: Array
+    kt: Array
+    kr: Array
+    fy: Array
+    h: Array
+    sigma0: Array
+    rigid_t: NDArray[np.bool_]
+    rigid_r: NDArray[np.bool_]
+    fruit_mass: Array
+
+    @classmethod
+    def of(cls, plant: PlantBatch, grasp: _Grasp) -> _TreeConsts:
+        t = plant.tree
+        assert t is not None
+        return cls(
+            tree_w=plant.tree_w, rest=plant.stem_rest_m, k=plant.stem_stiffness,
+            fc=plant.stem_friction, kf=plant.stem_friction_stiffness, b0=plant.attach_offset_w,
+            e0=t.stem_dir0_w, skew_e0=_skew(t.stem_dir0_w), kb=t.branch_matrix_safe,
+            branch_rigid=t.branch_rigid,
+            pivot_kb=np.stack([t.node_bending, t.cavity_bending], axis=1),
+            pivot_mf=np.stack([t.node_friction, t.cavity_friction], axis=1),
+            pivot_kst=np.stack([t.pivot_stick, t.pivot_stick], axis=1),
+            slide=t.stick_slip_slide, step=t.stick_slip_step, kt=grasp.kt, kr=grasp.kr,
+            fy=grasp.fy, h=grasp.h, sigma0=grasp.sigma0, rigid_t=grasp.rigid_t,
+            rigid_r=grasp.rigid_r, fruit_mass=plant.fruit_mass_kg)
+
+    def take(self, rows: NDArray[np.intp]) -> _TreeConsts:
+        """These constants for `rows` only."""
+        return _TreeConsts(**{f: getattr(self, f)[rows] for f in self.__dataclass_fields__})
+
+    @property
+    def grasp(self) -> _Grasp:
+        return _Grasp(kt=self.kt, kr=self.kr, fy=self.fy, h=self.h, sigma0=self.sigma0,
+                      rigid_t=self.rigid_t, rigid_r=self.rigid_r)
+
+
 def _residual_tree(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
     plant: PlantBatch, grasp: _Grasp, state: _TreeState,
@@ -545,36 +609,57 @@ def _residual_tree(
     :math:`L = \max(|q - p|, l_s)`; the moments fade out as |q - p| falls from l_s to
     l_s/2) and the moment :math:`P m_c`; the branch holds the node, :math:`K_b (r_O - q) = F`.
     """
+    return _tree_eval(w, th, q, anchor, acc, slip, alpha, _TreeConsts.of(plant, grasp), state)
+
+
+def _tree_eval(
+    w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
+    c: _TreeConsts, state: _TreeState,
+) -> tuple[Array, Array, dict[str, Array]]:
+    """:func:`_residual_tree` on constants prepared once (:class:`_TreeConsts`)."""
     n = w.shape[0]
-    t = plant.tree
-    assert t is not None
-    both, jl2 = _rotate(np.concatenate([th, th]),
-                        np.concatenate([plant.attach_offset_w, t.stem_dir0_w]))
-    b, a, jl = both[:n], both[n:], jl2[:n]
+    # exp([θ]x) of b0 and e0 with one set of coefficients, and J_l(θ)
+    phi2 = np.einsum("ij,ij->i", th, th)
+    small = phi2 < 1e-6
+    ps = np.sqrt(np.where(small, 1.0, phi2))
+    p2 = ps * ps
+    sin_ps, cos_ps = np.sin(ps), np.cos(ps)
+    ca = np.where(small, 1 - phi2 / 6 + phi2 * phi2 / 120, sin_ps / ps)
+    cb = np.where(small, 0.5 - phi2 / 24 + phi2 * phi2 / 720, (1 - cos_ps) / p2)
+    cc = np.where(small, 1 / 6 - phi2 / 120 + phi2 * phi2 / 5040, (ps - sin_ps) / (p2 * ps))
+    v2 = np.stack([c.b0, c.e0], axis=1)                       # (n, 2, 3)
+    th2 = th[:, None, :]
+    txv = _cross(th2, v2)
+    both = v2 + ca[:, None, None] * txv + cb[:, None, None] * _cross(th2, txv)
+    b, a = both[:, 0], both[:, 1]
+    kth = _skew(th)
+    jl = _EYE3 + cb[:, None, None] * kth + cc[:, None, None] * (kth @ kth)
     p = anchor + w + b
     d = q - p
-    force_a, ks, slider_new, dn = _axial(d, plant.stem_rest_m, plant.stem_stiffness,
-                                         plant.stem_friction, plant.stem_friction_stiffness,
-                                         state.slider)
+    force_a, ks, slider_new, dn = _axial(d, c.rest, c.k, c.fc, c.kf, state.slider)
     dn_safe = np.where(dn > 0, dn, 1.0)
     e = d / dn_safe[:, None]
-    proj = _EYE3 - e[:, :, None] * e[:, None, :]
-    m_n, a_n, node_new = _pivot(_cross(t.stem_dir0_w, e), t.node_bending, t.node_friction,
-                                t.pivot_stick, state.node_slip)
-    m_c, a_c, cavity_new = _pivot(_cross(a, e), t.cavity_bending, t.cavity_friction,
-                                  t.pivot_stick, state.cavity_slip)
+    ee = e[:, :, None] * e[:, None, :]
+    proj = _EYE3 - ee
+    # both pivots in one call: rows (node, cavity) per pick
+    phis = _cross(np.stack([c.e0, a], axis=1), e[:, None, :])
+    mm, aa, slips = _pivot(phis.reshape(2 * n, 3), c.pivot_kb.reshape(-1),
+                           c.pivot_mf.reshape(-1), c.pivot_kst.reshape(-1),
+                           np.stack([state.node_slip, state.cavity_slip], axis=1).reshape(-1, 3))
+    mm, aa, slips = mm.reshape(n, 2, 3), aa.reshape(n, 2, 3, 3), slips.reshape(n, 2, 3)
     # The pivots fade out as the fruit is pushed towards the node (|d| from l_s to l_s/2),
     # where the stem's direction, and with it the moments, would be undefined.
-    rest = plant.stem_rest_m
+    rest = c.rest
     u = np.clip(2.0 * dn / rest - 1.0, 0.0, 1.0)
     fade = u * u * (3.0 - 2.0 * u)
     dfade = 6.0 * u * (1.0 - u) * 2.0 / rest
-    raw = m_n + m_c
-    raw_c = m_c
-    m_n, m_c = fade[:, None] * m_n, fade[:, None] * m_c
-    a_n, a_c = fade[:, None, None] * a_n, fade[:, None, None] * a_c
-    m = m_n + m_c
-    se, sa = skew(e), skew(a)
+    raw = mm[:, 0] + mm[:, 1]
+    raw_c = mm[:, 1]
+    m_c = fade[:, None] * raw_c
+    m = fade[:, None] * mm[:, 0] + m_c
+    a_n, a_c = fade[:, None, None] * aa[:, 0], fade[:, None, None] * aa[:, 1]
+    sk = _skew(np.stack([e, a, m, b], axis=1))
+    se, sa, sm, sb = sk[:, 0], sk[:, 1], sk[:, 2], sk[:, 3]
     exm = _cross(e, m)
     inv = 1.0 / dn_safe
     # the moments' lever: the stem's length, at least its rest length (a slack stem is
@@ -582,62 +667,177 @@ def _residual_tree(
     taut = dn > rest
     inv_l = np.where(taut, inv, 1.0 / rest)
     force = force_a - exm * inv_l[:, None]
-    g = (ks + (skew(m) - se @ (a_n @ skew(t.stem_dir0_w) + a_c @ sa)) @ proj
-         * (inv * inv_l)[:, None, None]
+    ac_sa = a_c @ sa
+    g = (ks + (sm - se @ (a_n @ c.skew_e0 + ac_sa)) @ proj * (inv * inv_l)[:, None, None]
          + np.where(taut, inv_l * inv_l, 0.0)[:, None, None] * (exm[:, :, None] * e[:, None, :]))
     g = g - (_cross(e, raw) * (inv_l * dfade)[:, None])[:, :, None] * e[:, None, :]
-    ga = se @ a_c @ se * inv_l[:, None, None]
+    ac_se = a_c @ se
+    ga = se @ ac_se * inv_l[:, None, None]
     em = np.einsum("ij,ij->i", e, m_c)
     moment = m_c - em[:, None] * e
-    dmd = ((proj @ a_c @ sa - em[:, None, None] * _EYE3 - e[:, :, None] * m_c[:, None, :])
+    dmd = ((proj @ ac_sa - em[:, None, None] * _EYE3 - e[:, :, None] * m_c[:, None, :])
            @ proj) * inv[:, None, None]
     raw_proj = raw_c - np.einsum("ij,ij->i", e, raw_c)[:, None] * e
     dmd = dmd + (raw_proj * dfade[:, None])[:, :, None] * e[:, None, :]
-    dma = -proj @ a_c @ se
-    sigma, tangent, dgamma, nhat = _return_map(w, slip, alpha, grasp, t.stick_slip_slide,
-                                               t.stick_slip_step)
-    sb = skew(b)
+    dma = -proj @ ac_se
+    sigma, tangent, dgamma, nhat = _return_map(w, slip, alpha, c, c.slide, c.step)
     db = -sb @ jl
     da = -sa @ jl
     df_dth = -g @ db + ga @ da
     dm_dth = -dmd @ db + dma @ da
+    sbg = sb @ g
     r = np.empty((n, 9))
-    r[:, :3] = force - sigma + grasp_mass_load(plant, acc)
-    r[:, 3:6] = _cross(b, force) + moment - grasp.kr[:, None] * th
-    r[:, 6:] = np.einsum("nij,nj->ni", t.branch_matrix_safe, plant.tree_w - q) - force
+    r[:, :3] = force - sigma + c.fruit_mass[:, None] * (GRAVITY_W - acc)
+    r[:, 3:6] = _cross(b, force) + moment - c.kr[:, None] * th
+    r[:, 6:] = np.einsum("nij,nj->ni", c.kb, c.tree_w - q) - force
     jac = np.empty((n, 9, 9))
     jac[:, :3, :3] = -g - tangent
     jac[:, :3, 3:6] = df_dth
     jac[:, :3, 6:] = g
-    jac[:, 3:6, :3] = -sb @ g - dmd
-    jac[:, 3:6, 3:6] = -skew(force) @ db + sb @ df_dth + dm_dth - grasp.kr[:, None, None] * _EYE3
-    jac[:, 3:6, 6:] = sb @ g + dmd
+    jac[:, 3:6, :3] = -sbg - dmd
+    jac[:, 3:6, 3:6] = -_skew(force) @ db + sb @ df_dth + dm_dth - c.kr[:, None, None] * _EYE3
+    jac[:, 3:6, 6:] = sbg + dmd
     jac[:, 6:, :3] = g
     jac[:, 6:, 3:6] = -df_dth
-    jac[:, 6:, 6:] = -t.branch_matrix_safe - g
-    if grasp.rigid_t.any():
-        rt = grasp.rigid_t
+    jac[:, 6:, 6:] = -c.kb - g
+    if c.rigid_t.any():
+        rt = c.rigid_t
         r[rt, :3] = w[rt]
         jac[rt, :3, :] = 0.0
         jac[rt, :3, :3] = _EYE3
-    if grasp.rigid_r.any():
-        rr = grasp.rigid_r
+    if c.rigid_r.any():
+        rr = c.rigid_r
         r[rr, 3:6] = th[rr]
         jac[rr, 3:6, :] = 0.0
         jac[rr, 3:6, 3:6] = _EYE3
-    if t.branch_rigid.any():
-        rb = t.branch_rigid
-        r[rb, 6:] = q[rb] - plant.tree_w[rb]
+    if c.branch_rigid.any():
+        rb = c.branch_rigid
+        r[rb, 6:] = q[rb] - c.tree_w[rb]
         jac[rb, 6:, :] = 0.0
         jac[rb, 6:, 6:] = _EYE3
     pieces = {"force": force, "p": p, "dgamma": dgamma, "nhat": nhat, "slider": slider_new,
-              "node_slip": node_new, "cavity_slip": cavity_new, "moment": moment}
+              "node_slip": slips[:, 0], "cavity_slip": slips[:, 1], "moment": moment}
     return r, jac, pieces
 
 
 def grasp_mass_load(plant: PlantBatch, acc_w: Array) -> Array:
     """Weight plus d'Alembert load on the fruit, m_f (g - a), N, shape (P, 3)."""
     return np.asarray(plant.fruit_mass_kg[:, None] * (GRAVITY_W - acc_w))
+
+
+def _solve_step(
+    w: Array, th: Array, active: NDArray[np.bool_], anchor: Array, acc: Array, slip: Array,
+    alpha: Array, plant: PlantBatch, grasp: _Grasp, k_eff: Array, slider: Array,
+) -> tuple[int, Array, Array, Array, Array, Array, Array, Array]:
+    """Newton on the 6-unknown equilibrium of one step, `w` and `th` updated in place (all
+    picks evaluated, the unconverged active ones updated): iterations, then the pieces of
+    the last evaluation and the largest force and moment residuals per pick."""
+    todo = active.copy()
+    it = 0
+    while True:
+        r, jac, force, p, dgamma, nhat, _, slider_new = _residual(
+            w, th, anchor, acc, slip, alpha, plant, grasp, k_eff, slider)
+        res_f = np.abs(r[:, :3]).max(axis=1)
+        res_m = np.abs(r[:, 3:6]).max(axis=1)
+        todo &= ~((res_f <= _TOL_FORCE) & (res_m <= _TOL_MOMENT))
+        if not todo.any() or it >= _MAX_NEWTON:
+            break
+        delta = -np.linalg.solve(jac[todo], r[todo][:, :, None])[:, :, 0]
+        nw = np.linalg.norm(delta[:, :3], axis=1)
+        nt = np.linalg.norm(delta[:, 3:6], axis=1)
+        scale = np.minimum(1.0, np.minimum(_MAX_STEP_W / np.maximum(nw, 1e-300),
+                                           _MAX_STEP_TH / np.maximum(nt, 1e-300)))
+        delta *= scale[:, None]
+        w[todo] += delta[:, :3]
+        th[todo] += delta[:, 3:6]
+        it += 1
+    return it, force, p, dgamma, nhat, slider_new, res_f, res_m
+
+
+def _solve_tree_step(
+    x: Array, rows: NDArray[np.intp], anchor: Array, acc: Array, slip: Array, alpha: Array,
+    consts: _TreeConsts, state: _TreeState, last: dict[str, Array],
+) -> tuple[int, Array, Array]:
+    """Newton on the 9-unknown equilibrium of one step for the picks `rows`.
+
+    ``x`` (P, 9) holds (w, θ, q), the predicted state, and is updated in place for `rows`;
+    ``last`` holds full-size arrays of the pieces of each pick's last evaluation (those of
+    `rows` are replaced). Only the picks still unconverged are evaluated (the equilibria
+    of different picks are independent). Steps are capped in size; after ``_UNDAMPED``
+    iterations they are halved: the frictions' stick-slide switches and the stem's slack
+    end can make full steps cycle about a kink, and half steps break the cycle.
+
+    Returns
+    -------
+    iterations : int
+        Newton updates, at most ``_MAX_NEWTON``.
+    res_f, res_m : ndarray, shape (P,)
+        The largest force (grasp, stem and branch) and moment residuals, N and N m
+        (``last["res_f"]``, ``last["res_m"]``; rows not in `rows` keep theirs).
+    """
+    sel = rows
+    c = consts.take(sel)
+    st = _TreeState(slider=state.slider[sel], node_slip=state.node_slip[sel],
+                    cavity_slip=state.cavity_slip[sel])
+    an, ac, sl, al = anchor[sel], acc[sel], slip[sel], alpha[sel]
+    xs = x[sel]
+    best_merit = np.full(x.shape[0], np.inf)
+    best_x = x.copy()
+    best_res = np.zeros((x.shape[0], 2))
+    it = 0
+    while True:
+        r, jac, pieces = _tree_eval(xs[:, :3], xs[:, 3:6], xs[:, 6:], an, ac, sl, al, c, st)
+        for key, value in pieces.items():
+            last[key][sel] = value
+        res_f = np.maximum(np.abs(r[:, :3]).max(axis=1), np.abs(r[:, 6:]).max(axis=1))
+        res_m = np.abs(r[:, 3:6]).max(axis=1)
+        last["res_f"][sel] = res_f
+        last["res_m"][sel] = res_m
+        todo = ~((res_f <= _TOL_FORCE) & (res_m <= _TOL_MOMENT))
+        x[sel] = xs
+        merit = np.maximum(res_f / _TOL_FORCE, res_m / _TOL_MOMENT)
+        better = merit < best_merit[sel]
+        best_merit[sel[better]] = merit[better]
+        best_x[sel[better]] = xs[better]
+        best_res[sel[better]] = np.stack([res_f, res_m], axis=1)[better]
+        if not todo.any() or it >= _MAX_NEWTON:
+            break
+        delta = -np.linalg.solve(jac[todo], r[todo][:, :, None])[:, :, 0]
+        nw = np.linalg.norm(delta[:, :3], axis=1)
+        nt = np.linalg.norm(delta[:, 3:6], axis=1)
+        nq = np.linalg.norm(delta[:, 6:], axis=1)
+        scale = np.minimum(np.minimum(1.0, np.minimum(_MAX_STEP_W / np.maximum(nw, 1e-300),
+                                                      _MAX_STEP_TH / np.maximum(nt, 1e-300))),
+                           _MAX_STEP_W / np.maximum(nq, 1e-300))
+        if it >= _UNDAMPED:
+            scale = scale * 0.5
+        if not todo.all():
+            # carry on with the unconverged picks only
+            keep = np.flatnonzero(todo)
+            sel = sel[keep]
+            c = c.take(keep)
+            st = _TreeState(slider=st.slider[keep], node_slip=st.node_slip[keep],
+                            cavity_slip=st.cavity_slip[keep])
+            an, ac, sl, al, xs = an[keep], ac[keep], sl[keep], al[keep], xs[keep]
+        xs = xs + scale[:, None] * delta
+        it += 1
+    if todo.any():
+        # unconverged within the cap (cycling about a kink): keep the best state seen
+        worse = np.flatnonzero(todo)
+        worse = worse[merit[worse] > best_merit[sel[worse]]]
+        if worse.size:
+            back = sel[worse]
+            x[back] = best_x[back]
+            _, _, pieces = _tree_eval(
+                x[back, :3], x[back, 3:6], x[back, 6:], anchor[back], acc[back], slip[back],
+                alpha[back], consts.take(back),
+                _TreeState(slider=state.slider[back], node_slip=state.node_slip[back],
+                           cavity_slip=state.cavity_slip[back]))
+            for key, value in pieces.items():
+                last[key][back] = value
+            last["res_f"][back] = best_res[back, 0]
+            last["res_m"][back] = best_res[back, 1]
+    return it, last["res_f"], last["res_m"]
 
 
 def simulate_batch(
@@ -707,6 +907,11 @@ def simulate_batch(
                             cavity_slip=np.zeros((n, 3)))
     q = plant.tree_w.copy()
     q_prev = rec_q = q.copy()
+    if general:
+        consts = _TreeConsts.of(plant, grasp)
+        last = {key: np.zeros((n, 3)) for key in ("force", "p", "nhat", "node_slip",
+                                                  "cavity_slip", "moment")}
+        last.update({key: np.zeros(n) for key in ("dgamma", "slider", "res_f", "res_m")})
     active = np.ones(n, dtype=bool)
     n_samples = np.zeros(n, dtype=np.int64)
     thr_index = np.full(n, -1, dtype=np.int64)
@@ -730,42 +935,18 @@ def simulate_batch(
             th = np.where(active[:, None], 2 * th - th_prev, th)
             if general:
                 q = np.where(active[:, None], 2 * q - q_prev, q)
-        todo = active.copy()
-        it = 0
-        while True:
-            if general:
-                r, jac, pieces = _residual_tree(w, th, q, anchor, acc, slip, alpha, plant,
-                                                grasp, tree_state)
-                force, p, dgamma, nhat = (pieces["force"], pieces["p"], pieces["dgamma"],
-                                          pieces["nhat"])
-                slider_new = pieces["slider"]
-            else:
-                r, jac, force, p, dgamma, nhat, b, slider_new = _residual(
-                    w, th, anchor, acc, slip, alpha, plant, grasp, k_eff, slider)
-            res_f = np.abs(r[:, :3]).max(axis=1)
-            res_m = np.abs(r[:, 3:6]).max(axis=1)
-            if general:
-                res_f = np.maximum(res_f, np.abs(r[:, 6:]).max(axis=1))
-            todo &= ~((res_f <= _TOL_FORCE) & (res_m <= _TOL_MOMENT))
-            if not todo.any() or it >= _MAX_NEWTON:
-                break
-            delta = -np.linalg.solve(jac[todo], r[todo][:, :, None])[:, :, 0]
-            nw = np.linalg.norm(delta[:, :3], axis=1)
-            nt = np.linalg.norm(delta[:, 3:6], axis=1)
-            scale = np.minimum(1.0, np.minimum(_MAX_STEP_W / np.maximum(nw, 1e-300),
-                                               _MAX_STEP_TH / np.maximum(nt, 1e-300)))
-            if general:
-                nq = np.linalg.norm(delta[:, 6:], axis=1)
-                scale = np.minimum(scale, _MAX_STEP_W / np.maximum(nq, 1e-300))
-                if it >= _UNDAMPED:
-                    # frictions switching between stick and slide can make full Newton
-                    # steps cycle; half steps break the cycle
-                    scale = scale * 0.5
-                q[todo] += scale[:, None] * delta[:, 6:]
-            delta *= scale[:, None]
-            w[todo] += delta[:, :3]
-            th[todo] += delta[:, 3:6]
-            it += 1
+        if general:
+            x = np.concatenate([w, th, q], axis=1)
+            it, res_f, res_m = _solve_tree_step(x, np.flatnonzero(active), anchor, acc, slip,
+                                                alpha, consts, tree_state, last)
+            w, th, q = x[:, :3].copy(), x[:, 3:6].copy(), x[:, 6:].copy()
+            pieces = last
+            # copies: `last` is refilled in place at every step
+            force, p = last["force"].copy(), last["p"].copy()
+            dgamma, nhat, slider_new = last["dgamma"], last["nhat"], last["slider"]
+        else:
+            it, force, p, dgamma, nhat, slider_new, res_f, res_m = _solve_step(
+                w, th, active, anchor, acc, slip, alpha, plant, grasp, k_eff, slider)
         iters.append(it)
         w_prev, th_prev = rec_w, rec_th
         rec_w, rec_th = w.copy(), th.copy()
@@ -782,7 +963,7 @@ def simulate_batch(
                 cavity_slip=np.where(active[:, None], pieces["cavity_slip"],
                                      tree_state.cavity_slip))
             rec["node"].append(rec_q)
-            rec["moment"].append(pieces["moment"])
+            rec["moment"].append(pieces["moment"].copy())
         rec["fruit"].append(anchor + w)
         rec["attach"].append(p)
         rec["force"].append(force)
