@@ -76,6 +76,8 @@ _TOL_MOMENT = 1e-11
 _MAX_NEWTON = 40
 #: Newton iterations with full steps before the real-tree equilibrium damps its steps.
 _UNDAMPED = 8
+#: After that, a step that cut the residual to below this fraction earns a full step.
+_GOOD_PROGRESS = 0.3
 #: Largest Newton step in deflection (m) and rotation (rad).
 _MAX_STEP_W = 0.01
 _MAX_STEP_TH = 0.2
@@ -301,12 +303,13 @@ class Trace:
 
 
 def _cross(a: Array, b: Array) -> Array:
-    """Row-wise cross product of (P, 3) arrays (cheaper than np.cross for small P)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+    """Row-wise cross product of (..., 3) arrays (cheaper than np.cross for small P)."""
+    return (a[..., _NEXT] * b[..., _PREV] - a[..., _PREV] * b[..., _NEXT])
+
+
+#: The cyclic successors and predecessors of the axes, for :func:`_cross`.
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
 
 
 def _rotate(theta: Array, v: Array) -> tuple[Array, Array]:
@@ -453,21 +456,27 @@ def _return_map(
     excess = np.where(plastic, s_norm - yield_, 0.0)
     dgamma = excess / (grasp.kt + grasp.h)
     slope = grasp.h.copy()
-    if (plastic & (slide > 0)).any():
-        # s_norm - K_t Δγ - Y(α + Δγ) = 0, decreasing in Δγ: safeguarded Newton
-        lo, hi = np.zeros_like(dgamma), excess / grasp.kt
+    stairs = np.flatnonzero(plastic & (slide > 0))
+    if stairs.size:
+        # s_norm - K_t Δγ - Y(α + Δγ) = 0, decreasing in Δγ: safeguarded Newton, on the
+        # picks that slip on a staircase only
+        tol = 1e-13 * max(1.0, float(s_norm.max()))
+        kt, fy, h = grasp.kt[stairs], grasp.fy[stairs], grasp.h[stairs]
+        al, sn, sd, sp = alpha[stairs], s_norm[stairs], slide[stairs], step[stairs]
+        dg = dgamma[stairs]
+        lo, hi = np.zeros_like(dg), excess[stairs] / kt
         for _ in range(_LOCAL_ITERATIONS):
-            stair, dstair = _staircase(alpha + dgamma, slide, step)
-            f = np.where(plastic, s_norm - grasp.kt * dgamma
-                         - (grasp.fy + grasp.h * (alpha + dgamma) + stair), 0.0)
-            if np.abs(f).max() <= 1e-13 * max(1.0, float(s_norm.max())):
+            stair, dstair = _staircase(al + dg, sd, sp)
+            f = sn - kt * dg - (fy + h * (al + dg) + stair)
+            if np.abs(f).max() <= tol:
                 break
-            lo = np.where(f > 0, dgamma, lo)
-            hi = np.where(f < 0, dgamma, hi)
-            trial = dgamma + f / (grasp.kt + grasp.h + dstair)
-            dgamma = np.where((trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
-        _, dstair = _staircase(alpha + dgamma, slide, step)
-        slope = grasp.h + dstair
+            lo = np.where(f > 0, dg, lo)
+            hi = np.where(f < 0, dg, hi)
+            trial = dg + f / (kt + h + dstair)
+            dg = np.where((trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
+        _, dstair = _staircase(al + dg, sd, sp)
+        dgamma[stairs] = dg
+        slope[stairs] = h + dstair
     s_safe = np.where(s_norm > 0, s_norm, 1.0)
     nhat = s_tr / s_safe[:, None]
     sigma = sig_tr - (grasp.kt * dgamma)[:, None] * nhat
@@ -784,6 +793,7 @@ def _solve_tree_step(
     best_merit = np.full(x.shape[0], np.inf)
     best_x = x.copy()
     best_res = np.zeros((x.shape[0], 2))
+    prev_merit = np.full(x.shape[0], np.inf)
     it = 0
     while True:
         r, jac, pieces = _tree_eval(xs[:, :3], xs[:, 3:6], xs[:, 6:], an, ac, sl, al, c, st)
@@ -810,7 +820,11 @@ def _solve_tree_step(
                                                       _MAX_STEP_TH / np.maximum(nt, 1e-300))),
                            _MAX_STEP_W / np.maximum(nq, 1e-300))
         if it >= _UNDAMPED:
-            scale = scale * 0.5
+            # half steps, unless the last one made good progress (then the cycle is
+            # broken and the full Newton step converges quadratically again)
+            progress = merit[todo] < _GOOD_PROGRESS * prev_merit[sel[todo]]
+            scale = scale * np.where(progress, 1.0, 0.5)
+        prev_merit[sel] = merit
         if not todo.all():
             # carry on with the unconverged picks only
             keep = np.flatnonzero(todo)
@@ -909,8 +923,9 @@ def simulate_batch(
     q_prev = rec_q = q.copy()
     if general:
         consts = _TreeConsts.of(plant, grasp)
-        last = {key: np.zeros((n, 3)) for key in ("force", "p", "nhat", "node_slip",
-                                                  "cavity_slip", "moment")}
+        last: dict[str, Array] = {
+            key: np.zeros((n, 3)) for key in ("force", "p", "nhat", "node_slip",
+                                              "cavity_slip", "moment")}
         last.update({key: np.zeros(n) for key in ("dgamma", "slider", "res_f", "res_m")})
     active = np.ones(n, dtype=bool)
     n_samples = np.zeros(n, dtype=np.int64)
