@@ -96,3 +96,81 @@ def test_unwritable_target_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture
     err = capsys.readouterr().err
     assert err.startswith("pedloc: error: --out ")
     assert "cannot write there" in err
+
+
+def test_demo_with_the_paper_proxy_preset(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """``pedloc demo --preset paper_proxy`` simulates on the preset (its parameters in the
+    dataset's simulation.toml) and prints the paper comparison."""
+    import pedloc.demo
+    from pedloc.cli import main
+    from pedloc.simulate.params import PRESETS
+
+    real = pedloc.demo.run_demo
+
+    def small(out_dir: str, **kw: object) -> object:
+        return real(out_dir, n_success=3, n_failed=2, figures=False, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(pedloc.demo, "run_demo", small)
+    out = tmp_path / "demo"
+    assert main(["demo", "--preset", "paper_proxy", "--no-progress", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "preset paper_proxy" in text
+    assert "Table I, ours (paper) vs the paper" in text
+    written = tomllib.loads((out / "dataset" / "simulation.toml").read_text())["params"]
+    for name, value in PRESETS["paper_proxy"].items():
+        assert written[name] == (list(value) if isinstance(value, tuple) else value), name
+    assert len(list((out / "dataset" / "picks").iterdir())) == 5
+
+
+def _readme_orchard_options() -> set[str]:
+    """The options of the README's ``--preset orchard`` table, as SimParams fields."""
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    table = readme.split("| option | orchard | source (PHYSICS.md) |", 1)[1].split("\n\n", 1)[0]
+    names: set[str] = set()
+    for row in table.splitlines()[2:]:
+        first = row.split("|")[1]
+        names |= {flag.strip("`- ").replace("-", "_") for flag in first.split(",")}
+    return names
+
+
+def test_orchard_preset_sets_every_option_of_its_readme_table() -> None:
+    """Each option the README lists for --preset orchard is in PRESETS["orchard"] and the
+    preset's parameters carry its value, away from the reference default (so the effect
+    is on); and the preset maps nothing the table leaves out."""
+    from pedloc.simulate.params import PRESETS, preset_params
+
+    listed = _readme_orchard_options()
+    assert len(listed) >= 16
+    assert listed == set(PRESETS["orchard"])
+    params = preset_params("orchard")
+    for name in listed:
+        value = PRESETS["orchard"][name]
+        assert getattr(params, name) == value, name
+        if name != "fruit_radius_m":  # listed for its source; the reference's range already
+            assert value != DEFAULTS[name].default, name
+    # every real-tree effect (off in the reference dataset) is on
+    for name in ("cavity_angle_deg", "stem_length_m", "stem_stiffness_n_m",
+                 "node_bending_nm_rad", "node_friction_nm", "cavity_bending_nm_rad",
+                 "cavity_friction_nm", "branch_stiffness_across_n_m",
+                 "branch_stiffness_along_n_m", "stick_slip_slide_m", "stick_slip_step_n"):
+        assert max(getattr(params, name)) > 0 == max(DEFAULTS[name].default), name
+    assert params.grasp_offset_m > 0 == DEFAULTS["grasp_offset_m"].default
+    assert params.sensor_crosstalk > 0 == DEFAULTS["sensor_crosstalk"].default
+
+
+def test_options_beside_a_preset_override_it() -> None:
+    """--preset orchard with --cavity-angle-deg and --sensor-crosstalk given: those two
+    take the command line's values, every other preset entry stays."""
+    from pedloc.simulate.params import PRESETS
+
+    args = _parser().parse_args(["--out", "x", "--preset", "orchard", "--cavity-angle-deg",
+                                 "5", "10", "--sensor-crosstalk", "0", "--fruit-mass-kg",
+                                 "0.1", "0.2"])
+    p = params_from_args(args)
+    assert p.cavity_angle_deg == (5.0, 10.0)
+    assert p.sensor_crosstalk == 0.0
+    assert p.fruit_mass_kg == (0.1, 0.2)
+    for name, value in PRESETS["orchard"].items():
+        if name not in ("cavity_angle_deg", "sensor_crosstalk"):
+            assert getattr(p, name) == value, name
