@@ -769,7 +769,8 @@ def _solve_tree_step(
 ) -> tuple[int, Array, Array]:
     """Newton on the 9-unknown equilibrium of one step for the picks `rows`.
 
-    ``x`` (P, 9) holds (w, θ, q), the predicted state, and is updated in place for `rows`;
+    ``consts`` are those of `rows` (``_TreeConsts.take(rows)``); ``x`` (P, 9) holds
+    (w, θ, q), the predicted state, and is updated in place for `rows`;
     ``last`` holds full-size arrays of the pieces of each pick's last evaluation (those of
     `rows` are replaced). Only the picks still unconverged are evaluated (the equilibria
     of different picks are independent). Steps are capped in size; after ``_UNDAMPED``
@@ -785,7 +786,7 @@ def _solve_tree_step(
         (``last["res_f"]``, ``last["res_m"]``; rows not in `rows` keep theirs).
     """
     sel = rows
-    c = consts.take(sel)
+    c = consts
     st = _TreeState(slider=state.slider[sel], node_slip=state.node_slip[sel],
                     cavity_slip=state.cavity_slip[sel])
     an, ac, sl, al = anchor[sel], acc[sel], slip[sel], alpha[sel]
@@ -844,7 +845,7 @@ def _solve_tree_step(
             x[back] = best_x[back]
             _, _, pieces = _tree_eval(
                 x[back, :3], x[back, 3:6], x[back, 6:], anchor[back], acc[back], slip[back],
-                alpha[back], consts.take(back),
+                alpha[back], consts.take(np.flatnonzero(np.isin(rows, back))),
                 _TreeState(slider=state.slider[back], node_slip=state.node_slip[back],
                            cavity_slip=state.cavity_slip[back]))
             for key, value in pieces.items():
@@ -923,6 +924,7 @@ def simulate_batch(
     q_prev = rec_q = q.copy()
     if general:
         consts = _TreeConsts.of(plant, grasp)
+        rows_consts = (np.arange(n), consts)
         last: dict[str, Array] = {
             key: np.zeros((n, 3)) for key in ("force", "p", "nhat", "node_slip",
                                               "cavity_slip", "moment")}
@@ -952,8 +954,11 @@ def simulate_batch(
                 q = np.where(active[:, None], 2 * q - q_prev, q)
         if general:
             x = np.concatenate([w, th, q], axis=1)
-            it, res_f, res_m = _solve_tree_step(x, np.flatnonzero(active), anchor, acc, slip,
-                                                alpha, consts, tree_state, last)
+            rows = np.flatnonzero(active)
+            if rows.size != rows_consts[0].size:   # picks only ever finish
+                rows_consts = (rows, consts.take(rows))
+            it, res_f, res_m = _solve_tree_step(x, rows, anchor, acc, slip, alpha,
+                                                rows_consts[1], tree_state, last)
             w, th, q = x[:, :3].copy(), x[:, 3:6].copy(), x[:, 6:].copy()
             pieces = last
             # copies: `last` is refilled in place at every step
