@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pedloc import plots
-from pedloc.evaluate import evaluate_dataset
+from pedloc.evaluate import evaluate_dataset, example_fit
 
 from .conftest import EXAMPLES
 
@@ -28,7 +28,8 @@ def _is_png(path) -> bool:
 
 
 def test_figures_of_the_example_dataset(example_evaluation, tmp_path):
-    written, example = plots.write_figures(example_evaluation, tmp_path)
+    written, example = plots.write_figures(example_evaluation, tmp_path,
+                                           example=example_fit(example_evaluation))
     assert set(written) == PAPER_FIGURES  # the paper rates no quality
     assert {p.name for p in tmp_path.iterdir()} == PAPER_FIGURES
     for name in written:
@@ -60,7 +61,11 @@ def _as_other_method(evaluation, *, quality: bool):
 
 def test_quality_figure_and_paper_refit_for_another_method(example_evaluation, tmp_path):
     other = _as_other_method(example_evaluation, quality=True)
-    written, _ = plots.write_figures(other, tmp_path)
+    shown = example_fit(other)
+    assert shown is not None
+    assert shown[1].method == "paper"        # refitted: the other method has no path
+    assert shown[1].path_w.size
+    written, _ = plots.write_figures(other, tmp_path, example=shown)
     assert set(written) == PAPER_FIGURES | {"quality_vs_error.png"}
     for name in written:
         assert _is_png(tmp_path / name), name
@@ -71,7 +76,8 @@ def test_figures_with_nothing_localised(example_evaluation, tmp_path):
         dataclasses.replace(r, status="unreadable", estimate=None, window=None,
                             loc_err_cm=None, orient_err_deg=None)
         for r in example_evaluation.results))
-    written, example = plots.write_figures(empty, tmp_path)
+    assert example_fit(empty) is None
+    written, example = plots.write_figures(empty, tmp_path, example=example_fit(empty))
     assert example is None
     assert set(written) == PAPER_FIGURES - {"optimization_path.png"}
     for name in written:

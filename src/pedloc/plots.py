@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .evaluate.run import Evaluation, PickResult
+    from .evaluate.results import Evaluation, PickResult
     from .solvers import Estimate
 
 __all__ = [
@@ -430,13 +430,14 @@ def plot_quality_vs_error(evaluation: Evaluation, path: str | Path) -> Path:
 # ---------------------------------------------------------------------------------------
 
 
-def write_figures(evaluation: Evaluation, out_dir: str | Path) -> tuple[dict[str, str],
-                                                                        str | None]:
+def write_figures(evaluation: Evaluation, out_dir: str | Path, *,
+                  example: tuple[PickResult, Estimate] | None = None,
+                  ) -> tuple[dict[str, str], str | None]:
     """Draw every figure that applies into `out_dir`.
 
-    ``optimization_path.png`` shows the pick :func:`choose_example` picks, fitted with the
-    paper's method (refitted when the evaluation used another); ``quality_vs_error.png``
-    is drawn only when the estimates carry a quality rating.
+    ``optimization_path.png`` is drawn when `example` gives the pick to show and a fit of
+    it with an iterate path (:func:`pedloc.evaluate.run.example_fit` finds both);
+    ``quality_vs_error.png`` only when the estimates carry a quality rating.
 
     Returns
     -------
@@ -447,17 +448,13 @@ def write_figures(evaluation: Evaluation, out_dir: str | Path) -> tuple[dict[str
     """
     out = Path(out_dir)
     written: dict[str, str] = {}
-    example = choose_example(evaluation.results)
     example_name: str | None = None
-    if example is not None and example.estimate is not None:
-        est: Estimate | None = example.estimate
-        if est is not None and (est.method != "paper" or not est.path_w.size):
-            est = _paper_fit(est)
-        if est is not None:
-            plot_optimization_path(est, out / "optimization_path.png",
-                                   probe_w=example.trial.probe_w, trial=example.trial.name)
-            written["optimization_path.png"] = FIGURES["optimization_path.png"]
-            example_name = example.trial.name
+    if example is not None:
+        shown, est = example
+        plot_optimization_path(est, out / "optimization_path.png",
+                               probe_w=shown.trial.probe_w, trial=shown.trial.name)
+        written["optimization_path.png"] = FIGURES["optimization_path.png"]
+        example_name = shown.trial.name
     for name, draw in (("attachment_points.png", plot_attachment_points),
                        ("error_vs_mse.png", plot_error_vs_mse),
                        ("runtimes.png", plot_runtimes)):
@@ -468,14 +465,3 @@ def write_figures(evaluation: Evaluation, out_dir: str | Path) -> tuple[dict[str
         plot_quality_vs_error(evaluation, out / "quality_vs_error.png")
         written["quality_vs_error.png"] = FIGURES["quality_vs_error.png"]
     return written, example_name
-
-
-def _paper_fit(est: Estimate) -> Estimate | None:
-    """`est`'s window refitted with the paper's method (None if that fit fails)."""
-    from .solvers import Estimate, get_method
-
-    try:
-        refit: Any = get_method("paper").fit(est.window, est.stem)
-    except Exception:  # the figure is a courtesy; the evaluation stands without it
-        return None
-    return refit if isinstance(refit, Estimate) else None

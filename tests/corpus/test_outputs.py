@@ -334,7 +334,7 @@ def fast_simulator(monkeypatch, _dataset):
         shutil.copytree(_dataset, out_dir)
         (Path(out_dir) / "simulation.toml").write_text("# stand-in\n")
 
-    def figure(evaluation, out_dir):
+    def figure(evaluation, out_dir, **_):
         (Path(out_dir) / "figure.png").write_bytes(b"\x89PNG stand-in")
         return {"figure.png": "stand-in"}, None
 
@@ -502,12 +502,12 @@ def test_simulate_out_a_file(capsys, tmp_path):
 
 
 def test_interrupted_simulate_keeps_the_earlier_dataset(capsys, simulated, monkeypatch):
-    import pedloc.simulate.writer as writer
+    import pedloc.simulate.formats as formats
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(writer, "write_pick_csv", interrupted)
+    monkeypatch.setattr(formats, "write_pick_csv", interrupted)
     before = snapshot(simulated)
     assert simulate(simulated, "--overwrite", "--seed", "2") == 130
     one_error(capsys)

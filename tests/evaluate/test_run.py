@@ -237,7 +237,7 @@ def test_interrupted_write_keeps_the_previous_output(monkeypatch, good_dataset, 
     out = write_evaluation(ev, tmp_path / "results", figures=False)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
-    def interrupted(evaluation, folder):
+    def interrupted(evaluation, folder, **_):
         (Path(folder) / "attachment_points.png").write_bytes(b"half")
         raise KeyboardInterrupt
 

@@ -20,8 +20,9 @@ from pedloc.errors import ConfigError, DataError
 from pedloc.frames import matrix_to_quat, normalize_quaternions, quat_to_matrix
 from pedloc.io import read_pick
 from pedloc.io.bag import read_bag_pick
-from pedloc.io.bag_writer import write_bag, write_joint_csv
+from pedloc.io.bag_writer import write_bag
 from pedloc.io.csv_pick import read_csv_pick
+from pedloc.io.csv_writer import write_joint_csv
 from pedloc.kinematics import UR_JOINT_NAMES, sensor_pose_from_joints
 from pedloc.pick import make_pick
 

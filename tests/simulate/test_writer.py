@@ -14,9 +14,10 @@ import pytest
 import pedloc
 from pedloc.errors import ConfigError
 from pedloc.frames import quat_to_matrix
+from pedloc.io.csv_pick import POSE_COLUMNS
 from pedloc.simulate import SimResult, simulate_dataset, simulate_picks
-from pedloc.simulate import writer as writer_mod
-from pedloc.simulate.writer import PICK_COLUMNS, write_dataset
+from pedloc.simulate import formats as formats_mod
+from pedloc.simulate.writer import write_dataset
 
 RTOL = 5e-9  # %.9g
 
@@ -55,7 +56,7 @@ def test_layout_and_truth(default_dataset: tuple[Path, SimResult]) -> None:
         ".pedloc-manifest.json", "dataset.toml", "picks", "simulation.toml", "trials.csv", "truth.csv"]
     assert len(list((path / "picks").iterdir())) == 105
     with (path / "picks" / "pick_001.csv").open() as fh:
-        assert next(csv.reader(fh)) == list(PICK_COLUMNS)
+        assert next(csv.reader(fh)) == list(POSE_COLUMNS)
     with (path / "trials.csv").open() as fh:
         assert next(csv.reader(fh)) == ["trial", "file", "outcome", "probe_x", "probe_y", "probe_z"]
     with (path / "truth.csv").open() as fh:
@@ -97,8 +98,8 @@ def test_an_error_leaves_nothing_half_written(tmp_path: Path,
             raise OSError(28, "No space left on device")
         real(pick, path)  # type: ignore[arg-type]
 
-    real = writer_mod.write_pick_csv
-    monkeypatch.setattr(writer_mod, "write_pick_csv", fail_second)
+    real = formats_mod.write_pick_csv
+    monkeypatch.setattr(formats_mod, "write_pick_csv", fail_second)
     with pytest.raises(OSError, match="No space left"):
         simulate_dataset(tmp_path / "out", n_success=2, n_failed=1, seed=0, progress=False)
     assert list(tmp_path.iterdir()) == []

@@ -27,7 +27,8 @@ from .report import (
     write_estimates_csv,
     write_summary_json,
 )
-from .run import Evaluation, PickResult, check_output_dir, evaluate_dataset, write_evaluation
+from .results import Evaluation, PickResult
+from .run import check_output_dir, evaluate_dataset, example_fit, write_evaluation
 
 __all__ = [
     "ESTIMATE_COLUMNS",
@@ -40,6 +41,7 @@ __all__ = [
     "check_output_dir",
     "describe",
     "evaluate_dataset",
+    "example_fit",
     "format_method_comparison",
     "format_paper_comparison",
     "format_table",

@@ -62,7 +62,15 @@ def run(args: argparse.Namespace) -> int:
         evaluation = evaluate_dataset(dataset, method=args.method,
                                       progress=False if args.no_progress else None,
                                       on_problem=print_problem)
-    write_evaluation(evaluation, out, figures=not args.no_figures)
+    streamed = any(r.estimate is not None and "stream" in r.estimate.details
+                   for r in evaluation.results)
+    if streamed:                         # the streaming figures follow SPEC.md's columns
+        from .stream import STREAM_COLUMNS, stream_row
+
+        write_evaluation(evaluation, out, figures=not args.no_figures,
+                         extra_columns=STREAM_COLUMNS, extra_cells=stream_row)
+    else:
+        write_evaluation(evaluation, out, figures=not args.no_figures)
     if args.stream and not args.no_figures:
         stream_figure(dataset, out / "stream_stop.png", method=args.method)
     print(format_table(summarize(evaluation)))

@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +30,7 @@ import numpy as np
 from ..io import OUTCOMES
 from ..provenance import provenance
 from .metrics import METRICS, PAPER, describe, student_t_test
-from .run import Evaluation, PickResult
+from .results import Evaluation, PickResult
 
 __all__ = [
     "ESTIMATE_COLUMNS",
@@ -95,23 +95,26 @@ def estimate_row(result: PickResult) -> dict[str, str]:
     return row
 
 
-def write_estimates_csv(evaluation: Evaluation, path: str | Path) -> Path:
-    """Write ``estimates.csv``: one row per trial, in ``trials.csv`` order."""
-    path = Path(path)
-    columns = list(ESTIMATE_COLUMNS)
-    streamed = any(r.estimate is not None and "stream" in r.estimate.details
-                   for r in evaluation.results)
-    if streamed:                         # evaluate --stream: the streaming figures follow
-        from .stream import STREAM_COLUMNS, stream_row
+def write_estimates_csv(evaluation: Evaluation, path: str | Path, *,
+                        extra_columns: Sequence[str] = (),
+                        extra_cells: Callable[[PickResult], Mapping[str, str]] | None = None,
+                        ) -> Path:
+    """Write ``estimates.csv``: one row per trial, in ``trials.csv`` order.
 
-        columns += STREAM_COLUMNS
+    `extra_columns` follow :data:`ESTIMATE_COLUMNS`, filled by `extra_cells` (one result's
+    cells by column; ``evaluate --stream`` adds its streaming figures this way).
+    """
+    path = Path(path)
+    columns = [*ESTIMATE_COLUMNS, *extra_columns]
     with path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
         writer.writeheader()
         for result in evaluation.results:
             row = estimate_row(result)
-            if streamed:
-                row.update(stream_row(result))
+            if extra_columns:
+                row.update(dict.fromkeys(extra_columns, ""))
+                if extra_cells is not None:
+                    row.update(extra_cells(result))
             writer.writerow(row)
     return path
 

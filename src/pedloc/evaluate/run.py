@@ -12,15 +12,12 @@ import contextlib
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
+from .. import plots
 from ..api import stem_for, window_for
 from ..errors import PedlocError, describe_os_error
 from ..io import Dataset, Trial, read_dataset, read_pick
@@ -28,115 +25,18 @@ from ..io.atomic import atomic_folder, check_interrupted, check_output_folder
 from ..model import StemModel
 from ..solvers import DEFAULT_METHOD, Estimate, get_method
 from ..window import Window
+from . import report
 from .metrics import localization_error_cm, orientation_error_deg
+from .results import Evaluation, PickResult
 
 __all__ = [
     "Evaluation",
     "PickResult",
     "check_output_dir",
     "evaluate_dataset",
+    "example_fit",
     "write_evaluation",
 ]
-
-Array = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class PickResult:
-    """What the evaluation found for one trial.
-
-    Attributes
-    ----------
-    trial : Trial
-        The row of ``trials.csv``.
-    method : str
-        The method that was run.
-    status : str
-        ``"ok"``, or why the pick has no estimate (the error's ``status``:
-        ``unreadable``, ``missing_stream``, ``outside_dataset``,
-        ``threshold_not_reached``, ``window_too_short``, ``no_still_segment``, ...).
-    message : str
-        One line: the error, or the solver's last word.
-    window : Window or None
-        The pull window, when the pick could be read and windowed.
-    estimate : Estimate or None
-        The estimate, when the fit succeeded.
-    loc_err_cm : float or None
-        |r_O,est − r_O,probe|, cm, for a localised pick with a probe.
-    orient_err_deg : float or None
-        Angle between probe − r_a0 and estimate − r_a0, degrees, likewise.
-    """
-
-    trial: Trial
-    method: str
-    status: str
-    message: str = ""
-    window: Window | None = None
-    estimate: Estimate | None = None
-    loc_err_cm: float | None = None
-    orient_err_deg: float | None = None
-
-    @property
-    def ok(self) -> bool:
-        """Whether the pick was localised."""
-        return self.estimate is not None and self.status == "ok"
-
-    @property
-    def scored(self) -> bool:
-        """Whether the pick was localised and has a probe to score against."""
-        return self.ok and self.loc_err_cm is not None
-
-    @property
-    def outcome(self) -> str:
-        """The trial's outcome, ``"success"`` or ``"failed"``."""
-        return self.trial.outcome
-
-    @property
-    def probe_s0(self) -> Array | None:
-        """The probed attachment point in {S0}, m, shape (3,) (None without probe or window)."""
-        if self.trial.probe_w is None or self.window is None:
-            return None
-        return self.window.world_to_s0(self.trial.probe_w)
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """A whole dataset's evaluation with one method.
-
-    Attributes
-    ----------
-    dataset : Dataset
-        The dataset evaluated.
-    method : str
-        The method's registry name.
-    results : tuple of PickResult
-        One per trial, in ``trials.csv`` order.
-    options : mapping
-        The method options used.
-    elapsed_s : float
-        Wall-clock time of the whole evaluation (reading, windowing, fitting), s.
-    fit_elapsed_s : float
-        Wall-clock time of the batch fit, s.
-    """
-
-    dataset: Dataset
-    method: str
-    results: tuple[PickResult, ...]
-    options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
-    elapsed_s: float = 0.0
-    fit_elapsed_s: float = 0.0
-
-    def by_outcome(self, outcome: str) -> list[PickResult]:
-        """The results of the trials labelled `outcome`."""
-        return [r for r in self.results if r.outcome == outcome]
-
-    def status_counts(self) -> dict[str, int]:
-        """How many picks have each status, ``ok`` first, then by count."""
-        counts: dict[str, int] = {}
-        for r in self.results:
-            counts[r.status] = counts.get(r.status, 0) + 1
-        return dict(sorted(counts.items(), key=lambda kv: (kv[0] != "ok", -kv[1], kv[0])))
-
 
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
@@ -330,7 +230,9 @@ def check_output_dir(out_dir: str | Path, *, protect: tuple[Path, ...] = ()) -> 
 
 
 def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
-                     figures: bool = True) -> Path:
+                     figures: bool = True, extra_columns: Sequence[str] = (),
+                     extra_cells: Callable[[PickResult], Mapping[str, str]] | None = None,
+                     ) -> Path:
     """Write ``estimates.csv``, ``summary.json`` and the figures into `out_dir`.
 
     Everything is written into a temporary sibling folder first, which replaces
@@ -344,6 +246,9 @@ def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
         The output folder; its parent is created if needed.
     figures : bool
         Also draw the PNG figures.
+    extra_columns, extra_cells
+        Columns ``estimates.csv`` gains, and one result's cells in them (see
+        :func:`pedloc.evaluate.report.write_estimates_csv`).
 
     Returns
     -------
@@ -355,19 +260,33 @@ def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
     ConfigError
         If `out_dir` exists and may not be replaced (see :func:`check_output_dir`).
     """
-    from . import report
-
     out = Path(out_dir)
     with atomic_folder(out, protect=(evaluation.dataset.root,)) as tmp:
         drawn: dict[str, str] = {}
         example: str | None = None
         if figures:
-            from .. import plots
-
-            drawn, example = plots.write_figures(evaluation, tmp)
-        report.write_estimates_csv(evaluation, tmp / "estimates.csv")
+            drawn, example = plots.write_figures(evaluation, tmp,
+                                                 example=example_fit(evaluation))
+        report.write_estimates_csv(evaluation, tmp / "estimates.csv",
+                                   extra_columns=extra_columns, extra_cells=extra_cells)
         report.write_summary_json(evaluation, tmp / "summary.json", figures=drawn,
                                   example_trial=example)
     return out
 
 
+def example_fit(evaluation: Evaluation) -> tuple[PickResult, Estimate] | None:
+    """The pick ``optimization_path.png`` shows (:func:`pedloc.plots.choose_example`) and
+    its fit with the paper's method, whose iterate path the figure draws: the pick's own
+    estimate when the paper's method made it, else its window refitted (None when there
+    is no such pick, or that fit fails)."""
+    example = plots.choose_example(evaluation.results)
+    if example is None or example.estimate is None:
+        return None
+    est = example.estimate
+    if est.method == "paper" and est.path_w.size:
+        return example, est
+    try:
+        refit = get_method("paper").fit(est.window, est.stem)
+    except Exception:  # the figure is a courtesy; the evaluation stands without it
+        return None
+    return (example, refit) if isinstance(refit, Estimate) else None

@@ -1,4 +1,4 @@
-"""Writing picks the way robots record them: ROS 2 and ROS 1 bags, and joint-form CSV.
+"""Writing picks the way robots record them: ROS 2 and ROS 1 bags (CSV: :mod:`.csv_writer`).
 
 For tests, and for ``pedloc simulate --format``. A pick is given as samples at the wrench
 stamps: the wrench in {S}, the pose of {S} in {W}, and optionally the joint angles; the
@@ -37,7 +37,6 @@ __all__ = [
     "PoseMessage",
     "Storage",
     "write_bag",
-    "write_joint_csv",
 ]
 
 Array = NDArray[np.float64]
@@ -433,47 +432,3 @@ def _write_ros1(
         writer.set_compression(Writer.CompressionFormat.LZ4)
     with writer:
         _write_messages(writer, typestore, msgtypes, messages, typestore.serialize_ros1)
-
-
-def write_joint_csv(
-    path: str | Path,
-    stamps_s: ArrayLike,
-    force_s: ArrayLike,
-    torque_s: ArrayLike,
-    joints: ArrayLike,
-) -> Path:
-    """Write a pick CSV in joint form: ``t,fx,fy,fz,tx,ty,tz,q1,...,q6`` (SPEC.md).
-
-    Every value is written with 17 significant digits, so it reads back to the same
-    float64.
-
-    Parameters
-    ----------
-    path : str or Path
-    stamps_s : array_like, shape (n,)
-        s from the recording's start.
-    force_s, torque_s : array_like, shape (n, 3)
-        N, N m, in {S}.
-    joints : array_like, shape (n, 6)
-        UR joint order, rad.
-
-    Returns
-    -------
-    Path
-        `path`.
-    """
-    from .csv_pick import JOINT_COLUMNS
-
-    path = Path(path)
-    t = np.asarray(stamps_s, dtype=float).reshape(-1)
-    n = t.size
-    table = np.column_stack(
-        [
-            t,
-            _as("force_s", force_s, (n, 3)),
-            _as("torque_s", torque_s, (n, 3)),
-            _as("joints", joints, (n, 6)),
-        ]
-    )
-    np.savetxt(path, table, fmt="%.17g", delimiter=",", header=",".join(JOINT_COLUMNS), comments="")
-    return path

@@ -32,9 +32,11 @@ from numpy.typing import NDArray
 from ..config import RosConfig
 from ..errors import ConfigError
 from ..frames import compose, invert, quat_to_matrix, rpy_to_matrix
+from ..io.csv_writer import write_joint_csv, write_pose_csv
 from .result import NominalModel, SimPick
 
-__all__ = ["FORMATS", "expand_formats", "joints_for", "write_pick"]
+__all__ = ["FLOAT_FORMAT", "FORMATS", "expand_formats", "joints_for", "write_pick",
+           "write_pick_csv"]
 
 _POSE_MESSAGES = {"transform": "transform", "pose": "pose", "tf": "tf", "joints": "joint_state"}
 _CONTAINERS = ("sqlite3", "mcap", "ros1")
@@ -43,6 +45,10 @@ _CONTAINERS = ("sqlite3", "mcap", "ros1")
 FORMATS: tuple[str, ...] = ("csv", "joint-csv") + tuple(
     f"{c}-{p}" for c in _CONTAINERS for p in _POSE_MESSAGES
 )
+
+#: printf format of every number a simulated pose-form CSV holds (1 nm, 10 nN, 10 ns at the
+#: magnitudes involved).
+FLOAT_FORMAT = "%.9g"
 
 #: A gripper joint the UR driver's JointState would not have, but a real robot's may.
 _GRIPPER = {"gripper_finger_joint": 0.42}
@@ -99,6 +105,12 @@ def joints_for(pick: SimPick, nominal: NominalModel) -> NDArray[np.float64]:
                           f"({exc})") from None
 
 
+def write_pick_csv(pick: SimPick, path: str | Path) -> None:
+    """Write one pick as a pose-form CSV (SPEC.md), numbers as :data:`FLOAT_FORMAT`."""
+    write_pose_csv(path, pick.stamps_s, pick.force_s, pick.torque_s, pick.sensor2world_pos,
+                   pick.sensor2world_quat, float_format=FLOAT_FORMAT)
+
+
 def write_pick(pick: SimPick, form: str, picks_dir: Path, nominal: NominalModel, *,
                pose_every: int = 1) -> str:
     """Write one pick in `form` under `picks_dir`; returns its path relative to the dataset.
@@ -115,8 +127,7 @@ def write_pick(pick: SimPick, form: str, picks_dir: Path, nominal: NominalModel,
     pose_every : int
         Bags only: record the pose stream at every k-th wrench sample.
     """
-    from ..io.bag_writer import write_bag, write_joint_csv
-    from .writer import write_pick_csv
+    from ..io.bag_writer import write_bag
 
     if form == "csv":
         write_pick_csv(pick, picks_dir / f"{pick.trial}.csv")

@@ -23,14 +23,10 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..io.atomic import atomic_folder, check_output_folder
-from .result import SimPick, SimResult
+from .formats import FLOAT_FORMAT, write_pick
+from .result import SimResult
 
-__all__ = ["FLOAT_FORMAT", "PICK_COLUMNS", "check_target", "write_dataset", "write_pick_csv"]
-
-#: printf format of every number written.
-FLOAT_FORMAT = "%.9g"
-#: The pose-form pick columns (SPEC.md).
-PICK_COLUMNS = ("t", "fx", "fy", "fz", "tx", "ty", "tz", "px", "py", "pz", "qx", "qy", "qz", "qw")
+__all__ = ["check_target", "write_dataset"]
 
 
 def check_target(out_dir: Path, *, overwrite: bool) -> None:
@@ -140,24 +136,7 @@ def _write_rows(path: Path, header: Iterable[str], rows: Iterable[Iterable[Any]]
             fh.write(",".join(_fmt(v) for v in row) + "\n")
 
 
-def write_pick_csv(pick: SimPick, path: str | Path) -> None:
-    """Write one pick as a pose-form CSV (SPEC.md).
-
-    Parameters
-    ----------
-    pick : SimPick
-    path : path
-    """
-    data = np.column_stack([pick.stamps_s, pick.force_s, pick.torque_s, pick.sensor2world_pos,
-                            pick.sensor2world_quat])
-    with Path(path).open("w", encoding="utf-8", newline="\n") as fh:
-        np.savetxt(fh, data, fmt=FLOAT_FORMAT, delimiter=",", header=",".join(PICK_COLUMNS),
-                   comments="")
-
-
 def _write_into(result: SimResult, root: Path, formats: Sequence[str], pose_every: int) -> None:
-    from .formats import write_pick
-
     (root / "picks").mkdir()
     (root / "dataset.toml").write_text(dataset_toml(result), encoding="utf-8")
     (root / "simulation.toml").write_text(simulation_toml(result), encoding="utf-8")
