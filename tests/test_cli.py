@@ -94,3 +94,22 @@ def test_console_script_runs():
     out = subprocess.run([sys.executable, "-m", "pedloc.cli", "--version"], capture_output=True,
                          text=True, check=True)
     assert out.stdout.startswith("pedloc ")
+
+
+def test_the_version_is_defined_once():
+    import tomllib
+    from pathlib import Path
+
+    import pedloc
+    from pedloc._version import __version__
+
+    pyproject = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml")
+                              .read_text(encoding="utf-8"))
+    assert "version" not in pyproject["project"]
+    assert pyproject["project"]["dynamic"] == ["version"]
+    assert pyproject["tool"]["setuptools"]["dynamic"]["version"] == {
+        "attr": "pedloc._version.__version__"}
+    assert pedloc.__version__ == __version__
+    out = subprocess.run([sys.executable, "-m", "pedloc.cli", "--version"], capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.strip() == f"pedloc {__version__}"

@@ -13,6 +13,7 @@ Quick use::
     print(est.position_w, est.final_mse)
 """
 
+from ._version import __version__
 from .api import localize, localize_many, stem_for, window_for
 from .config import Config, read_config
 from .errors import ConfigError, DataError, FitError, PedlocError, UsageError
@@ -22,8 +23,6 @@ from .pick import Pick
 from .solvers import DEFAULT_METHOD, METHODS, Estimate, get_method
 from .stream import StreamingLocalizer
 from .window import Window, WindowError, extract_window
-
-__version__ = "0.1.0"
 
 __all__ = [
     "DEFAULT_METHOD",

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .cli_args import add_method_arg, add_topic_args, config_with_topics
 from .config import Config, read_config
 from .errors import ConfigError, PedlocError

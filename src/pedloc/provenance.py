@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from ._version import __version__
 from .config import Config
 
 __all__ = ["canonical_config", "config_sha256", "provenance"]
@@ -73,7 +74,5 @@ def provenance(*, method: str, options: Mapping[str, Any], config: Config) -> di
     dict
         ``pedloc_version``, ``method``, ``options``, ``config_sha256``.
     """
-    from . import __version__
-
     return {"pedloc_version": __version__, "method": method,
             "options": _canonical(dict(options)), "config_sha256": config_sha256(config)}

@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from .._version import __version__
 from ..errors import ConfigError
 
 __all__ = [
@@ -154,8 +155,6 @@ def write_manifest(folder: str | Path) -> Path:
     Path
         The manifest's path.
     """
-    from .. import __version__
-
     folder = Path(folder)
     files = {rel: {"size": path.stat().st_size, "sha256": _sha256(path)}
              for rel, path in _entries(folder)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .._version import __version__
 from ..errors import ConfigError
 from ..io.atomic import atomic_folder, check_output_folder
 from .formats import FLOAT_FORMAT, write_pick
@@ -108,8 +109,6 @@ def dataset_toml(result: SimResult) -> str:
 
 def simulation_toml(result: SimResult) -> str:
     """The text of ``simulation.toml``: how to make this dataset again."""
-    from .. import __version__
-
     run = {"seed": result.seed, "ideal": result.ideal,
            "n_success": len(result.outcome("success")),
            "n_failed": len(result.outcome("failed")),
