@@ -10,8 +10,10 @@ All functions are vectorised: a leading batch shape ``(...)`` is carried through
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation, Slerp
+
+from ._typing import Array
 
 __all__ = [
     "QuaternionError",
@@ -30,8 +32,6 @@ __all__ = [
 
 #: A quaternion whose norm is off 1 by more than this is rejected (SPEC.md: 1 %).
 QUAT_NORM_TOLERANCE = 0.01
-
-Array = NDArray[np.float64]
 
 
 class QuaternionError(ValueError):

@@ -43,6 +43,8 @@ from scipy.spatial.transform import Rotation
 from pedloc.errors import ConfigError
 from pedloc.frames import compose, rpy_to_matrix
 
+from ._typing import Array
+
 __all__ = [
     "UR_JOINT_NAMES",
     "UR_MODELS",
@@ -55,8 +57,6 @@ __all__ = [
     "sensor_pose_from_joints",
     "solve_trajectory",
 ]
-
-Array = NDArray[np.float64]
 
 #: UR joint names in the controller's joint order (``q1 .. q6`` of a joint-form pick).
 UR_JOINT_NAMES: tuple[str, ...] = (

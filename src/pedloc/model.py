@@ -28,7 +28,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
+
+from ._typing import Array
 
 __all__ = [
     "StemModel",
@@ -41,8 +43,6 @@ __all__ = [
     "tension",
     "tension_jacobian",
 ]
-
-Array = NDArray[np.float64]
 
 #: Distances below this (m) are treated as this, so that a guess on top of the fruit is finite.
 _MIN_DISTANCE = 1e-9

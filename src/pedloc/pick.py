@@ -5,13 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ._typing import Array
 from .errors import DataError
 
 __all__ = ["Pick", "StreamInfo", "make_pick"]
-
-Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

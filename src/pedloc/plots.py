@@ -20,8 +20,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ._typing import Array
+from .io.dataset import OUTCOMES
 from .model import predicted_force
 
 if TYPE_CHECKING:
@@ -42,8 +43,6 @@ __all__ = [
     "write_figures",
 ]
 
-Array = NDArray[np.float64]
-
 #: File name → what it shows.
 FIGURES: dict[str, str] = {
     "optimization_path.png": "one pick's optimization: iterate path, cost per iteration, "
@@ -59,7 +58,6 @@ FIGURES: dict[str, str] = {
 _COLOURS = {"success": "#0072B2", "failed": "#D55E00"}
 _LABELS = {"success": "success", "failed": "failed"}
 _AXIS_COLOURS = ("#CC79A7", "#009E73", "#0072B2")
-_OUTCOMES = ("success", "failed")
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -243,7 +241,7 @@ def plot_attachment_points(evaluation: Evaluation, path: str | Path) -> Path:
     for row, (frame, items) in enumerate(frames):
         for col, (i, j) in enumerate(pairs):
             ax = axes[row, col]
-            for outcome in _OUTCOMES:
+            for outcome in OUTCOMES:
                 mine = [(p, e) for o, p, e in items if o == outcome]
                 probes = np.array([p for p, _ in mine if p is not None]).reshape(-1, 3) * 100
                 ests = np.array([e for _, e in mine if e is not None]).reshape(-1, 3) * 100
@@ -300,7 +298,7 @@ def plot_error_vs_mse(evaluation: Evaluation, path: str | Path) -> Path:
 
     fig = _figure(13.0, 4.8)
     ax_scatter, ax_loc, ax_mse = fig.subplots(1, 3, width_ratios=(1.6, 1.0, 1.0))
-    data = {o: _outcome_values(evaluation, o) for o in _OUTCOMES}
+    data = {o: _outcome_values(evaluation, o) for o in OUTCOMES}
     all_mse = np.concatenate([m for m, _ in data.values()])
     for outcome, (mse, loc) in data.items():
         ax_scatter.scatter(mse, loc, s=30, color=_COLOURS[outcome], alpha=0.8,
@@ -318,7 +316,7 @@ def plot_error_vs_mse(evaluation: Evaluation, path: str | Path) -> Path:
 
     for ax, index, label, metric in ((ax_loc, 1, "localization error [cm]", "Localization error"),
                                      (ax_mse, 0, "final MSE [N²]", "Final MSE")):
-        groups = [data[o][index] for o in _OUTCOMES]
+        groups = [data[o][index] for o in OUTCOMES]
         _strip_box(ax, groups)
         test = student_t_test(groups[0], groups[1])
         p = "—" if not np.isfinite(test.p) else f"{test.p:.2g}"
@@ -340,13 +338,13 @@ def _strip_box(ax: Axes, groups: Sequence[Array]) -> None:
                          widths=0.5, showfliers=False, patch_artist=True,
                          medianprops={"color": "k", "lw": 1.6})
         for patch, k in zip(box["boxes"], present, strict=True):
-            patch.set_facecolor(_COLOURS[_OUTCOMES[k]])
+            patch.set_facecolor(_COLOURS[OUTCOMES[k]])
             patch.set_alpha(0.25)
     for k, g in enumerate(groups):
         x = k + 1 + rng.uniform(-0.12, 0.12, g.size)
-        ax.scatter(x, g, s=16, color=_COLOURS[_OUTCOMES[k]], alpha=0.8, zorder=3)
+        ax.scatter(x, g, s=16, color=_COLOURS[OUTCOMES[k]], alpha=0.8, zorder=3)
     ax.set_xticks([1, 2], [f"{_LABELS[o]}\n(n = {g.size})"
-                           for o, g in zip(_OUTCOMES, groups, strict=True)])
+                           for o, g in zip(OUTCOMES, groups, strict=True)])
     ax.set_xlim(0.4, 2.6)
     if not present:
         _empty(ax, "no scored picks")
@@ -367,7 +365,7 @@ def plot_runtimes(evaluation: Evaluation, path: str | Path) -> Path:
     ax = fig.subplots()
     runtimes = {o: np.array([r.estimate.runtime_s for r in evaluation.results
                              if r.outcome == o and r.ok and r.estimate is not None], float)
-                for o in _OUTCOMES}
+                for o in OUTCOMES}
     values = np.concatenate(list(runtimes.values()))
     positive = values[values > 0]
     if positive.size:
@@ -376,7 +374,7 @@ def plot_runtimes(evaluation: Evaluation, path: str | Path) -> Path:
         if hi <= lo:
             lo, hi = lo * 0.9, hi * 1.1
         bins = list(np.geomspace(lo, hi, 25) if log else np.linspace(0.0, hi * 1.05, 25))
-        present = [o for o in _OUTCOMES if runtimes[o].size]
+        present = [o for o in OUTCOMES if runtimes[o].size]
         ax.hist([runtimes[o] for o in present], bins=bins, histtype="barstacked",
                 color=[_COLOURS[o] for o in present], alpha=0.75,
                 label=[f"{_LABELS[o]} (n = {runtimes[o].size}, median "
@@ -406,7 +404,7 @@ def plot_quality_vs_error(evaluation: Evaluation, path: str | Path) -> Path:
     fig = _figure(7.5, 5.0)
     ax = fig.subplots()
     shown = 0
-    for outcome in _OUTCOMES:
+    for outcome in OUTCOMES:
         pts = [(r.estimate.quality, r.loc_err_cm) for r in evaluation.results
                if r.outcome == outcome and r.scored and r.estimate is not None
                and r.estimate.quality is not None]

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._typing import Array
 from .config import SignalConfig
 from .errors import DataError, FitError
 from .frames import invert, transform_points, wrench_world_from_sensor
@@ -30,8 +31,6 @@ __all__ = [
     "saturated_samples",
     "window_end",
 ]
-
-Array = NDArray[np.float64]
 
 #: Seconds at the start of a recording taken as the still hand's reference position.
 _REFERENCE_S = 0.1

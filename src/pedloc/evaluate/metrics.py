@@ -22,7 +22,9 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
+
+from .._typing import Array
 
 __all__ = [
     "METRICS",
@@ -34,8 +36,6 @@ __all__ = [
     "orientation_error_deg",
     "student_t_test",
 ]
-
-Array = NDArray[np.float64]
 
 #: Table I's rows: the ``estimates.csv`` column, its label and its unit.
 METRICS: Mapping[str, tuple[str, str]] = MappingProxyType({

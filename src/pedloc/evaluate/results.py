@@ -11,16 +11,12 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
+from .._typing import Array
 from ..io import Dataset, Trial
 from ..solvers import Estimate
 from ..window import Window
 
 __all__ = ["Evaluation", "PickResult"]
-
-Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

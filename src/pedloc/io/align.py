@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._typing import Array
 from ..frames import quat_to_matrix, slerp
 
 __all__ = [
@@ -44,7 +45,6 @@ __all__ = [
     "interpolate_pose",
 ]
 
-Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
 

@@ -40,6 +40,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._typing import Array
 from ..config import Config, RosConfig
 from ..errors import ConfigError, DataError, PedlocError, describe_os_error
 from ..frames import QuaternionError, compose, normalize_quaternions, rpy_to_matrix
@@ -67,8 +68,6 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 PLAIN_POSE_TYPES = (TRANSFORM_STAMPED, POSE_STAMPED)
 
 PoseSource = Literal["pose", "tf", "joints"]
-Array = NDArray[np.float64]
-
 _MAX_LISTED = 12  # topics or frame pairs listed in a message
 
 

@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._typing import Array
 from ..config import RosConfig
 from ..frames import (
     compose,
@@ -38,8 +39,6 @@ __all__ = [
     "Storage",
     "write_bag",
 ]
-
-Array = NDArray[np.float64]
 
 #: ``transform``: TransformStamped on ``pose_topic``; ``pose``: PoseStamped on
 #: ``pose_topic``; ``tf``: TFMessage on ``tf_topic`` (``tool0`` in {W}); ``joint_state``:

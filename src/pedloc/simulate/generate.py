@@ -19,9 +19,9 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 from tqdm import tqdm
 
+from .._typing import Array
 from ..errors import ConfigError
 from ..frames import matrix_to_quat, quat_to_matrix, skew
 from .params import SimParams
@@ -30,8 +30,6 @@ from .result import NominalModel, Outcome, PickState, PickTruth, SimPick, SimRes
 from .sampling import DatasetDraw, PickDraw, draw_dataset, draw_pick
 
 __all__ = ["simulate_dataset", "simulate_picks"]
-
-Array = NDArray[np.float64]
 
 #: Redraws allowed per pick before giving up.
 _MAX_ATTEMPTS = 50

@@ -52,6 +52,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .._typing import Array
+from ..constants import STANDARD_GRAVITY_M_S2
 from ..frames import skew
 
 __all__ = [
@@ -64,10 +66,8 @@ __all__ = [
     "simulate_batch",
 ]
 
-Array = NDArray[np.float64]
-
 #: Standard gravity in {W} (z up), m/s².
-GRAVITY_W: Array = np.array([0.0, 0.0, -9.80665])
+GRAVITY_W: Array = np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
 
 _EYE3 = np.eye(3)
 #: Newton's tolerances on the force (N) and moment (N m) residuals.

@@ -12,13 +12,12 @@ from dataclasses import dataclass, field, fields
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .._typing import Array
 from .params import SimParams
 
 __all__ = ["NominalModel", "PickState", "PickTruth", "SimPick", "SimResult"]
 
-Array = NDArray[np.float64]
 Outcome = Literal["success", "failed"]
 Vec3 = tuple[float, float, float]
 

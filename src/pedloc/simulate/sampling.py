@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from .._typing import Array
 from ..errors import ConfigError
 from .params import Range, SimParams
 from .physics import GRAVITY_W, nominal_pull_to_threshold
@@ -30,7 +30,6 @@ from .stem_angles import stem_angles_from_vertical_deg
 
 __all__ = ["OUTCOME_CODES", "DatasetDraw", "PickDraw", "draw_dataset", "draw_pick", "pick_seed"]
 
-Array = NDArray[np.float64]
 Outcome = Literal["success", "failed"]
 
 #: Spawn-key codes of the outcomes.

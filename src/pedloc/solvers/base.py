@@ -7,8 +7,8 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .._typing import Array
 from ..errors import ConfigError, FitError, UsageError
 from ..limits import REACH_M, check_in_range
 from ..model import StemModel
@@ -32,8 +32,6 @@ STATUSES: dict[str, str] = {
     "bad_config": "dataset.toml, a trials.csv override or an option is out of range",
     "fit_failed": "the method raised an error for this pick",
 }
-
-Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

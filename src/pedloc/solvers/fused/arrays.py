@@ -13,13 +13,12 @@ NaN and the rest of the batch is unaffected.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.linalg import lapack
+
+from ..._typing import Array
 
 __all__ = ["TINY", "cross", "cross_rolled", "diagonal", "dot", "eigvalsh", "matvec",
            "sigmoid", "solve", "vecdot"]
-
-Array = NDArray[np.float64]
 
 #: Guards divisions and square roots against zero.
 TINY = 1e-12

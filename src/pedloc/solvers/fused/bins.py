@@ -29,12 +29,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 
+from ..._typing import Array
 from ...frames import skew
 from .signal import Flat, SampleNoise
 
 __all__ = ["Bins", "Packed", "bin_means", "bin_samples", "pack"]
 
-Array = NDArray[np.float64]
 Index = NDArray[np.intp]
 
 #: Samples from which bin sums are one sparse matrix product rather than a reduceat.

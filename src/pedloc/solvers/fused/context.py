@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._typing import Array
 from ...model import StemModel
 from ...window import Window
 from .arrays import TINY, cross_rolled, dot, matvec, sigmoid, solve, vecdot
@@ -64,8 +65,6 @@ from .priors import PriorTemplate, prior_template
 from .signal import flatten, sample_noise
 
 __all__ = ["Context", "build_context", "prepare"]
-
-Array = NDArray[np.float64]
 
 #: Residuals per raw sample of the torque, direction and magnitude blocks.
 _DIMS = np.array([3.0, 2.0, 1.0])

@@ -21,15 +21,13 @@ functions here write it as the formula reads.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from .arrays import dot
 from .context import Context
 from .rest import stem_end
 
 __all__ = ["errors_in_variables", "residuals"]
-
-Array = NDArray[np.float64]
 
 
 def _stems(x: Array, ctx: Context) -> tuple[Array, Array]:

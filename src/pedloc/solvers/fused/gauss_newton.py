@@ -35,8 +35,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from .arrays import TINY, diagonal, matvec, solve, vecdot
 from .context import Context
 from .layout import (
@@ -57,8 +57,6 @@ from .priors import priors
 
 __all__ = ["Linearisation", "Step", "block_normals", "linearise", "normal_equations",
            "objective", "rescale", "steps"]
-
-Array = NDArray[np.float64]
 
 _EYE2 = np.eye(2)
 _EYE3 = np.eye(3)

@@ -28,16 +28,14 @@ so its linear model is at hand wherever the next step lands.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from .arrays import dot, sigmoid
 from .context import Context
 from .layout import COMPLIANCE, REST_LENGTH, STEM_END
 from .rest import stem_end
 
 __all__ = ["linear_model", "residuals"]
-
-Array = NDArray[np.float64]
 
 
 def linear_model(ctx: Context, z: Array, rest_excess: Array, compliance: Array,

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from ...errors import ConfigError
 from ...model import StemModel
 from ...window import Window
@@ -37,8 +37,6 @@ from .spring import paper_mse, paper_terms, spring_start
 from .uncertainty import Uncertainty, uncertainty
 
 __all__ = ["FusedMethod"]
-
-Array = NDArray[np.float64]
 
 
 @dataclass

@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ...constants import STANDARD_GRAVITY_M_S2
 from ...errors import ConfigError
 from .layout import BLOCKS
 
@@ -113,7 +114,7 @@ class FusedOptions:
     gravity_shift_sigma_m: float = 0.03
     line_drift_sigma_m: float = 0.003
     line_shift_sigma_m: float = 0.03
-    gravity_w: tuple[float, float, float] = (0.0, 0.0, -9.80665)
+    gravity_w: tuple[float, float, float] = (0.0, 0.0, -STANDARD_GRAVITY_M_S2)
     max_iterations: int = 2
     scale_iterations: int = 2
     model_steps: int = 1

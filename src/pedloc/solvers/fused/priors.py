@@ -20,8 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from .layout import (
     FRUIT_OFFSET,
     LINE_DRIFT,
@@ -34,8 +34,6 @@ from .layout import (
 from .options import FusedOptions
 
 __all__ = ["PriorTemplate", "prior_template", "priors", "residuals"]
-
-Array = NDArray[np.float64]
 
 #: Width of the one-sided priors' switch, in units of their stiff-side σ.
 _SIDE_WIDTH = 0.25

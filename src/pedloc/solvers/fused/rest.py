@@ -18,15 +18,13 @@ r_O is what the direction and magnitude blocks see, :math:`z = v_0 - \rho\,\hat 
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from .arrays import matvec
 from .context import Context
 from .layout import FRUIT_OFFSET, R_O, REST_LENGTH, STEM_END
 
 __all__ = ["residuals", "stem_end"]
-
-Array = NDArray[np.float64]
 
 
 def stem_end(x: Array, ctx: Context) -> Array:

@@ -69,6 +69,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._typing import Array
 from ...model import StemModel
 from ...window import Window
 from .arrays import cross
@@ -76,7 +77,6 @@ from .options import FusedOptions
 
 __all__ = ["Flat", "SampleNoise", "acceleration", "flatten", "robust_sigma", "sample_noise"]
 
-Array = NDArray[np.float64]
 Index = NDArray[np.intp]
 
 

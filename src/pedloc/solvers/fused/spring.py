@@ -23,14 +23,12 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from .arrays import TINY, matvec, solve
 from .signal import Flat
 
 __all__ = ["PaperTerms", "paper_mse", "paper_terms", "spring_start"]
-
-Array = NDArray[np.float64]
 
 #: How far past the tension boundary a moved point lands, m.
 _PUSH_M = 1e-4

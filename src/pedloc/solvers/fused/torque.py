@@ -34,15 +34,13 @@ functions here write it as the formula reads.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from .arrays import cross, dot
 from .context import Context
 from .layout import GRAVITY_SHIFT, LINE_DRIFT, LINE_SHIFT, R_O
 
 __all__ = ["errors_in_variables", "meeting_points", "residuals"]
-
-Array = NDArray[np.float64]
 
 
 def meeting_points(x: Array, ctx: Context) -> Array:

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import erf
 
+from ..._typing import Array
 from .arrays import TINY, diagonal, eigvalsh, solve, vecdot
 from .context import Context
 from .gauss_newton import Step, normal_equations
@@ -43,8 +44,6 @@ from .layout import N_PARAMS, R_O, REST, TORQUE
 from .options import FusedOptions
 
 __all__ = ["CHI2_3_95", "Uncertainty", "chi2_3_cdf", "uncertainty"]
-
-Array = NDArray[np.float64]
 
 #: The chi-square(3) 95 % quantile.
 CHI2_3_95 = 7.814727903251178
