@@ -1,0 +1,26 @@
+"""Kinematics of Universal Robots e-Series arms: forward (:mod:`.forward`: the DH model,
+joint names, the pose of {S} from joint angles) and inverse (:mod:`.inverse`)."""
+
+from .forward import (
+    UR_JOINT_NAMES,
+    UR_MODELS,
+    URModel,
+    forward_kinematics,
+    get_robot_model,
+    joint_indices,
+    sensor_pose_from_joints,
+)
+from .inverse import find_seed, inverse_kinematics, solve_trajectory
+
+__all__ = [
+    "UR_JOINT_NAMES",
+    "UR_MODELS",
+    "URModel",
+    "find_seed",
+    "forward_kinematics",
+    "get_robot_model",
+    "inverse_kinematics",
+    "joint_indices",
+    "sensor_pose_from_joints",
+    "solve_trajectory",
+]
