@@ -64,8 +64,7 @@ def test_demo_compares_two_methods_when_the_default_is_another(tmp_path, monkeyp
     from pedloc.solvers import METHODS
 
     others = sorted(set(METHODS) - {"paper"})
-    if not others:
-        pytest.skip("only the paper's method is registered")
+    assert others == ["fused"]
     monkeypatch.setattr(pedloc.demo, "DEFAULT_METHOD", others[0])
     lines: list[str] = []
     result = run_demo(tmp_path / "demo", n_success=4, n_failed=2, progress=False,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
@@ -35,20 +34,13 @@ def _leftovers(parent: Path, name: str) -> list[Path]:
     return [p for p in parent.iterdir() if p.name.startswith(f".{name}.")]
 
 
-def _bag_readers_exist() -> bool:
-    return importlib.util.find_spec("pedloc.io.bag") is not None
-
-
 def test_example_dataset_end_to_end(tmp_path):
     ev = evaluate_dataset(EXAMPLES, method="paper", progress=False)
     assert [r.trial.name for r in ev.results] == [f"pick_{i:03d}" for i in range(1, 10)]
     by_name = {r.trial.name: r for r in ev.results}
     for name in POSE_CSV_PICKS:
         assert by_name[name].status == "ok", by_name[name].message
-    if _bag_readers_exist():
-        assert all(r.status == "ok" for r in ev.results), [r.message for r in ev.results]
-    else:  # bag and joint readers still being written
-        assert all(r.status in ("ok", "unreadable") for r in ev.results)
+    assert all(r.status == "ok" for r in ev.results), [r.message for r in ev.results]
 
     out = write_evaluation(ev, tmp_path / "eval")
     rows = _rows(out / "estimates.csv")
@@ -114,8 +106,6 @@ def test_noiseless_picks_are_recovered_and_scored(good_dataset):
         assert r.loc_err_cm == pytest.approx(np.linalg.norm(est.position_w - probe) * 100)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pedloc.simulate") is None,
-                    reason="the simulator has not landed")
 def test_ideal_simulated_dataset_is_recovered_to_a_millimetre(tmp_path):
     from pedloc.simulate import simulate_dataset
 
