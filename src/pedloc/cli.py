@@ -10,7 +10,6 @@ import argparse
 import codecs
 import contextlib
 import json
-import math
 import sys
 import warnings
 from collections.abc import Sequence
@@ -26,6 +25,7 @@ from .errors import ConfigError, PedlocError
 from .io import Trial, read_trials
 from .io.atomic import Terminated, handle_interrupts
 from .limits import check_in_range
+from .records import estimate_fields, window_fields
 from .solvers import Estimate
 
 __all__ = ["main"]
@@ -59,38 +59,30 @@ def _trial_for(pick_path: Path, config_path: Path) -> Trial | None:
     return None
 
 
-def _finite(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)
-
-
 def estimate_record(est: Estimate) -> dict[str, Any]:
-    """An estimate as a JSON-ready dict (keys include SPEC.md's estimates.csv fields).
+    """An estimate as a JSON-ready dict (keys include SPEC.md's estimates.csv fields, from
+    :func:`pedloc.records.estimate_fields`).
 
     Strict JSON: a number that is not finite is ``null``, and so are the estimate's
-    coordinates and fit columns when the status is not ``ok`` (as in ``estimates.csv``).
+    coordinates and final MSE when the status is not ``ok`` (as in ``estimates.csv``).
     """
     w = est.window
-    ok = est.status == "ok"
-    x, y, z = (_finite(float(v)) if ok else None for v in est.position_w)
+    fields, win = estimate_fields(est), window_fields(w)
     return {
-        "method": est.method,
-        "status": est.status,
-        "x": x, "y": y, "z": z,
-        "position_s0": [_finite(float(v)) if ok else None for v in est.position_s0],
-        "final_mse": _finite(float(est.final_mse)) if ok else None,
-        "runtime_s": _finite(float(est.runtime_s)),
-        "n_samples": w.n_samples,
-        "iterations": est.iterations,
-        "restarts": est.restarts,
-        "converged": est.converged,
-        "radius95_cm": _finite(est.radius95_cm),
-        "quality": _finite(est.quality),
-        "message": est.message,
+        "method": fields["method"],
+        "status": fields["status"],
+        "x": fields["x"], "y": fields["y"], "z": fields["z"],
+        "position_s0": [fields["x_s0"], fields["y_s0"], fields["z_s0"]],
+        "final_mse": fields["final_mse"],
+        "runtime_s": fields["runtime_s"],
+        "n_samples": win["n_samples"],
+        **{k: fields[k] for k in ("iterations", "restarts", "converged", "radius95_cm",
+                                  "quality", "message")},
         "window": {
             "start_s": w.start_s, "end_s": w.end_s, "n_samples": w.n_samples,
             "duration_s": w.duration_s, "start_index": w.start_index,
             "end_index": w.end_index, "pull_start_given": w.pull_start_given,
-            "r_a0": [_finite(float(v)) for v in w.fruit0_w],
+            "r_a0": [win["a0_x"], win["a0_y"], win["a0_z"]],
             "saturated_samples": len(w.saturated_index),
         },
     }

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..io import OUTCOMES
 from ..provenance import provenance
+from ..records import estimate_fields, window_fields
 from .metrics import METRICS, PAPER, describe, student_t_test
 from .results import Evaluation, PickResult
 
@@ -69,6 +70,11 @@ def _num(value: float | int | None) -> str:
     return repr(v) if math.isfinite(v) else ""
 
 
+#: The columns of a pick's fit, empty unless the pick is ``ok`` (SPEC.md).
+_FIT_COLUMNS = ("x", "y", "z", "x_s0", "y_s0", "z_s0", "final_mse", "runtime_s", "iterations",
+                "restarts", "converged", "radius95_cm", "quality")
+
+
 def estimate_row(result: PickResult) -> dict[str, str]:
     """One ``estimates.csv`` row: empty cells where a value does not apply (the estimate's
     coordinates and fit columns of a pick that is not ``ok``, SPEC.md)."""
@@ -77,21 +83,11 @@ def estimate_row(result: PickResult) -> dict[str, str]:
     row.update(trial=result.trial.name, outcome=result.outcome, method=result.method,
                status=result.status, message=result.message)
     if win is not None:
-        a0 = win.fruit0_w
-        row.update(n_samples=_num(win.n_samples), window_start_s=_num(win.start_s),
-                   window_end_s=_num(win.end_s), window_duration_s=_num(win.duration_s),
-                   a0_x=_num(a0[0]), a0_y=_num(a0[1]), a0_z=_num(a0[2]))
+        row.update({k: _num(v) for k, v in window_fields(win).items()})
     if est is not None and result.ok:
-        p, s0 = est.position_w, est.position_s0
-        row.update(
-            x=_num(p[0]), y=_num(p[1]), z=_num(p[2]),
-            x_s0=_num(s0[0]), y_s0=_num(s0[1]), z_s0=_num(s0[2]),
-            final_mse=_num(est.final_mse), runtime_s=_num(est.runtime_s),
-            iterations=_num(est.iterations), restarts=_num(est.restarts),
-            converged=_num(bool(est.converged)),
-            radius95_cm=_num(est.radius95_cm), quality=_num(est.quality),
-            loc_err_cm=_num(result.loc_err_cm), orient_err_deg=_num(result.orient_err_deg),
-        )
+        fields = estimate_fields(est)
+        row.update({k: _num(fields[k]) for k in _FIT_COLUMNS},
+                   loc_err_cm=_num(result.loc_err_cm), orient_err_deg=_num(result.orient_err_deg))
     return row
 
 
