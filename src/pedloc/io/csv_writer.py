@@ -30,10 +30,17 @@ def _shaped(name: str, value: ArrayLike, shape: tuple[int, ...]) -> Array:
     return arr
 
 
-def _save(path: Path, table: Array, columns: Sequence[str], float_format: str) -> None:
+def _write(path: str | Path, columns: Sequence[str], float_format: str, stamps_s: ArrayLike,
+           *blocks: tuple[str, ArrayLike, int]) -> Path:
+    """Write the stamps, then each named block of `width` columns, under `columns`."""
+    path = Path(path)
+    t = np.asarray(stamps_s, dtype=float).reshape(-1)
+    table = np.column_stack([t, *(_shaped(name, value, (t.size, width))
+                                  for name, value, width in blocks)])
     with path.open("w", encoding="utf-8", newline="\n") as fh:
         np.savetxt(fh, table, fmt=float_format, delimiter=",", header=",".join(columns),
                    comments="")
+    return path
 
 
 def write_pose_csv(
@@ -67,18 +74,9 @@ def write_pose_csv(
     Path
         `path`.
     """
-    path = Path(path)
-    t = np.asarray(stamps_s, dtype=float).reshape(-1)
-    n = t.size
-    table = np.column_stack([
-        t,
-        _shaped("force_s", force_s, (n, 3)),
-        _shaped("torque_s", torque_s, (n, 3)),
-        _shaped("sensor2world_pos", sensor2world_pos, (n, 3)),
-        _shaped("sensor2world_quat", sensor2world_quat, (n, 4)),
-    ])
-    _save(path, table, POSE_COLUMNS, float_format)
-    return path
+    return _write(path, POSE_COLUMNS, float_format, stamps_s, ("force_s", force_s, 3),
+                  ("torque_s", torque_s, 3), ("sensor2world_pos", sensor2world_pos, 3),
+                  ("sensor2world_quat", sensor2world_quat, 4))
 
 
 def write_joint_csv(
@@ -108,16 +106,5 @@ def write_joint_csv(
     Path
         `path`.
     """
-    path = Path(path)
-    t = np.asarray(stamps_s, dtype=float).reshape(-1)
-    n = t.size
-    table = np.column_stack(
-        [
-            t,
-            _shaped("force_s", force_s, (n, 3)),
-            _shaped("torque_s", torque_s, (n, 3)),
-            _shaped("joints", joints, (n, 6)),
-        ]
-    )
-    _save(path, table, JOINT_COLUMNS, ROUND_TRIP_FORMAT)
-    return path
+    return _write(path, JOINT_COLUMNS, ROUND_TRIP_FORMAT, stamps_s, ("force_s", force_s, 3),
+                  ("torque_s", torque_s, 3), ("joints", joints, 6))
