@@ -17,18 +17,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ._typing import Array
+from .io.dataset import OUTCOMES
 from .model import predicted_force
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .evaluate.run import Evaluation, PickResult
+    from .evaluate.results import Evaluation, PickResult
     from .solvers import Estimate
 
 __all__ = [
@@ -36,13 +37,12 @@ __all__ = [
     "choose_example",
     "plot_attachment_points",
     "plot_error_vs_mse",
+    "plot_learning_curve",
     "plot_optimization_path",
     "plot_quality_vs_error",
     "plot_runtimes",
     "write_figures",
 ]
-
-Array = NDArray[np.float64]
 
 #: File name → what it shows.
 FIGURES: dict[str, str] = {
@@ -59,7 +59,6 @@ FIGURES: dict[str, str] = {
 _COLOURS = {"success": "#0072B2", "failed": "#D55E00"}
 _LABELS = {"success": "success", "failed": "failed"}
 _AXIS_COLOURS = ("#CC79A7", "#009E73", "#0072B2")
-_OUTCOMES = ("success", "failed")
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -243,7 +242,7 @@ def plot_attachment_points(evaluation: Evaluation, path: str | Path) -> Path:
     for row, (frame, items) in enumerate(frames):
         for col, (i, j) in enumerate(pairs):
             ax = axes[row, col]
-            for outcome in _OUTCOMES:
+            for outcome in OUTCOMES:
                 mine = [(p, e) for o, p, e in items if o == outcome]
                 probes = np.array([p for p, _ in mine if p is not None]).reshape(-1, 3) * 100
                 ests = np.array([e for _, e in mine if e is not None]).reshape(-1, 3) * 100
@@ -300,7 +299,7 @@ def plot_error_vs_mse(evaluation: Evaluation, path: str | Path) -> Path:
 
     fig = _figure(13.0, 4.8)
     ax_scatter, ax_loc, ax_mse = fig.subplots(1, 3, width_ratios=(1.6, 1.0, 1.0))
-    data = {o: _outcome_values(evaluation, o) for o in _OUTCOMES}
+    data = {o: _outcome_values(evaluation, o) for o in OUTCOMES}
     all_mse = np.concatenate([m for m, _ in data.values()])
     for outcome, (mse, loc) in data.items():
         ax_scatter.scatter(mse, loc, s=30, color=_COLOURS[outcome], alpha=0.8,
@@ -318,7 +317,7 @@ def plot_error_vs_mse(evaluation: Evaluation, path: str | Path) -> Path:
 
     for ax, index, label, metric in ((ax_loc, 1, "localization error [cm]", "Localization error"),
                                      (ax_mse, 0, "final MSE [N²]", "Final MSE")):
-        groups = [data[o][index] for o in _OUTCOMES]
+        groups = [data[o][index] for o in OUTCOMES]
         _strip_box(ax, groups)
         test = student_t_test(groups[0], groups[1])
         p = "—" if not np.isfinite(test.p) else f"{test.p:.2g}"
@@ -340,13 +339,13 @@ def _strip_box(ax: Axes, groups: Sequence[Array]) -> None:
                          widths=0.5, showfliers=False, patch_artist=True,
                          medianprops={"color": "k", "lw": 1.6})
         for patch, k in zip(box["boxes"], present, strict=True):
-            patch.set_facecolor(_COLOURS[_OUTCOMES[k]])
+            patch.set_facecolor(_COLOURS[OUTCOMES[k]])
             patch.set_alpha(0.25)
     for k, g in enumerate(groups):
         x = k + 1 + rng.uniform(-0.12, 0.12, g.size)
-        ax.scatter(x, g, s=16, color=_COLOURS[_OUTCOMES[k]], alpha=0.8, zorder=3)
+        ax.scatter(x, g, s=16, color=_COLOURS[OUTCOMES[k]], alpha=0.8, zorder=3)
     ax.set_xticks([1, 2], [f"{_LABELS[o]}\n(n = {g.size})"
-                           for o, g in zip(_OUTCOMES, groups, strict=True)])
+                           for o, g in zip(OUTCOMES, groups, strict=True)])
     ax.set_xlim(0.4, 2.6)
     if not present:
         _empty(ax, "no scored picks")
@@ -367,7 +366,7 @@ def plot_runtimes(evaluation: Evaluation, path: str | Path) -> Path:
     ax = fig.subplots()
     runtimes = {o: np.array([r.estimate.runtime_s for r in evaluation.results
                              if r.outcome == o and r.ok and r.estimate is not None], float)
-                for o in _OUTCOMES}
+                for o in OUTCOMES}
     values = np.concatenate(list(runtimes.values()))
     positive = values[values > 0]
     if positive.size:
@@ -376,7 +375,7 @@ def plot_runtimes(evaluation: Evaluation, path: str | Path) -> Path:
         if hi <= lo:
             lo, hi = lo * 0.9, hi * 1.1
         bins = list(np.geomspace(lo, hi, 25) if log else np.linspace(0.0, hi * 1.05, 25))
-        present = [o for o in _OUTCOMES if runtimes[o].size]
+        present = [o for o in OUTCOMES if runtimes[o].size]
         ax.hist([runtimes[o] for o in present], bins=bins, histtype="barstacked",
                 color=[_COLOURS[o] for o in present], alpha=0.75,
                 label=[f"{_LABELS[o]} (n = {runtimes[o].size}, median "
@@ -406,7 +405,7 @@ def plot_quality_vs_error(evaluation: Evaluation, path: str | Path) -> Path:
     fig = _figure(7.5, 5.0)
     ax = fig.subplots()
     shown = 0
-    for outcome in _OUTCOMES:
+    for outcome in OUTCOMES:
         pts = [(r.estimate.quality, r.loc_err_cm) for r in evaluation.results
                if r.outcome == outcome and r.scored and r.estimate is not None
                and r.estimate.quality is not None]
@@ -430,13 +429,14 @@ def plot_quality_vs_error(evaluation: Evaluation, path: str | Path) -> Path:
 # ---------------------------------------------------------------------------------------
 
 
-def write_figures(evaluation: Evaluation, out_dir: str | Path) -> tuple[dict[str, str],
-                                                                        str | None]:
+def write_figures(evaluation: Evaluation, out_dir: str | Path, *,
+                  example: tuple[PickResult, Estimate] | None = None,
+                  ) -> tuple[dict[str, str], str | None]:
     """Draw every figure that applies into `out_dir`.
 
-    ``optimization_path.png`` shows the pick :func:`choose_example` picks, fitted with the
-    paper's method (refitted when the evaluation used another); ``quality_vs_error.png``
-    is drawn only when the estimates carry a quality rating.
+    ``optimization_path.png`` is drawn when `example` gives the pick to show and a fit of
+    it with an iterate path (:func:`pedloc.evaluate.run.example_fit` finds both);
+    ``quality_vs_error.png`` only when the estimates carry a quality rating.
 
     Returns
     -------
@@ -447,17 +447,13 @@ def write_figures(evaluation: Evaluation, out_dir: str | Path) -> tuple[dict[str
     """
     out = Path(out_dir)
     written: dict[str, str] = {}
-    example = choose_example(evaluation.results)
     example_name: str | None = None
-    if example is not None and example.estimate is not None:
-        est: Estimate | None = example.estimate
-        if est is not None and (est.method != "paper" or not est.path_w.size):
-            est = _paper_fit(est)
-        if est is not None:
-            plot_optimization_path(est, out / "optimization_path.png",
-                                   probe_w=example.trial.probe_w, trial=example.trial.name)
-            written["optimization_path.png"] = FIGURES["optimization_path.png"]
-            example_name = example.trial.name
+    if example is not None:
+        shown, est = example
+        plot_optimization_path(est, out / "optimization_path.png",
+                               probe_w=shown.trial.probe_w, trial=shown.trial.name)
+        written["optimization_path.png"] = FIGURES["optimization_path.png"]
+        example_name = shown.trial.name
     for name, draw in (("attachment_points.png", plot_attachment_points),
                        ("error_vs_mse.png", plot_error_vs_mse),
                        ("runtimes.png", plot_runtimes)):
@@ -470,12 +466,35 @@ def write_figures(evaluation: Evaluation, out_dir: str | Path) -> tuple[dict[str
     return written, example_name
 
 
-def _paper_fit(est: Estimate) -> Estimate | None:
-    """`est`'s window refitted with the paper's method (None if that fit fails)."""
-    from .solvers import Estimate, get_method
-
-    try:
-        refit: Any = get_method("paper").fit(est.window, est.stem)
-    except Exception:  # the figure is a courtesy; the evaluation stands without it
+def plot_learning_curve(evaluation: Evaluation, path: str | Path) -> Path | None:
+    """``learning_curve.png``: held and failed median errors against labelled picks."""
+    if evaluation.cv is None or "learning_curve" not in evaluation.cv:
         return None
-    return refit if isinstance(refit, Estimate) else None
+    lc = evaluation.cv["learning_curve"]
+    fig = _figure(6.0, 4.0)
+    ax = fig.add_subplot()
+    n = [p["labelled_picks"] for p in lc["points"]]
+    for outcome, label, colour in (("success", "held", "tab:blue"),
+                                   ("failed", "failed", "tab:red")):
+        mean = [np.nan if p[f"{outcome}_median_loc_err_cm_mean"] is None
+                else p[f"{outcome}_median_loc_err_cm_mean"] for p in lc["points"]]
+        std = [p[f"{outcome}_median_loc_err_cm_std"] for p in lc["points"]]
+        ax.errorbar(n, mean, yerr=[0.0 if s is None or not np.isfinite(s) else s for s in std],
+                    marker="o", capsize=3, color=colour, label=f"{label}, calibrated")
+        base = lc["uncalibrated"][f"{outcome}_median_loc_err_cm"]
+        if base is not None and np.isfinite(base):
+            ax.axhline(base, color=colour, linestyle="--", linewidth=1,
+                       label=f"{label}, uncalibrated")
+    ax.set_xscale("log")
+    ax.set_xticks(n, [f"{v:.0f}" for v in n])
+    ax.minorticks_off()
+    ax.set_xlabel("labelled (probed) picks calibrated on")
+    ax.set_ylabel("median localization error [cm]")
+    ax.set_title(f"Learning curve, {evaluation.cv['k']}-fold cross-validated "
+                 f"(mean ± std over folds)")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    out = Path(path)
+    _save(fig, out)
+    return out
+

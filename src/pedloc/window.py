@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._typing import Array
 from .config import SignalConfig
 from .errors import DataError, FitError
 from .frames import invert, transform_points, wrench_world_from_sensor
@@ -36,8 +37,6 @@ __all__ = [
     "still_reference",
     "window_end",
 ]
-
-Array = NDArray[np.float64]
 
 #: Seconds at the start of a recording taken as the still hand's reference position.
 REFERENCE_S = 0.1

@@ -29,7 +29,7 @@ from ..io.atomic import check_interrupted
 from ..solvers import DEFAULT_METHOD, get_method
 from .run import Evaluation, PickResult, _fit_all, failed_result, scored_result
 
-__all__ = ["LEARNING_CURVE_SIZES", "cv_folds", "evaluate_cv", "plot_learning_curve"]
+__all__ = ["LEARNING_CURVE_SIZES", "cv_folds", "evaluate_cv"]
 
 #: Labelled picks per calibration on the learning curve (and then all but the fold).
 LEARNING_CURVE_SIZES = (5, 10, 20, 40)
@@ -217,39 +217,3 @@ def _nanmean(x: np.ndarray) -> float:
 def _nanstd(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     return float(x.std(ddof=1)) if x.size > 1 else float("nan")
-
-
-def plot_learning_curve(evaluation: Evaluation, path: str | Path) -> Path | None:
-    """``learning_curve.png``: held and failed median errors against labelled picks."""
-    if evaluation.cv is None or "learning_curve" not in evaluation.cv:
-        return None
-    from ..plots import _figure, _save
-
-    lc = evaluation.cv["learning_curve"]
-    fig = _figure(6.0, 4.0)
-    ax = fig.add_subplot()
-    n = [p["labelled_picks"] for p in lc["points"]]
-    for outcome, label, colour in (("success", "held", "tab:blue"),
-                                   ("failed", "failed", "tab:red")):
-        mean = [np.nan if p[f"{outcome}_median_loc_err_cm_mean"] is None
-                else p[f"{outcome}_median_loc_err_cm_mean"] for p in lc["points"]]
-        std = [p[f"{outcome}_median_loc_err_cm_std"] for p in lc["points"]]
-        ax.errorbar(n, mean, yerr=[0.0 if s is None or not np.isfinite(s) else s for s in std],
-                    marker="o", capsize=3, color=colour, label=f"{label}, calibrated")
-        base = lc["uncalibrated"][f"{outcome}_median_loc_err_cm"]
-        if base is not None and np.isfinite(base):
-            ax.axhline(base, color=colour, linestyle="--", linewidth=1,
-                       label=f"{label}, uncalibrated")
-    ax.set_xscale("log")
-    ax.set_xticks(n, [f"{v:.0f}" for v in n])
-    ax.minorticks_off()
-    ax.set_xlabel("labelled (probed) picks calibrated on")
-    ax.set_ylabel("median localization error [cm]")
-    ax.set_title(f"Learning curve, {evaluation.cv['k']}-fold cross-validated "
-                 f"(mean ± std over folds)")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    out = Path(path)
-    _save(fig, out)
-    return out
-

@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +29,9 @@ import numpy as np
 
 from ..io import OUTCOMES
 from ..provenance import provenance
+from ..records import estimate_fields, window_fields
 from .metrics import METRICS, PAPER, describe, student_t_test
-from .run import Evaluation, PickResult
+from .results import Evaluation, PickResult
 
 __all__ = [
     "ESTIMATE_COLUMNS",
@@ -74,6 +75,12 @@ def csv_cell(value: float | int | None) -> str:
     return repr(v) if math.isfinite(v) else ""
 
 
+#: The columns of a pick's fit, empty unless the pick is ``ok`` (SPEC.md).
+_FIT_COLUMNS = ("x", "y", "z", "x_s0", "y_s0", "z_s0", "final_mse", "runtime_s", "iterations",
+                "restarts", "converged", "radius95_cm", "quality",
+                "dir_x", "dir_y", "dir_z", "dir_x_s0", "dir_y_s0", "dir_z_s0", "dir_radius95_deg")
+
+
 def estimate_row(result: PickResult) -> dict[str, str]:
     """One ``estimates.csv`` row: empty cells where a value does not apply (the estimate's
     coordinates and fit columns of a pick that is not ``ok``, SPEC.md)."""
@@ -82,48 +89,40 @@ def estimate_row(result: PickResult) -> dict[str, str]:
     row.update(trial=result.trial.name, outcome=result.outcome, method=result.method,
                status=result.status, message=result.message)
     if win is not None:
-        a0 = win.fruit0_w
-        row.update(n_samples=csv_cell(win.n_samples), window_start_s=csv_cell(win.start_s),
-                   window_end_s=csv_cell(win.end_s), window_duration_s=csv_cell(win.duration_s),
-                   a0_x=csv_cell(a0[0]), a0_y=csv_cell(a0[1]), a0_z=csv_cell(a0[2]))
+        row.update({k: csv_cell(v) for k, v in window_fields(win).items()})
     if est is not None and result.ok:
-        p, s0 = est.position_w, est.position_s0
-        row.update(
-            x=csv_cell(p[0]), y=csv_cell(p[1]), z=csv_cell(p[2]),
-            x_s0=csv_cell(s0[0]), y_s0=csv_cell(s0[1]), z_s0=csv_cell(s0[2]),
-            final_mse=csv_cell(est.final_mse), runtime_s=csv_cell(est.runtime_s),
-            iterations=csv_cell(est.iterations), restarts=csv_cell(est.restarts),
-            converged=csv_cell(bool(est.converged)),
-            radius95_cm=csv_cell(est.radius95_cm), quality=csv_cell(est.quality),
-            loc_err_cm=csv_cell(result.loc_err_cm), orient_err_deg=csv_cell(result.orient_err_deg),
-        )
-        # the stem's direction (r_a0 to r_O) in {W} and {S0}, and its 95 % angular radius
-        for suffix, u in (("", est.stem_direction_w), ("_s0", est.stem_direction_s0)):
-            row.update({f"dir_{a}{suffix}": csv_cell(v) for a, v in zip("xyz", u, strict=True)})
-        row["dir_radius95_deg"] = csv_cell(est.direction_radius95_deg)
+        fields = estimate_fields(est)
+        row.update({k: csv_cell(fields[k]) for k in _FIT_COLUMNS},
+                   loc_err_cm=csv_cell(result.loc_err_cm),
+                   orient_err_deg=csv_cell(result.orient_err_deg))
     return row
 
 
-def write_estimates_csv(evaluation: Evaluation, path: str | Path) -> Path:
-    """Write ``estimates.csv``: one row per trial, in ``trials.csv`` order."""
-    path = Path(path)
-    columns = list(ESTIMATE_COLUMNS)
-    streamed = any(r.estimate is not None and "stream" in r.estimate.details
-                   for r in evaluation.results)
-    if streamed:                         # evaluate --stream: the streaming figures follow
-        from .stream import STREAM_COLUMNS, stream_row
+def write_estimates_csv(evaluation: Evaluation, path: str | Path, *,
+                        extra_columns: Sequence[str] = (),
+                        extra_cells: Callable[[PickResult], Mapping[str, str]] | None = None,
+                        ) -> Path:
+    """Write ``estimates.csv``: one row per trial, in ``trials.csv`` order.
 
-        columns += STREAM_COLUMNS
+    `extra_columns` follow :data:`ESTIMATE_COLUMNS`, filled by `extra_cells` (one result's
+    cells by column; ``evaluate --stream`` adds its streaming figures this way). An
+    evaluation cross-validated by ``evaluate --cv K`` adds ``fold`` (1 to K), the fold each
+    pick was held out in.
+    """
+    path = Path(path)
+    columns = [*ESTIMATE_COLUMNS, *extra_columns]
     folds = None if evaluation.cv is None else evaluation.cv["folds"]
-    if folds is not None:                # evaluate --cv K: the fold each pick was held out in
+    if folds is not None:
         columns.append("fold")
     with path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
         writer.writeheader()
         for result in evaluation.results:
             row = estimate_row(result)
-            if streamed:
-                row.update(stream_row(result))
+            if extra_columns:
+                row.update(dict.fromkeys(extra_columns, ""))
+                if extra_cells is not None:
+                    row.update(extra_cells(result))
             if folds is not None:
                 row["fold"] = str(folds[result.trial.name] + 1)
             writer.writerow(row)

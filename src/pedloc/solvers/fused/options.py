@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ...constants import STANDARD_GRAVITY_M_S2
 from ...errors import ConfigError
 from .layout import BLOCKS
 
@@ -135,7 +136,7 @@ class FusedOptions:
     end_bending_sigma_nm_rad: float = 0.0
     end_friction_sigma_nm: float = 0.02
     stem_length_m: float = 0.025
-    gravity_w: tuple[float, float, float] = (0.0, 0.0, -9.80665)
+    gravity_w: tuple[float, float, float] = (0.0, 0.0, -STANDARD_GRAVITY_M_S2)
     max_iterations: int = 2
     scale_iterations: int = 2
     model_steps: int = 1

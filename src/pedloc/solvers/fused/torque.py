@@ -34,16 +34,14 @@ functions here write it as the formula reads.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..._typing import Array
 from .arrays import cross, dot
 from .context import Context
 from .layout import GRAVITY_SHIFT, LINE_DRIFT, LINE_SHIFT, R_O
 
 __all__ = ["end_moments", "errors_in_variables", "meeting_points", "moment_residuals",
            "residuals"]
-
-Array = NDArray[np.float64]
 
 
 def meeting_points(x: Array, ctx: Context) -> Array:

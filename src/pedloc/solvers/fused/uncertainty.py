@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import erf
 
+from ..._typing import Array
 from .arrays import TINY, diagonal, eigvalsh, solve, vecdot
 from .context import Context
 from .gauss_newton import Step, normal_equations
@@ -45,8 +46,6 @@ from .options import FusedOptions
 
 __all__ = ["CHI2_2_95", "CHI2_3_95", "Uncertainty", "chi2_3_cdf", "direction_radius95_deg",
            "uncertainty"]
-
-Array = NDArray[np.float64]
 
 #: The chi-square(3) 95 % quantile.
 CHI2_3_95 = 7.814727903251178
