@@ -11,7 +11,9 @@ from pedloc.frames import matrix_to_quat, rpy_to_matrix
 
 #: The example recordings kept in the repository (``examples/`` at its root, also used by
 #: the README's examples); every test and bench script finds them through these names.
-EXAMPLES_ROOT = Path(__file__).resolve().parents[1] / "examples"
+#: The repository's root folder (its README, its examples).
+REPO_ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES_ROOT = REPO_ROOT / "examples"
 #: Nine picks from a proxy orchard, in every recording form pedloc reads.
 EXAMPLES = EXAMPLES_ROOT / "proxy_picks"
 #: One noiseless pick on which the paper method once stopped early.

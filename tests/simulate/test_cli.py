@@ -14,6 +14,8 @@ from pedloc.simulate import DEFAULTS, SimParams
 from pedloc.simulate.cli import add_arguments, params_from_args, run
 from pedloc.simulate.params import option_name
 
+from ..conftest import REPO_ROOT
+
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pedloc simulate")
@@ -125,7 +127,7 @@ def test_demo_with_the_paper_proxy_preset(tmp_path: Path, capsys: pytest.Capture
 
 def _readme_orchard_options() -> set[str]:
     """The options of the README's ``--preset orchard`` table, as SimParams fields."""
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    readme = (REPO_ROOT / "README.md").read_text()
     table = readme.split("| option | orchard | source (PHYSICS.md) |", 1)[1].split("\n\n", 1)[0]
     names: set[str] = set()
     for row in table.splitlines()[2:]:
