@@ -41,6 +41,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from ._typing import Array
 from .api import calibrated_options
 from .config import Config
 from .errors import ConfigError, DataError, PedlocError
@@ -69,7 +70,6 @@ from .window import (
 
 __all__ = ["STOP_CONSECUTIVE", "EventKind", "State", "StreamEvent", "StreamingLocalizer"]
 
-Array = NDArray[np.float64]
 #: One sample's vector: a sequence of floats or a 1-d array.
 Vector = Sequence[float] | NDArray[np.floating[Any]]
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from .._typing import Array
 from ..config import Config
 from ..solvers.fused.arrays import solve
 from ..window import Window
@@ -36,7 +37,6 @@ from .residuals import (
 
 __all__ = ["Calibration", "CalibrationOptions", "calibrate_windows"]
 
-Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix, csr_matrix
 
+from .._typing import Array
 from ..solvers.fused.layout import BLOCKS
 from ..window import Window
 
@@ -66,7 +67,6 @@ __all__ = ["EFFECTIVE_SAMPLES", "N_GLOBAL", "N_LOCAL", "CalibrationData", "Layou
            "Priors", "block_scales", "calibration_data", "jacobian", "residuals",
            "robust_rows", "rows_per_pick"]
 
-Array = NDArray[np.float64]
 
 #: Bins per window (means of consecutive samples).
 MAX_BINS = 12
