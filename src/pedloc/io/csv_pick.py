@@ -39,6 +39,15 @@ _ARROW_BLOCK_BYTES = 4 << 20
 _CSV_BLOCK_ROWS = 65536
 
 
+def _unreadable(path: Path, exc: OSError) -> DataError:
+    """The one-line ``unreadable`` error for a CSV file that cannot be opened."""
+    if isinstance(exc, FileNotFoundError):
+        return DataError(f"{path}: no such file", status="unreadable")
+    if isinstance(exc, IsADirectoryError):
+        return DataError(f"{path}: is a directory, expected a CSV file", status="unreadable")
+    return DataError(f"{path}: cannot be read ({exc.strerror})", status="unreadable")
+
+
 def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
     """Header and rows of a CSV file, with one-line errors for unreadable files.
 
@@ -49,12 +58,8 @@ def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
     """
     try:
         raw = path.read_bytes()
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file", status="unreadable") from None
-    except IsADirectoryError:
-        raise DataError(f"{path}: is a directory, expected a CSV file", status="unreadable") from None
     except OSError as exc:
-        raise DataError(f"{path}: cannot be read ({exc.strerror})", status="unreadable") from None
+        raise _unreadable(path, exc) from None
     if b"\x00" in raw:
         raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
     try:
@@ -84,12 +89,8 @@ def _check_text(path: Path) -> None:
     """
     try:
         stream = path.open("rb")
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file", status="unreadable") from None
-    except IsADirectoryError:
-        raise DataError(f"{path}: is a directory, expected a CSV file", status="unreadable") from None
     except OSError as exc:
-        raise DataError(f"{path}: cannot be read ({exc.strerror})", status="unreadable") from None
+        raise _unreadable(path, exc) from None
     bad_byte: int | None = None
     carry = b""  # a UTF-8 sequence cut by the block's end
     offset = 0  # of the block's first byte in the file
