@@ -18,6 +18,7 @@ import sys
 import tempfile
 import tracemalloc
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         (windows, stems), mib = peak_mib(read_all)
         rows.append(("read + window", mib))
         for name, method in METHODS.items():
-            _, mib = peak_mib(lambda m=method: m.fit_batch(windows, stems))
+            _, mib = peak_mib(partial(method.fit_batch, windows, stems))
             rows.append((f"fit_batch, {name}", mib))
     print(f"{n} picks, {sum(w.n_samples for w in windows)} window samples")
     print(f"{'stage':<22} {'peak MiB':>9} {'KiB/pick':>9}")

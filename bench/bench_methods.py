@@ -175,13 +175,13 @@ def bench(name: str, root: Path, methods: list[str]) -> list[Row]:
         if method == "paper":   # its batch is a loop of single fits: reuse their times
             single = np.array([e.runtime_s for e in batch])
         else:
-            single = []
+            laps: list[float] = []
             gc.collect()
             for w, s in zip(windows, stems, strict=True):
                 t = time.perf_counter()
                 solver.fit(w, s)
-                single.append(time.perf_counter() - t)
-            single = np.array(single)
+                laps.append(time.perf_counter() - t)
+            single = np.array(laps)
         loc, ang = errors(batch, windows, probes)
         quality = np.array([np.nan if e.quality is None else e.quality for e in batch])
         rated = np.isfinite(quality).all()

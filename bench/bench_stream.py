@@ -51,7 +51,7 @@ import numpy as np
 import pedloc
 from pedloc.simulate import simulate_dataset
 from pedloc.simulate.params import preset_params
-from pedloc.stream import StreamingLocalizer
+from pedloc.stream import StreamEvent, StreamingLocalizer
 
 RADII_CM = (1.0, 2.0, 3.0)
 #: Timed passes per pick (each push and fit timed at its least).
@@ -105,9 +105,11 @@ def _joint_rows(path: Path) -> list[tuple]:
                     data[:, 7:13].tolist(), strict=True))
 
 
-def _push_all(loc: StreamingLocalizer, rows: list[tuple], joints: bool) -> tuple[np.ndarray, list]:
+def _push_all(loc: StreamingLocalizer, rows: list[tuple], joints: bool
+              ) -> tuple[np.ndarray, list[StreamEvent]]:
     push = loc.push_joints if joints else loc.push
-    times, events = [], []
+    times: list[float] = []
+    events: list[StreamEvent] = []
     clock = CLOCK
     for row in rows:
         t0 = clock()

@@ -60,7 +60,8 @@ def dump(out: str, roots: list[str], method: str) -> None:
                 arrays[f"{k}/{tag}/{name}"] = np.array(
                     [np.nan if getattr(e, name) is None else getattr(e, name) for e in group],
                     dtype=float)
-    np.savez(out, **arrays)
+    # (numpy's stub reads any key of a dict as maybe its allow_pickle flag)
+    np.savez(out, **arrays)  # type: ignore[arg-type]
     print(f"{out}: {len(roots)} datasets from {pedloc.__file__}")
 
 

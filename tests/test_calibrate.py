@@ -207,7 +207,9 @@ def test_the_calibration_jacobian_matches_finite_differences(
 def test_a_probe_typo_is_down_weighted_and_cannot_drag_it(tmp_path: Path,
                                                           known_errors: Path) -> None:
     ds = read_dataset(known_errors)
-    bad = dataclasses.replace(ds.trials[2], probe_w=ds.trials[2].probe_w + [0.05, 0.0, 0.0])
+    probe = ds.trials[2].probe_w
+    assert probe is not None, "the known-errors set probes every trial"
+    bad = dataclasses.replace(ds.trials[2], probe_w=probe + [0.05, 0.0, 0.0])
     typo = dataclasses.replace(ds, trials=(*ds.trials[:2], bad, *ds.trials[3:]))
     cal, _ = calibrate_dataset(typo)
     assert [name for name, _, _ in cal.down_weighted()] == [bad.name]

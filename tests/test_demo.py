@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from pedloc.cli import main
@@ -9,7 +11,7 @@ from pedloc.demo import demo_methods, run_demo
 from pedloc.errors import ConfigError
 
 
-def test_small_demo_writes_and_compares(tmp_path):
+def test_small_demo_writes_and_compares(tmp_path: Path) -> None:
     lines: list[str] = []
     result = run_demo(tmp_path / "demo", seed=3, n_success=6, n_failed=3, progress=False,
                       figures=False, echo=lines.append)
@@ -31,7 +33,7 @@ def test_small_demo_writes_and_compares(tmp_path):
              figures=False, echo=lines.append)
 
 
-def test_demo_refuses_a_foreign_dataset_folder(tmp_path):
+def test_demo_refuses_a_foreign_dataset_folder(tmp_path: Path) -> None:
     (tmp_path / "demo" / "dataset").mkdir(parents=True)
     (tmp_path / "demo" / "dataset" / "data.csv").write_text("mine")
     with pytest.raises(ConfigError, match=r"not a pedloc output \(first: dataset/data.csv\)"):
@@ -39,10 +41,11 @@ def test_demo_refuses_a_foreign_dataset_folder(tmp_path):
     assert (tmp_path / "demo" / "dataset" / "data.csv").read_text() == "mine"
 
 
-def test_demo_command(capsys, tmp_path, monkeypatch):
+def test_demo_command(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                      monkeypatch: pytest.MonkeyPatch) -> None:
     import pedloc.demo
 
-    calls = {}
+    calls: dict[str, object] = {}
     real = pedloc.demo.run_demo
 
     def small(out_dir, **kw):
@@ -59,7 +62,8 @@ def test_demo_command(capsys, tmp_path, monkeypatch):
     assert (tmp_path / "pedloc-demo" / "paper" / "optimization_path.png").is_file()
 
 
-def test_demo_compares_two_methods_when_the_default_is_another(tmp_path, monkeypatch):
+def test_demo_compares_two_methods_when_the_default_is_another(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import pedloc.demo
     from pedloc.solvers import METHODS
 

@@ -12,7 +12,7 @@ import pedloc
 from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
 from pedloc.simulate import SimParams, simulate_dataset
-from pedloc.stream import STOP_CONSECUTIVE, StreamingLocalizer, push_pick
+from pedloc.stream import STOP_CONSECUTIVE, StreamEvent, StreamingLocalizer, push_pick
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,8 @@ def test_pose_pushes_pass_the_states_and_end_on_the_batch_window(sim: pedloc.Dat
     path, data = _csv(sim, 0)
     batch = pedloc.localize(path, sim.config)
     loc = StreamingLocalizer(sim.config)
-    states, events = [], []
+    states: list[str] = []
+    events: list[StreamEvent] = []
     for row in data:
         events.extend(loc.push(row[0], row[1:4], row[4:7], row[7:10], row[10:14]))
         states.append(loc.state)
@@ -61,6 +62,7 @@ def test_pose_pushes_pass_the_states_and_end_on_the_batch_window(sim: pedloc.Dat
     assert events[-1].index == w.end_index
     assert events[-1].force_n >= sim.config.signal.tension_threshold
     assert loc.final is events[-1].estimate
+    assert loc.final is not None, "a threshold event leaves the final estimate"
     assert np.linalg.norm(loc.final.position_w - batch.position_w) <= 1e-4
     assert loc.final.window.n_samples == w.n_samples
     # running estimates at 20 Hz of stamps, each on the window so far
@@ -69,12 +71,14 @@ def test_pose_pushes_pass_the_states_and_end_on_the_batch_window(sim: pedloc.Dat
     stamps = np.array([e.stamp_s for e in running])
     # (the first may come early: when the hand's motion is first seen, some way into the pull)
     assert np.diff(stamps)[1:] == pytest.approx(0.05, abs=0.005)
+    radii: list[float] = []
     for e in running:
         assert e.estimate is not None
         assert e.estimate.window.end_index == e.index
         assert e.estimate.radius95_cm is not None
         assert e.estimate.quality is not None
-    assert running[-1].estimate.radius95_cm < running[0].estimate.radius95_cm
+        radii.append(e.estimate.radius95_cm)
+    assert radii[-1] < radii[0]
 
 
 def _same_as_batch(pick: pedloc.Pick, config: pedloc.Config, **kw: object) -> pedloc.Estimate:
@@ -83,6 +87,7 @@ def _same_as_batch(pick: pedloc.Pick, config: pedloc.Config, **kw: object) -> pe
     loc = StreamingLocalizer(config, **kw)  # type: ignore[arg-type]
     kinds = [e.kind for e in push_pick(loc, pick)]
     assert kinds[-1] == "threshold", loc.message
+    assert loc.final is not None, "a threshold event leaves the final estimate"
     w, got = batch.window, loc.final.window
     assert (got.start_index, got.end_index) == (w.start_index, w.end_index)
     assert got.saturated_index == w.saturated_index
@@ -156,6 +161,7 @@ def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> Non
     loc = StreamingLocalizer(sim.config, "paper")
     kinds = [e.kind for e in push_pick(loc, pick)]
     assert kinds == ["still", "pull_start", "threshold"]
+    assert loc.final is not None, "a threshold event leaves the final estimate"
     assert np.linalg.norm(loc.final.position_w - batch.position_w) <= 1e-4
 
 
@@ -229,6 +235,8 @@ def test_early_stop_comes_before_the_threshold_on_a_sure_estimate(sim: pedloc.Da
     assert running[-1].estimate is stop.estimate
     assert STOP_CONSECUTIVE == 2
     for e in running[-2:]:
+        assert e.estimate is not None, "an estimate event carries its estimate"
+        assert e.estimate.radius95_cm is not None
         assert e.estimate.radius95_cm < 25.0
         assert e.force_n >= 1.0
     # nothing is taken after the stop

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 import pytest
@@ -50,3 +51,17 @@ def default_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Sim
 def default_result(default_dataset: tuple[Path, SimResult]) -> SimResult:
     """The reference dataset in memory."""
     return default_dataset[1]
+
+
+class Counts(TypedDict, total=False):
+    """How many picks to simulate, and from which seed."""
+
+    n_success: int
+    n_failed: int
+    seed: int
+
+
+class QuietCounts(Counts, total=False):
+    """Counts and seed, and whether to show progress."""
+
+    progress: bool

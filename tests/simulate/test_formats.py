@@ -17,6 +17,8 @@ from pedloc.simulate import simulate_dataset
 from pedloc.simulate.formats import FORMATS, expand_formats
 from pedloc.window import Window
 
+from .conftest import QuietCounts
+
 N_SUCCESS, N_FAILED = 10, 4  # 14 picks: every one of the 14 forms once
 
 
@@ -25,6 +27,7 @@ def _estimates(path: Path, method: str) -> dict[str, np.ndarray]:
     out = {}
     for r in ev.results:
         assert r.status == "ok", (r.trial.name, r.status, r.message)
+        assert r.estimate is not None, "an ok result holds its estimate"
         out[r.trial.name] = r.estimate.position_w
     return out
 
@@ -32,7 +35,7 @@ def _estimates(path: Path, method: str) -> dict[str, np.ndarray]:
 @pytest.fixture(scope="module")
 def twins(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("twins")
-    kw = {"n_success": N_SUCCESS, "n_failed": N_FAILED, "seed": 5, "progress": False}
+    kw: QuietCounts = {"n_success": N_SUCCESS, "n_failed": N_FAILED, "seed": 5, "progress": False}
     simulate_dataset(root / "csv", **kw)
     simulate_dataset(root / "mixed", formats=("all",), **kw)
     simulate_dataset(root / "mixed_slow_pose", formats=("all",), pose_every=4, **kw)

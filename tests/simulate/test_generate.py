@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,7 +15,7 @@ import pedloc
 from pedloc.errors import ConfigError
 from pedloc.simulate import PAPER, SimParams, SimResult, simulate_dataset, simulate_picks
 
-from .conftest import config_for, paper_errors_cm, to_pick
+from .conftest import Counts, config_for, paper_errors_cm, to_pick
 
 IDEAL = SimParams().idealised()
 
@@ -51,7 +53,7 @@ def _median_error_cm(params: SimParams, seed: int = 7) -> float:
     ids=["grasp softness", "branch compliance", "wrong nominal stiffness"],
 )
 def test_each_violation_alone_degrades_the_paper_method(
-    name: str, mild: object, strong: object
+    name: str, mild: Any, strong: Any   # each the type of the field it sets
 ) -> None:
     """Dialled up alone on ideal data (same seed, same geometry), a violation moves the error up."""
     e0 = _median_error_cm(IDEAL)
@@ -92,10 +94,10 @@ def test_failures_localise_worse_than_successes(default_result: SimResult) -> No
 
 def test_same_seed_same_files_different_seed_different(tmp_path: Path) -> None:
     """Reproducible bit for bit: same seed, identical files; another seed, other files."""
-    kwargs = {"n_success": 3, "n_failed": 2, "progress": False}
-    a = simulate_dataset(tmp_path / "a", seed=4, **kwargs)
-    simulate_dataset(tmp_path / "b", seed=4, **kwargs)
-    simulate_dataset(tmp_path / "c", seed=5, **kwargs)
+    simulate = partial(simulate_dataset, n_success=3, n_failed=2, progress=False)
+    a = simulate(tmp_path / "a", seed=4)
+    simulate(tmp_path / "b", seed=4)
+    simulate(tmp_path / "c", seed=5)
     files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
     assert len(files) == 5 + len(a.picks)  # with the manifest
     for rel in files:
@@ -177,7 +179,7 @@ def test_bad_parameters_name_the_option(kwargs: dict[str, object], message: str)
     ({"seed": -3}, r"--seed: expected a non-negative integer, found -3"),
     ({"n_success": 0, "n_failed": 0}, r"nothing to simulate"),
 ])
-def test_bad_counts_are_refused(kwargs: dict[str, int], message: str) -> None:
+def test_bad_counts_are_refused(kwargs: Counts, message: str) -> None:
     """Counts and seed are checked at the front door."""
     with pytest.raises(ConfigError, match=message):
         simulate_picks(progress=False, **kwargs)

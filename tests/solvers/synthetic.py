@@ -93,7 +93,7 @@ def make_window(
     rots = np.broadcast_to(rot, (n, 3, 3)).copy()
     fruit_nominal = sensor_pos + FRUIT_IN_SENSOR @ rot.T
     return Window(
-        stamp_s=np.arange(n) * dt,
+        stamp_s=np.arange(n, dtype=float) * dt,
         force_w=force,
         torque_w=torque,
         fruit_w=fruit_nominal,

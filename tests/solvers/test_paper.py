@@ -92,6 +92,7 @@ def test_unknown_option_is_named() -> None:
 
 
 def test_good_options_are_accepted() -> None:
+    # numpy integers pass the check, though the annotation names int alone
     opts = PaperOptions(initial_offset_m=(0, 0, 2e-3), relative_ftol=1e-8, target_mse=0,
-                        max_restarts=np.int64(0), max_iterations=50)
+                        max_restarts=np.int64(0), max_iterations=50)  # type: ignore[arg-type]
     assert opts.max_restarts == 0

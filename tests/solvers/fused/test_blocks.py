@@ -5,6 +5,8 @@ finite differences of the plain residuals), and the errors-in-variables terms.""
 from __future__ import annotations
 
 from collections.abc import Callable
+from types import ModuleType
+from typing import TypedDict, Unpack
 
 import numpy as np
 import pytest
@@ -32,13 +34,35 @@ from pedloc.solvers.fused.layout import (
 from ..synthetic import R_O as TRUE_R_O
 from ..synthetic import STEM, make_window, stem_direction
 
-NOISY = dict(force_noise_n=0.05, torque_noise_nm=0.003)
+
+class Moments(TypedDict, total=False):
+    """The torque block's end-moment options."""
+
+    end_bending_sigma_nm_rad: float
+    end_friction_sigma_nm: float
+
+
+class SetupOptions(Moments, total=False):
+    """The options the tests below set on :class:`FusedOptions`."""
+
+    eiv_curvature: float
+
+
+class Noise(TypedDict):
+    """The sensor noise of the picks below."""
+
+    force_noise_n: float
+    torque_noise_nm: float
+
+
+NOISY: Noise = {"force_noise_n": 0.05, "torque_noise_nm": 0.003}
 #: The torque block's end-moment nuisances on (PHYSICS.md's magnitudes).
-MOMENTS = dict(end_bending_sigma_nm_rad=0.3, end_friction_sigma_nm=0.05)
+MOMENTS: Moments = {"end_bending_sigma_nm_rad": 0.3, "end_friction_sigma_nm": 0.05}
 WITH_AND_WITHOUT_MOMENTS = pytest.mark.parametrize("moments", [{}, MOMENTS])
 
 
-def _setup(angle: float, seed: int = 0, **options: object) -> tuple[Context, np.ndarray]:
+def _setup(angle: float, seed: int = 0,
+           **options: Unpack[SetupOptions]) -> tuple[Context, np.ndarray]:
     """A noisy pick's context and a point off the start in every parameter."""
     window = make_window(angle_deg=angle, rng=np.random.default_rng(seed), **NOISY)
     ctx = prepare([window], [STEM], FusedOptions(**options))
@@ -89,7 +113,7 @@ def _gradient(f: Callable[[np.ndarray], float], x: np.ndarray, eps: float = 1e-7
 
 @WITH_AND_WITHOUT_MOMENTS
 @pytest.mark.parametrize("angle", [10.0, 70.0])
-def test_chi_squares_are_the_plain_residuals(angle: float, moments: dict) -> None:
+def test_chi_squares_are_the_plain_residuals(angle: float, moments: Moments) -> None:
     ctx, x = _setup(angle, **moments)
     chi2 = linearise(ctx, x).chi2[0]
     for block, f in _blocks(ctx, x).items():
@@ -99,7 +123,7 @@ def test_chi_squares_are_the_plain_residuals(angle: float, moments: dict) -> Non
 
 @WITH_AND_WITHOUT_MOMENTS
 @pytest.mark.parametrize("angle", [10.0, 70.0])
-def test_gauss_newton_normals_match_finite_differences(angle: float, moments: dict) -> None:
+def test_gauss_newton_normals_match_finite_differences(angle: float, moments: Moments) -> None:
     """J^T W J and J^T W r of every block are those of the plain residuals' Jacobian
     (with no errors-in-variables curvature; their gradient correction is the next test's)."""
     ctx, x = _setup(angle, eiv_curvature=0.0, **moments)
@@ -117,7 +141,7 @@ def test_gauss_newton_normals_match_finite_differences(angle: float, moments: di
 @WITH_AND_WITHOUT_MOMENTS
 @pytest.mark.parametrize("angle", [10.0, 70.0])
 def test_gradients_are_corrected_by_the_errors_in_variables_terms(angle: float,
-                                                                  moments: dict) -> None:
+                                                                  moments: Moments) -> None:
     """The torque and direction blocks' J^T W r is half the gradient of chi2 - E."""
     ctx, x = _setup(angle, **moments)
     _, g = block_normals(ctx, linearise(ctx, x))
@@ -125,9 +149,9 @@ def test_gradients_are_corrected_by_the_errors_in_variables_terms(angle: float,
     for block, module in ((TORQUE, torque), (DIRECTION, direction)):
         f = blocks[block]
 
-        def corrected(xi: np.ndarray, f: Callable = f, module: object = module) -> float:
+        def corrected(xi: np.ndarray, f: Callable = f, module: ModuleType = module) -> float:
             r = f(xi)
-            return float(r @ r - module.errors_in_variables(xi[None], ctx)[0])  # type: ignore[attr-defined]
+            return float(r @ r - module.errors_in_variables(xi[None], ctx)[0])
 
         expected = 0.5 * _gradient(corrected, x[0])
         scale = np.abs(expected).max()
@@ -197,8 +221,11 @@ def test_errors_in_variables_correction_removes_the_lines_bias() -> None:
         x = ctx.start.copy()
         x[0, R_O] = TRUE_R_O - window.fruit_w[0]
         g = block_normals(ctx, linearise(ctx, x))[1][0, TORQUE, R_O]
-        bias = 0.5 * _gradient(lambda xi, c=ctx: float(torque.errors_in_variables(xi[None], c)[0]),
-                               x[0])[R_O]
+
+        def eiv(xi: np.ndarray, c: Context = ctx) -> float:
+            return float(torque.errors_in_variables(xi[None], c)[0])
+
+        bias = 0.5 * _gradient(eiv, x[0])[R_O]
         corrected.append(g)
         raw.append(g + bias)
     u = stem_direction()

@@ -11,7 +11,7 @@ import pytest
 import pedloc
 from pedloc.errors import ConfigError
 from pedloc.model import mse
-from pedloc.solvers import METHODS, FusedOptions
+from pedloc.solvers import METHODS, CheckedMethod, Estimate, FusedOptions
 from pedloc.solvers.fused import CHI2_3_95, chi2_3_cdf
 from pedloc.solvers.fused.signal import flatten
 from pedloc.solvers.fused.spring import paper_mse, paper_terms
@@ -24,6 +24,16 @@ NOISE_ONLY = dict(fruit_offset_sigma_m=0.0, rest_length_sigma_m=0.0, rest_sigma_
                   stem_end_offset_sigma_m=0.0, gravity_shift_sigma_m=0.0,
                   line_drift_sigma_m=0.0, line_shift_sigma_m=0.0, stiffness_rel_sigma=0.0,
                   compliance_sigma_ratio=0.0, end_friction_sigma_nm=0.0)
+
+
+def _covariance(est: Estimate) -> np.ndarray:
+    assert est.covariance_w is not None, "the fused method always reports a covariance"
+    return est.covariance_w
+
+
+def _quality(est: Estimate) -> float:
+    assert est.quality is not None, "the fused method always reports a quality"
+    return est.quality
 
 
 @pytest.mark.parametrize("angle", [0.0, 45.0, 90.0])
@@ -61,7 +71,7 @@ def test_covariance_matches_spread_over_noise_draws(angle: float) -> None:
     ests = METHOD.fit_batch(windows, [STEM] * len(windows), **NOISE_ONLY)
     x = np.array([e.position_w for e in ests])
     spread = np.trace(np.cov(x.T))
-    predicted = np.mean([np.trace(e.covariance_w) for e in ests])
+    predicted = np.mean([np.trace(_covariance(e)) for e in ests])
     assert 1 / 1.5 < predicted / spread < 1.5
     assert np.linalg.norm(x.mean(axis=0) - R_O) < 1e-3
 
@@ -76,7 +86,7 @@ def test_torque_and_direction_share_the_force_noise() -> None:
     for blocks in [("torque", "rest"), ("direction", "rest"), ("torque", "direction", "rest")]:
         ests = METHOD.fit_batch(windows, [STEM] * len(windows), **NOISE_ONLY, blocks=blocks)
         x = np.array([e.position_w for e in ests])
-        ratios[blocks] = np.mean([np.trace(e.covariance_w) for e in ests]) / np.trace(np.cov(x.T))
+        ratios[blocks] = np.mean([np.trace(_covariance(e)) for e in ests]) / np.trace(np.cov(x.T))
     assert all(1 / 1.5 < r < 1.5 for r in ratios.values()), ratios
 
 
@@ -84,7 +94,7 @@ def test_default_covariance_holds_the_priors() -> None:
     """With the priors on, the uncertainty covers the fruit's place and l (a few mm)."""
     est = METHOD.fit(make_window(angle_deg=0.0, force_noise_n=0.05, torque_noise_nm=0.003,
                                  rng=np.random.default_rng(2)), STEM)
-    sigma_along = np.sqrt(stem_direction() @ est.covariance_w @ stem_direction())
+    sigma_along = np.sqrt(stem_direction() @ _covariance(est) @ stem_direction())
     assert 0.002 < sigma_along < 0.02
     widened = est.details["covariance_widened_w"]
     assert np.linalg.eigvalsh(widened - est.covariance_w).min() >= -1e-15
@@ -106,10 +116,10 @@ def test_parts_that_disagree_widen_the_radius() -> None:
     bent = dataclasses.replace(window, torque_w=window.torque_w + np.cross(shift, window.force_w))
     off = METHOD.fit(bent, STEM)
     assert off.details["parts_disagreement"] > 5 * est.details["parts_disagreement"]
-    fit_radius = 100 * np.sqrt(CHI2_3_95 * np.linalg.eigvalsh(off.covariance_w)[-1])
+    fit_radius = 100 * np.sqrt(CHI2_3_95 * np.linalg.eigvalsh(_covariance(off))[-1])
     error_cm = 100 * np.linalg.norm(off.position_w - R_O)
     assert off.radius95_cm > max(2 * fit_radius, error_cm)
-    assert off.quality < est.quality
+    assert _quality(off) < _quality(est)
 
 
 def test_converged_says_whether_the_cap_cut_the_fit_short() -> None:
@@ -124,14 +134,14 @@ def test_converged_says_whether_the_cap_cut_the_fit_short() -> None:
     bent = dataclasses.replace(window, torque_w=window.torque_w + np.cross(
         0.03 * shift / np.linalg.norm(shift), window.force_w))
     short = METHOD.fit(bent, STEM, max_iterations=1)
-    sigma = np.sqrt(np.linalg.eigvalsh(short.covariance_w)[-1])
+    sigma = np.sqrt(np.linalg.eigvalsh(_covariance(short))[-1])
     assert short.details["last_step_m"] > 0.5 * sigma
     assert not short.converged
     assert short.message.startswith("stopped at the cap of 1 Gauss–Newton step;")
     longer = METHOD.fit(bent, STEM, max_iterations=5)
     assert longer.converged
     assert longer.details["last_step_m"] < 0.5 * np.sqrt(
-        np.linalg.eigvalsh(longer.covariance_w)[-1])
+        np.linalg.eigvalsh(_covariance(longer))[-1])
 
 
 def test_batch_and_single_agree_to_1e9() -> None:
@@ -143,7 +153,7 @@ def test_batch_and_single_agree_to_1e9() -> None:
         s = METHOD.fit(w, STEM)
         np.testing.assert_allclose(b.position_w, s.position_w, rtol=0, atol=1e-9)
         np.testing.assert_allclose(b.position_s0, s.position_s0, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(b.covariance_w, s.covariance_w, rtol=1e-6, atol=1e-15)
+        np.testing.assert_allclose(_covariance(b), _covariance(s), rtol=1e-6, atol=1e-15)
         assert b.quality == pytest.approx(s.quality, abs=1e-9)
         # the MSE is steep in r_O: 1e-9 m of rounding (padded bins sum in another order,
         # through the end moments' 4x4 solve) moves it by a few 1e-9 of itself
@@ -174,7 +184,7 @@ def test_answer_is_a_smooth_function_of_the_data() -> None:
 def test_good_pick_gets_high_quality() -> None:
     est = METHOD.fit(make_window(angle_deg=45.0, force_noise_n=0.05, torque_noise_nm=0.003,
                                  rng=np.random.default_rng(1)), STEM)
-    assert est.quality > 0.9
+    assert _quality(est) > 0.9
 
 
 def test_force_that_barely_changes_is_located_within_its_radius() -> None:
@@ -194,7 +204,7 @@ def test_tiny_window_is_flagged() -> None:
     window = make_window(angle_deg=45.0, n=4, force_noise_n=0.05, torque_noise_nm=0.003,
                          rng=np.random.default_rng(4))
     est = METHOD.fit(window, STEM)
-    assert est.quality < 0.5
+    assert _quality(est) < 0.5
 
 
 def test_final_mse_and_spring_part_are_the_papers() -> None:
@@ -230,12 +240,14 @@ def test_bad_options_are_refused() -> None:
     with pytest.raises(ConfigError, match="max_iterations"):
         FusedOptions(max_iterations=0)
     with pytest.raises(ConfigError, match=r"max_bins = 96\.5: expected a non-negative integer"):
-        FusedOptions(max_bins=96.5)
+        FusedOptions(max_bins=96.5)  # type: ignore[arg-type]  # a float on purpose
     with pytest.raises(ConfigError, match="scale_iterations"):
-        FusedOptions(scale_iterations=2.0)
+        FusedOptions(scale_iterations=2.0)  # type: ignore[arg-type]  # a float on purpose
     with pytest.raises(ConfigError, match="hand_mass_kg"):
         FusedOptions(hand_mass_kg=True)
-    assert FusedOptions(max_bins=np.int64(64), hand_mass_kg=1).max_bins == 64
+    # numpy integers pass the check, though the annotation names int alone
+    numpy_int = FusedOptions(max_bins=np.int64(64), hand_mass_kg=1)  # type: ignore[arg-type]
+    assert numpy_int.max_bins == 64
 
 
 def test_cost_is_the_minimised_objective() -> None:
@@ -258,5 +270,7 @@ def test_the_registry_and_the_package_path_are_one_method() -> None:
     from pedloc.solvers.fused import FusedMethod
 
     # the registry holds every method behind the one checked front door
-    assert isinstance(METHODS["fused"].method, FusedMethod)
+    checked = METHODS["fused"]
+    assert isinstance(checked, CheckedMethod)
+    assert isinstance(checked.method, FusedMethod)
     assert FusedOptions is pedloc.solvers.FusedOptions

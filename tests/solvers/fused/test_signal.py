@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from pedloc.solvers.fused.arrays import cross, cross_rolled, dot
-from pedloc.solvers.fused.bins import bin_means, pack
+from pedloc.solvers.fused.bins import Packed, bin_means, pack
 from pedloc.solvers.fused.signal import Flat, flatten, robust_sigma
 from pedloc.solvers.fused.signal import acceleration as _acceleration
+from pedloc.window import Window
 
 from ..synthetic import STEM, make_window
 
@@ -158,7 +159,7 @@ def test_pack_batch_matches_single() -> None:
     windows = [make_window(angle_deg=a, n=n, force_noise_n=0.05, torque_noise_nm=0.003, rng=rng)
                for a, n in ((0.0, 90), (40.0, 130))]
 
-    def packed(ws: list) -> object:
+    def packed(ws: list[Window]) -> Packed:
         flat = flatten(ws, [STEM] * len(ws))
         bins = bin_means(flat, 0)
         means = np.stack((flat.force, flat.torque, flat.fruit, flat.pos))
