@@ -7,6 +7,7 @@ import pytest
 
 from pedloc.config import SignalConfig
 from pedloc.errors import DataError
+from pedloc.motion import pose_noise
 from pedloc.pick import make_pick
 from pedloc.window import (
     WindowError,
@@ -139,13 +140,12 @@ def test_start_found_through_white_pose_noise(sigma, accel):
 
 
 def test_pose_noise_level_is_measured_from_first_differences():
-    from pedloc.window import _pose_noise
-
     rng = np.random.default_rng(1)
     drift = np.linspace(0.0, 1e-3, 2000)[:, None] * np.array([1.0, 0.0, 0.0])
-    assert _pose_noise(drift + 3e-5 * rng.standard_normal((2000, 3))) == pytest.approx(
+    assert pose_noise(drift + 3e-5 * rng.standard_normal((2000, 3))) == pytest.approx(
         3e-5, rel=0.1)
-    assert _pose_noise(drift) == pytest.approx(0.0, abs=1e-12)
+    assert pose_noise(drift) == pytest.approx(0.0, abs=1e-12)
+    assert pose_noise(drift[:3] + 1.0) == 0.0     # too few samples to tell
 
 
 @pytest.mark.parametrize("pos_noise", [0.0, 5e-5])
