@@ -97,18 +97,20 @@ def test_console_script_runs():
 
 
 def test_the_version_is_defined_once():
+    """The build reads the version from the attribute pyproject.toml names; the package
+    and the CLI report that same one."""
+    import importlib
     import tomllib
     from pathlib import Path
 
     import pedloc
-    from pedloc._version import __version__
 
     pyproject = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml")
                               .read_text(encoding="utf-8"))
     assert "version" not in pyproject["project"]
     assert pyproject["project"]["dynamic"] == ["version"]
-    assert pyproject["tool"]["setuptools"]["dynamic"]["version"] == {
-        "attr": "pedloc._version.__version__"}
+    module, _, attr = pyproject["tool"]["setuptools"]["dynamic"]["version"]["attr"].rpartition(".")
+    __version__ = getattr(importlib.import_module(module), attr)
     assert pedloc.__version__ == __version__
     out = subprocess.run([sys.executable, "-m", "pedloc.cli", "--version"], capture_output=True,
                          text=True, check=True)
