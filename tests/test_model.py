@@ -12,6 +12,7 @@ from pedloc.model import (
     force_jacobian,
     mse,
     mse_and_gradient,
+    mse_batch,
     mse_gradient,
     predicted_force,
     residuals,
@@ -38,6 +39,30 @@ def test_mse_by_hand():
     measured = np.array([[0.0, 0.0, 6.32], [0.0, 1.0, 6.32]])
     # Residuals (0,0,0) and (0,1,0): MSE = (0 + 1) / 2.
     assert mse([0.0, 0.0, 0.09], fruit, measured, STEM) == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("n_picks", [1, 3])
+def test_mse_batch_is_each_picks_mse(n_picks):
+    """Picks of different lengths, stems and points, end to end: each pick's and point's
+    J is the plain :func:`mse` (the hand-computed case is the first pick's first point)."""
+    rng = np.random.default_rng(n_picks)
+    counts = np.array([2, 7, 1][:n_picks], dtype=np.intp)
+    fruit = [np.zeros((2, 3))] + [rng.normal(size=(c, 3)) * 0.05 for c in counts[1:]]
+    force = [np.array([[0.0, 0.0, 6.32], [0.0, 1.0, 6.32]])] + [
+        rng.normal(size=(c, 3)) * 3 for c in counts[1:]]
+    stems = [STEM] + [StemModel(stiffness=500.0 + 100 * j, rest_length=0.06 + 0.01 * j)
+                      for j in range(1, n_picks)]
+    points = 0.1 * rng.normal(size=(n_picks, 2, 3))
+    points[0, 0] = [0.0, 0.0, 0.09]
+    got = mse_batch(points, np.concatenate(fruit).T, np.concatenate(force).T, counts,
+                    np.array([s.stiffness for s in stems]),
+                    np.array([s.rest_length for s in stems]))
+    assert got.shape == (n_picks, 2)
+    assert got[0, 0] == pytest.approx(0.5, rel=1e-12)
+    for j in range(n_picks):
+        for q in range(2):
+            assert got[j, q] == pytest.approx(mse(points[j, q], fruit[j], force[j], stems[j]),
+                                              rel=1e-9, abs=1e-12)
 
 
 def _cloud(seed):

@@ -28,7 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from ._typing import Array
 
@@ -37,6 +37,7 @@ __all__ = [
     "force_jacobian",
     "mse",
     "mse_and_gradient",
+    "mse_batch",
     "mse_gradient",
     "predicted_force",
     "residuals",
@@ -94,6 +95,61 @@ def mse(r_o: ArrayLike, fruit_w: ArrayLike, force_w: ArrayLike, stem: StemModel)
     """J(r_O) = mean over samples of ‖e_t‖², N²."""
     e = residuals(r_o, fruit_w, force_w, stem)
     return float(np.einsum("ij,ij->", e, e) / e.shape[0])
+
+
+def mse_batch(points: Array, fruit: Array, force: Array, counts: NDArray[np.intp],
+              stiffness: Array, rest_length: Array, *, force_sq_sums: Array | None = None
+              ) -> Array:
+    r"""J at q points for each of m picks, in one pass over all their samples, shape
+    (m, q), N²: the :func:`mse` of every pick and point, for a solver that fits many.
+
+    With :math:`\rho_t = l/\lVert d_t\rVert`, each sample's squared residual is expanded as
+    :math:`\lVert e_t\rVert^2 = |F_t|^2 - 2k(1-\rho_t)\,F_t\cdot d_t
+    + k^2(\lVert d_t\rVert - l)^2`, so the first sum, which does not depend on the point,
+    is taken once for every point.
+
+    Parameters
+    ----------
+    points : ndarray, shape (m, q, 3)
+        Attachment points in {W}, q per pick, m.
+    fruit, force : ndarray, shape (3, N)
+        The fruit centre r_a,t (m) and the force (N) in {W}, component-major, the picks'
+        samples end to end (N = ``counts.sum()``).
+    counts : ndarray of int, shape (m,)
+        Each pick's number of samples (at least one).
+    stiffness, rest_length : ndarray, shape (m,)
+        Each pick's k (N/m) and l (m).
+    force_sq_sums : ndarray, shape (m,), optional
+        Each pick's :math:`\sum_t |F_t|^2`, if the caller has it.
+    """
+    single = counts.size == 1
+    starts = np.zeros(counts.size, dtype=np.intp)
+    if not single:
+        np.cumsum(counts[:-1], out=starts[1:])
+
+    def sums(a: Array) -> Array:                # (..., N) -> (..., m)
+        if single:
+            return np.asarray(a.sum(axis=-1, keepdims=True))
+        return np.asarray(np.add.reduceat(a, starts, axis=-1))
+
+    def per_sample(a: Array) -> Array:          # (..., m) -> (..., N)
+        return a if single else np.repeat(a, counts, axis=-1)
+
+    if force_sq_sums is None:
+        force_sq_sums = sums(np.einsum("kn,kn->n", force, force))
+    d = per_sample(points.transpose(2, 1, 0)) - fruit[:, None]        # (3, q, N) r - r_a,t
+    nd2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    ll = per_sample(rest_length)
+    # sum_t |e_t|^2 = sum |F|^2 - 2k sum (1 - l/|d|) F.d + k^2 sum (|d| - l)^2
+    nd = np.sqrt(np.maximum(nd2, 1e-18))
+    fd = force[0] * d[0] + force[1] * d[1] + force[2] * d[2]            # (q, N)
+    ext = nd - ll
+    np.multiply(fd, 1.0 - ll / nd, out=fd)
+    ext *= ext
+    s_fd, s_ext2 = sums(fd).T, sums(ext).T                            # (m, q)
+    kk = stiffness[:, None]
+    e2 = force_sq_sums[:, None] - 2.0 * kk * s_fd + kk * kk * s_ext2
+    return np.asarray(np.maximum(e2, 0.0) / counts[:, None])
 
 
 def force_jacobian(r_o: ArrayLike, fruit_w: ArrayLike, stem: StemModel) -> Array:

@@ -12,9 +12,7 @@ far enough that every sample is taut (the larger root of a quadratic per sample;
 where all are taut already).
 
 The MSE is over every raw sample (SPEC.md's ``final_mse``), one pass over the samples of
-all picks at once: with :math:`\rho_i = l/\lVert d_i\rVert`,
-:math:`\lVert e_i\rVert^2 = |F_i|^2 - 2k(1-\rho_i)\,F_i\cdot d_i + k^2(1-\rho_i)^2
-\lVert d_i\rVert^2`.
+all picks at once (:func:`pedloc.model.mse_batch`, next to the model it measures).
 """
 
 from __future__ import annotations
@@ -25,6 +23,7 @@ from functools import cached_property
 import numpy as np
 
 from ..._typing import Array
+from ...model import mse_batch
 from .arrays import TINY, matvec, solve
 from .signal import Flat
 
@@ -58,12 +57,22 @@ def paper_terms(flat: Flat) -> PaperTerms:
 
 def paper_mse(pt: PaperTerms, points: Array, *, taut: int | None = None
               ) -> tuple[Array, Array]:
-    """The paper's MSE (1/n) Σ‖F_i − k(|d_i| − l)d̂_i‖² at q points per pick, (m, q), N²;
-    `points` (m, q, 3) in {W}.
+    """The paper's MSE (1/n) Σ‖F_i − k(|d_i| − l)d̂_i‖² at q points per pick, (m, q), N²
+    (:func:`pedloc.model.mse_batch`); `points` (m, q, 3) in {W}.
 
     With ``taut = j``, point j is first moved along the mean force until every sample is
     taut (``|r - r_a,i| >= l``); the (possibly moved) points are returned too.
     """
+    flat = pt.flat
+    if taut is not None:
+        points = _taut(pt, points, taut)
+    return points, mse_batch(points, flat.fruit, flat.force, flat.counts, flat.k0, flat.l0,
+                             force_sq_sums=pt.nf2sum)
+
+
+def _taut(pt: PaperTerms, points: Array, j: int) -> Array:
+    """`points` with point j of each pick moved along its mean force just past the larger
+    root of |d_i + t f|^2 = l^2 over the slack samples (unchanged where all are taut)."""
     flat = pt.flat
     cnt = flat.counts
     single = cnt.size == 1
@@ -71,35 +80,19 @@ def paper_mse(pt: PaperTerms, points: Array, *, taut: int | None = None
     def per_sample(a: Array) -> Array:          # (..., m) -> (..., N)
         return a if single else np.repeat(a, cnt, axis=-1)
 
-    a, f = flat.fruit, flat.force
-    d = per_sample(points.transpose(2, 1, 0)) - a[:, None]            # (3, q, N) r - r_a,i
-    nd2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    d = per_sample(points[:, j].T) - flat.fruit                        # (3, N) r - r_a,i
     ll = per_sample(flat.l0)
-    if taut is not None:
-        slack = nd2[taut] - ll * ll
-        neg = slack < 0.0
-        if neg.any():
-            # move t along f: past the larger root of |d + t f|^2 = l^2 over the slack
-            # samples
-            fb = per_sample(pt.fbar.T)                                # (3, N)
-            dj = d[:, taut]
-            dfb = fb[0] * dj[0] + fb[1] * dj[1] + fb[2] * dj[2]
-            root = np.sqrt(np.maximum(dfb * dfb - slack, 0.0)) - dfb
-            t = np.maximum(flat.maxima(np.where(neg, root, -np.inf)) + _PUSH_M, 0.0)
-            points = points.copy()
-            points[:, taut] += t[:, None] * pt.fbar
-            dj += per_sample(t) * fb
-            nd2[taut] = dj[0] * dj[0] + dj[1] * dj[1] + dj[2] * dj[2]
-    # sum_i |e_i|^2 = sum |F|^2 - 2k sum (1 - l/|d|) F.d + k^2 sum (|d| - l)^2
-    nd = np.sqrt(np.maximum(nd2, 1e-18))
-    fd = f[0] * d[0] + f[1] * d[1] + f[2] * d[2]                    # (q, N)
-    ext = nd - ll
-    np.multiply(fd, 1.0 - ll / nd, out=fd)
-    ext *= ext
-    s_fd, s_ext2 = flat.sums(fd).T, flat.sums(ext).T                  # (m, q)
-    kk = flat.k0[:, None]
-    e2 = pt.nf2sum[:, None] - 2.0 * kk * s_fd + kk * kk * s_ext2
-    return points, np.asarray(np.maximum(e2, 0.0) / cnt[:, None])
+    slack = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - ll * ll
+    neg = slack < 0.0
+    if not neg.any():
+        return points
+    fb = per_sample(pt.fbar.T)                                        # (3, N)
+    dfb = fb[0] * d[0] + fb[1] * d[1] + fb[2] * d[2]
+    root = np.sqrt(np.maximum(dfb * dfb - slack, 0.0)) - dfb
+    t = np.maximum(flat.maxima(np.where(neg, root, -np.inf)) + _PUSH_M, 0.0)
+    points = points.copy()
+    points[:, j] += t[:, None] * pt.fbar
+    return points
 
 
 def spring_start(stem_end_jacobian: Array, magnitude_gram: Array, direction_normal: Array,
