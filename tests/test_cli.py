@@ -115,3 +115,34 @@ def test_the_version_is_defined_once():
     out = subprocess.run([sys.executable, "-m", "pedloc.cli", "--version"], capture_output=True,
                          text=True, check=True)
     assert out.stdout.strip() == f"pedloc {__version__}"
+
+
+def test_fit_takes_the_rows_overrides_and_the_flags_over_them(capsys, tiny_dataset):
+    """A row of trials.csv sets the pick's pull start, k and l over dataset.toml; a flag
+    beats the row; `pedloc fit` and `evaluate_dataset` read the row alike."""
+    from pedloc import localize, read_config
+    from pedloc.evaluate import evaluate_dataset
+
+    csv = tiny_dataset / "trials.csv"
+    lines = csv.read_text().splitlines()
+    csv.write_text("\n".join([lines[0] + ",pull_start,stiffness,rest_length",
+                              lines[1] + ",0.3,500,0.07", lines[2] + ",,,"]) + "\n")
+    ds = read_dataset(tiny_dataset)
+    config = read_config(tiny_dataset / "dataset.toml")
+    pick = ds.pick_path(ds.trials[0])
+    row = localize(pick, config, method="paper", pull_start_s=0.3, stiffness=500.0,
+                   rest_length=0.07)
+    plain = localize(pick, config, method="paper")
+    assert row.window.pull_start_given and not plain.window.pull_start_given
+    assert np.linalg.norm(row.position_w - plain.position_w) > 1e-3   # l moved it
+    _, rec = _fit_json(capsys, pick, tiny_dataset / "dataset.toml", "--method", "paper")
+    np.testing.assert_allclose([rec["x"], rec["y"], rec["z"]], row.position_w, atol=1e-9)
+    _, flagged = _fit_json(capsys, pick, tiny_dataset / "dataset.toml", "--method", "paper",
+                           "--rest-length", "0.08")
+    beaten = localize(pick, config, method="paper", pull_start_s=0.3, stiffness=500.0,
+                      rest_length=0.08)
+    np.testing.assert_allclose([flagged["x"], flagged["y"], flagged["z"]], beaten.position_w,
+                               atol=1e-9)
+    evaluated = evaluate_dataset(ds, method="paper", progress=False).results[0].estimate
+    assert evaluated is not None
+    np.testing.assert_allclose(evaluated.position_w, row.position_w, atol=1e-9)

@@ -18,7 +18,17 @@ from .pick import Pick
 from .solvers import DEFAULT_METHOD, Estimate, get_method
 from .window import Window, extract_window
 
-__all__ = ["calibrated_options", "localize", "localize_many", "stem_for", "window_for"]
+__all__ = [
+    "calibrated_options",
+    "localize",
+    "localize_many",
+    "stem_for",
+    "trial_inputs",
+    "trial_overrides",
+    "trial_stem",
+    "trial_window",
+    "window_for",
+]
 
 
 def stem_for(config: Config, *, stiffness: float | None = None,
@@ -157,7 +167,28 @@ def localize_many(
     return get_method(method).fit_batch(list(windows), list(stems), **options)
 
 
+def trial_overrides(trial: Trial | None) -> dict[str, float]:
+    """What a row of ``trials.csv`` sets over ``dataset.toml`` for its pick, as
+    :func:`localize`'s keyword arguments: ``pull_start_s``, ``stiffness`` and
+    ``rest_length``, each where the row gives it (none for no row)."""
+    if trial is None:
+        return {}
+    given = (("pull_start_s", trial.pull_start_s), ("stiffness", trial.stiffness),
+             ("rest_length", trial.rest_length))
+    return {name: value for name, value in given if value is not None}
+
+
+def trial_window(pick: Pick, config: Config, trial: Trial) -> Window:
+    """The pull window of a trial's pick: from the row's ``pull_start`` if it gives one."""
+    return window_for(pick, config, pull_start_s=trial.pull_start_s)
+
+
+def trial_stem(config: Config, trial: Trial) -> StemModel:
+    """A trial's stem model: the row's stiffness and rest length over ``[model]``'s."""
+    return stem_for(config, stiffness=trial.stiffness, rest_length=trial.rest_length)
+
+
 def trial_inputs(dataset: Dataset, trial: Trial) -> tuple[Pick, StemModel]:
     """Read a trial's pick and its stem model (with the row's overrides)."""
     pick = read_pick(dataset.pick_path(trial), dataset.config)
-    return pick, stem_for(dataset.config, stiffness=trial.stiffness, rest_length=trial.rest_length)
+    return pick, trial_stem(dataset.config, trial)

@@ -136,22 +136,22 @@ def _with_provenance(record: dict[str, Any], method: str, config: Config,
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
-    from .api import localize
+    from .api import localize, trial_overrides
 
     config = config_with_topics(read_config(args.config), args)
     pick_path = Path(args.pick)
-    trial = _trial_for(pick_path, Path(args.config))
-    pull_start = args.pull_start if args.pull_start is not None else (
-        trial.pull_start_s if trial else None)
     for flag, name in (("--stiffness", "stiffness"), ("--rest-length", "rest_length")):
         if getattr(args, name) is not None:
             check_in_range(flag, name, getattr(args, name))
-    stiffness = args.stiffness if args.stiffness is not None else (trial.stiffness if trial else None)
-    rest_length = args.rest_length if args.rest_length is not None else (
-        trial.rest_length if trial else None)
+    # the command line over the pick's row of trials.csv (if any) over dataset.toml
+    overrides = trial_overrides(_trial_for(pick_path, Path(args.config)))
+    for name, value in (("pull_start_s", args.pull_start), ("stiffness", args.stiffness),
+                        ("rest_length", args.rest_length)):
+        if value is not None:
+            overrides[name] = value
+    stiffness, rest_length = overrides.get("stiffness"), overrides.get("rest_length")
     try:
-        est = localize(pick_path, config, method=args.method, pull_start_s=pull_start,
-                       stiffness=stiffness, rest_length=rest_length)
+        est = localize(pick_path, config, method=args.method, **overrides)
     except PedlocError as exc:
         if args.json:
             print(json.dumps(_with_provenance(

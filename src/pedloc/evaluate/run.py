@@ -18,7 +18,7 @@ from types import MappingProxyType
 from typing import Any
 
 from .. import plots
-from ..api import calibrated_options, stem_for, window_for
+from ..api import calibrated_options, trial_stem, trial_window
 from ..errors import PedlocError, describe_os_error
 from ..io import Dataset, Trial, read_dataset, read_pick
 from ..io.atomic import atomic_folder, check_interrupted, check_output_folder
@@ -164,8 +164,8 @@ def evaluate_dataset(
         for i, trial in enumerate(trials):
             try:
                 pick = read_pick(dataset.pick_path(trial), config)
-                window = window_for(pick, config, pull_start_s=trial.pull_start_s)
-                stem = stem_for(config, stiffness=trial.stiffness, rest_length=trial.rest_length)
+                window = trial_window(pick, config, trial)
+                stem = trial_stem(config, trial)
             except Exception as exc:  # one bad pick must not stop the others
                 results[i] = problem(failed_result(trial, method, exc, stage="read"))
             else:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ..api import stem_for, window_for
+from ..api import trial_stem, trial_window
 from ..frames import matrix_to_quat
 from ..io import Dataset, read_pick
 from ..solvers import DEFAULT_METHOD, get_method
@@ -165,9 +165,7 @@ def stream_figure(dataset: Dataset, path: str | Path, *, method: str = DEFAULT_M
                     continue
                 try:
                     pick = read_pick(dataset.pick_path(trial), cfg)
-                    window = window_for(pick, cfg, pull_start_s=trial.pull_start_s)
-                    est = solver.fit(window, stem_for(cfg, stiffness=trial.stiffness,
-                                                      rest_length=trial.rest_length))
+                    est = solver.fit(trial_window(pick, cfg, trial), trial_stem(cfg, trial))
                 except Exception:  # that pick has no estimate at this threshold
                     continue
                 found.append(float(np.linalg.norm(est.position_w - trial.probe_w) * 100))
