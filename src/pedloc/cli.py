@@ -227,52 +227,35 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_optional_commands(sub: Any) -> None:
-    """Commands that live in their own modules."""
+    """Commands that live in their own modules, each with its ``add_arguments`` and ``run``."""
+    from . import demo, replay
+    from .calibrate import cli as calibrate_cli
+    from .evaluate import cli as evaluate_cli
     from .simulate import cli as simulate_cli
 
-    sim = sub.add_parser("simulate", help="write a simulated proxy-orchard dataset",
-                         description="Simulate picks on a proxy orchard and write a "
-                                     "dataset in SPEC.md's format.")
-    simulate_cli.add_arguments(sim)
-    sim.set_defaults(func=simulate_cli.run)
-
-    from . import demo
-    from .evaluate import cli as evaluate_cli
-
-    ev = sub.add_parser("evaluate", help="evaluate a dataset the way the paper does",
-                        description="Localise every pick of a dataset, score it against the "
-                                    "probe and write estimates.csv, summary.json (Table I, "
-                                    "t-tests) and the figures into DIR.")
-    evaluate_cli.add_arguments(ev)
-    ev.set_defaults(func=evaluate_cli.run)
-    dem = sub.add_parser("demo", help="simulate the proxy orchard, evaluate, compare with "
-                                      "the paper",
-                         description="Simulate 70 successful and 35 failed picks, evaluate "
-                                     "them with the paper's method (and the default method "
-                                     "when it is another) and print Table I beside the "
-                                     "paper's numbers.")
-    demo.add_arguments(dem)
-    dem.set_defaults(func=demo.run)
-
-    from .calibrate import cli as calibrate_cli
-
-    cal = sub.add_parser("calibrate", help="learn a robot's systematic errors from probed picks",
-                         description="Fit fruit_in_sensor, the sensor's wrench correction and "
-                                     "the nominal rest length and stiffness with their spreads "
-                                     "to a dataset's probed picks, and write a complete "
-                                     "calibrated dataset.toml.")
-    calibrate_cli.add_arguments(cal)
-    cal.set_defaults(func=calibrate_cli.run)
-
-    from . import replay
-
-    rep = sub.add_parser("replay", help="feed a recording through the streaming localiser",
-                         description="Push a pick's samples through the streaming localiser "
-                                     "as a robot would and print the timeline: the still "
-                                     "hand, the pull's start, running estimates, the stop or "
-                                     "the threshold, the final estimate.")
-    replay.add_arguments(rep)
-    rep.set_defaults(func=replay.run)
+    commands = (
+        ("simulate", simulate_cli, "write a simulated proxy-orchard dataset",
+         "Simulate picks on a proxy orchard and write a dataset in SPEC.md's format."),
+        ("evaluate", evaluate_cli, "evaluate a dataset the way the paper does",
+         "Localise every pick of a dataset, score it against the probe and write "
+         "estimates.csv, summary.json (Table I, t-tests) and the figures into DIR."),
+        ("demo", demo, "simulate the proxy orchard, evaluate, compare with the paper",
+         "Simulate 70 successful and 35 failed picks, evaluate them with the paper's method "
+         "(and the default method when it is another) and print Table I beside the paper's "
+         "numbers."),
+        ("calibrate", calibrate_cli, "learn a robot's systematic errors from probed picks",
+         "Fit fruit_in_sensor, the sensor's wrench correction and the nominal rest length and "
+         "stiffness with their spreads to a dataset's probed picks, and write a complete "
+         "calibrated dataset.toml."),
+        ("replay", replay, "feed a recording through the streaming localiser",
+         "Push a pick's samples through the streaming localiser as a robot would and print "
+         "the timeline: the still hand, the pull's start, running estimates, the stop or the "
+         "threshold, the final estimate."),
+    )
+    for name, module, help_text, description in commands:
+        parser = sub.add_parser(name, help=help_text, description=description)
+        module.add_arguments(parser)
+        parser.set_defaults(func=module.run)
 
 
 #: What a terminal that cannot show them (``PYTHONIOENCODING=ascii``) gets instead.

@@ -159,24 +159,10 @@ class AlignReport:
             How the streams are named (topics, in a bag).
         """
         out = [*self.wrench.notes(wrench_name), *self.pose.notes(pose_name)]
-        if self.dropped_leading:
-            out.append(
-                _LEADING_NOTE.format(
-                    wrench=wrench_name,
-                    n=self.dropped_leading,
-                    pose=pose_name,
-                    t=self.pose_start_s,
-                )
-            )
-        if self.dropped_trailing:
-            out.append(
-                _TRAILING_NOTE.format(
-                    wrench=wrench_name,
-                    n=self.dropped_trailing,
-                    pose=pose_name,
-                    t=self.pose_end_s,
-                )
-            )
+        for n, note, t in ((self.dropped_leading, _LEADING_NOTE, self.pose_start_s),
+                           (self.dropped_trailing, _TRAILING_NOTE, self.pose_end_s)):
+            if n:
+                out.append(note.format(wrench=wrench_name, n=n, pose=pose_name, t=t))
         return tuple(out)
 
 
