@@ -133,7 +133,8 @@ def test_fit_takes_the_rows_overrides_and_the_flags_over_them(capsys, tiny_datas
     row = localize(pick, config, method="paper", pull_start_s=0.3, stiffness=500.0,
                    rest_length=0.07)
     plain = localize(pick, config, method="paper")
-    assert row.window.pull_start_given and not plain.window.pull_start_given
+    assert row.window.pull_start_given
+    assert not plain.window.pull_start_given
     assert np.linalg.norm(row.position_w - plain.position_w) > 1e-3   # l moved it
     _, rec = _fit_json(capsys, pick, tiny_dataset / "dataset.toml", "--method", "paper")
     np.testing.assert_allclose([rec["x"], rec["y"], rec["z"]], row.position_w, atol=1e-9)
