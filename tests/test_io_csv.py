@@ -102,7 +102,9 @@ def test_trials_csv_reads(tiny_dataset):
     ds = read_dataset(tiny_dataset)
     assert [t.name for t in ds.trials] == ["p0", "p1"]
     assert ds.trials[0].outcome == "success"
-    assert ds.trials[0].probe_w.shape == (3,)
+    probe = ds.trials[0].probe_w
+    assert probe is not None
+    assert probe.shape == (3,)
 
 
 def test_example_trials():
@@ -175,8 +177,8 @@ def test_lenient_trials_keep_bad_rows_with_their_problem(tmp_path):
     trials = read_trials(path, strict=False)
     assert [t.name for t in trials] == ["p0", "p1", "p2"]
     assert trials[0].problem is None
-    assert "row 3: column outcome: unknown label 'escaped'" in trials[1].problem
-    assert "row 4: column probe_y: expected a number" in trials[2].problem
+    assert "row 3: column outcome: unknown label 'escaped'" in (trials[1].problem or "")
+    assert "row 4: column probe_y: expected a number" in (trials[2].problem or "")
 
 
 # --- the block-wise reader: file lines, odd but valid files, the line-by-line fallback ---

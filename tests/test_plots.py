@@ -41,6 +41,7 @@ def test_example_is_the_success_nearest_the_median_error(example_evaluation):
     chosen = plots.choose_example(example_evaluation.results)
     succ = [r for r in example_evaluation.results if r.scored and r.outcome == "success"]
     median = np.median([r.loc_err_cm for r in succ])
+    assert chosen is not None
     assert chosen.outcome == "success"
     assert abs(chosen.loc_err_cm - median) == min(abs(r.loc_err_cm - median) for r in succ)
     assert plots.choose_example([]) is None

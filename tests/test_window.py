@@ -64,7 +64,9 @@ def test_start_robust_to_noise_and_a_long_still_hand():
 
 def test_start_traced_back_through_an_acceleration_ramp():
     pick = _pick(still_s=0.6, accel=0.2)
-    start, _ = find_pull_start(pick.stamp_s, pick.sensor2world_pos)
+    found = find_pull_start(pick.stamp_s, pick.sensor2world_pos)
+    assert found is not None, "the hand moves"
+    start, _ = found
     # 10 µm of travel at 0.2 m/s² takes 10 ms: the onset is found within that.
     assert 0.6 <= pick.stamp_s[start] <= 0.6 + 0.012
 

@@ -27,7 +27,7 @@ from pedloc.frames import quat_to_matrix
 from pedloc.io import read_dataset, read_trials
 from pedloc.model import StemModel
 from pedloc.pick import make_pick
-from pedloc.solvers import METHODS, check_estimate
+from pedloc.solvers import METHODS, CheckedMethod, check_estimate
 from pedloc.window import WindowError
 
 from ..conftest import DATASET_TOML, EXAMPLES, noiseless_pick, write_noiseless_dataset, write_pose_csv
@@ -188,7 +188,9 @@ def test_a_window_with_non_finite_data_is_non_finite(clean, method):
 def test_garbage_from_any_method_is_not_ok(monkeypatch, clean, method, position, mse, status,
                                            batch):
     window, good = clean
-    inner = METHODS[method].method
+    checked = METHODS[method]
+    assert isinstance(checked, CheckedMethod)
+    inner = checked.method
 
     def garbage(est):
         pos = est.position_w if position is None else np.array(position)

@@ -100,6 +100,11 @@ def test_noiseless_picks_are_recovered_and_scored(good_dataset):
     ev = evaluate_dataset(good_dataset, method="paper", progress=False)
     assert [r.status for r in ev.results] == ["ok", "ok", "ok"]
     for r in ev.results:
+        # a scored result holds its estimate and both errors
+        assert r.loc_err_cm is not None
+        assert r.orient_err_deg is not None
+        assert r.estimate is not None
+        assert r.trial.probe_w is not None
         assert r.loc_err_cm < 0.1  # 1 mm
         assert r.orient_err_deg < 1.0
         probe, est = r.trial.probe_w, r.estimate
@@ -116,6 +121,7 @@ def test_ideal_simulated_dataset_is_recovered_to_a_millimetre(tmp_path):
     assert [r.outcome for r in ev.results].count("failed") == 2
     for r in ev.results:
         assert r.status == "ok", r.message
+        assert r.loc_err_cm is not None
         assert r.loc_err_cm < 0.1, f"{r.trial.name}: {r.loc_err_cm:.3f} cm"
 
 
@@ -183,6 +189,7 @@ def test_a_failing_batch_is_refitted_pick_by_pick(monkeypatch, good_dataset):
         return original(self, window, stem, **options)
 
     first = evaluate_dataset(good_dataset, method="paper", progress=False)
+    assert first.results[1].window is not None
     bad_n = first.results[1].window.n_samples
     monkeypatch.setattr(PaperMethod, "fit_batch", boom)
     monkeypatch.setattr(PaperMethod, "fit", fit)
@@ -267,7 +274,7 @@ def test_every_registered_method_evaluates(good_dataset):
     for name in METHODS:
         ev = evaluate_dataset(good_dataset, method=name, progress=False)
         assert all(r.ok for r in ev.results), name
-        assert all(r.estimate.runtime_s >= 0 for r in ev.results)
+        assert all(r.estimate is not None and r.estimate.runtime_s >= 0 for r in ev.results)
 
 
 def test_bad_trial_row_gets_its_status_and_the_rest_run(good_dataset, tmp_path, capsys):
