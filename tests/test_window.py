@@ -1,4 +1,4 @@
-"""The pull window on synthetic signals."""
+"""The pull window and the hand's motion before it (pedloc.motion) on synthetic signals."""
 
 from __future__ import annotations
 
@@ -7,15 +7,9 @@ import pytest
 
 from pedloc.config import SignalConfig
 from pedloc.errors import DataError
-from pedloc.motion import pose_noise
+from pedloc.motion import find_pull_start, pose_noise, still_reference
 from pedloc.pick import make_pick
-from pedloc.window import (
-    WindowError,
-    extract_window,
-    find_pull_start,
-    pull_start_and_tare,
-    still_reference,
-)
+from pedloc.window import WindowError, extract_window, pull_start_and_tare
 
 RATE = 500.0
 
