@@ -15,6 +15,7 @@ from pedloc.solvers import METHODS, FusedOptions
 from pedloc.solvers.fused import CHI2_3_95, chi2_3_cdf
 from pedloc.solvers.fused.signal import flatten
 from pedloc.solvers.fused.spring import paper_mse, paper_terms
+from pedloc.solvers.fused.uncertainty import widen
 
 from ..synthetic import R_O, STEM, make_window, stem_direction
 
@@ -260,3 +261,25 @@ def test_the_registry_and_the_package_path_are_one_method() -> None:
     # the registry holds every method behind the one checked front door
     assert isinstance(METHODS["fused"].method, FusedMethod)
     assert FusedOptions is pedloc.solvers.FusedOptions
+
+
+def test_only_the_excess_disagreement_widens_the_covariance() -> None:
+    """By hand: Sigma = (1 cm)^2 I, Delta = 1 cm along x. At D^2 = 1 (the parts' covariances
+    explain it) the covariance stays the fit's to within the smooth corners; at D^2 = 30 it
+    is scaled by 10 (the Birge ratio D^2 / 3) plus 27/30 of Delta Delta^T."""
+    cov = np.repeat((1e-4 * np.eye(3))[None], 2, axis=0)
+    diff = np.array([[0.01, 0.0, 0.0]] * 2)
+    out = widen(cov, diff, np.array([1.0, 30.0]))
+    # smooth max(1, 1/3) = 1 + (sqrt(4/9 + 1/16) - 2/3) / 2; smooth max(0, -2) / 1 likewise
+    low_inflate = 1.0 + 0.5 * (np.sqrt((2 / 3) ** 2 + 0.25**2) - 2 / 3)
+    low_share = 0.5 * (np.sqrt(4.0 + 0.75**2) - 2.0)
+    np.testing.assert_allclose(out[0], 1e-4 * (low_inflate * np.eye(3)
+                                               + low_share * np.diag([1.0, 0.0, 0.0])))
+    assert low_inflate < 1.03
+    assert low_share < 0.07
+    inflate = 1.0 + 0.5 * (9.0 + np.sqrt(81.0 + 0.25**2))
+    share = 0.5 * (27.0 + np.sqrt(27.0**2 + 0.75**2)) / 30.0
+    np.testing.assert_allclose(out[1], 1e-4 * (inflate * np.eye(3)
+                                               + share * np.diag([1.0, 0.0, 0.0])))
+    assert abs(inflate - 10.0) < 1e-2
+    assert abs(share - 0.9) < 1e-3

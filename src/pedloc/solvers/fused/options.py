@@ -100,9 +100,10 @@ class FusedOptions:
     max_step_m : float
         Cap on the step length in r_O, m.
     disagreement_share : float
-        How much of the parts' disagreement (the outer product of the difference between the torque lines
-        part and the direction and magnitude part) the widened covariance behind ``radius95_cm`` and
-        ``quality`` takes.
+        How much of the parts' excess disagreement (the outer product of the difference
+        between the torque lines part and the direction and magnitude part, times the share
+        of its Mahalanobis square beyond its chi-square(3) mean; :mod:`.uncertainty`) the
+        widened covariance behind ``radius95_cm`` and ``quality`` takes.
     bad_error_m : float
         The localisation error that ``quality`` rates against (bad above it), m.
     quality_samples_scale : float

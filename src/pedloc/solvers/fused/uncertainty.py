@@ -13,11 +13,22 @@ what noise, the priors and the nuisances leave, right when the model holds.
 Where the model does not hold, the two independent parts (torque lines vs
 direction/magnitude: one linearised step from the last linearisation with only their
 blocks, plus the rest length and the priors) disagree beyond it, so ``radius95_cm`` and
-``quality`` use a widened covariance (``details["covariance_widened_w"]``): the fit's
-scaled by :math:`\max(1, D^2/3)` (smoothly) plus
-:math:`\frac{D^2}{D^2+3}\Delta\Delta^T` (``disagreement_share`` of it, 1),
-:math:`\Delta` the difference between the parts and :math:`D^2` its Mahalanobis length
-under their covariances (:math:`\chi^2_3`, mean 3, when both hold). ``radius95_cm`` is
+``quality`` use a widened covariance (``details["covariance_widened_w"]``). Only the
+disagreement *beyond what the parts' own covariances explain* widens it, so that a pull
+whose parts agree within their (shrinking) uncertainty gets an honestly shrinking radius:
+
+* with :math:`\Delta` the difference between the parts and :math:`B` the sum of their
+  covariances, :math:`D^2 = \Delta^TB^{-1}\Delta` is :math:`\chi^2_3` (mean 3) when both
+  hold; its excess :math:`E = \max(0, D^2 - 3)` (smoothly) is what they do not explain;
+* a rank-one bias covariance :math:`S = s^2vv^T` along :math:`v = \Delta/|\Delta|`
+  accounts for it where :math:`E` over :math:`D^2` is its share of the squared
+  disagreement, :math:`s^2 = |\Delta|^2\,E/D^2` (``disagreement_share`` of it, 1): 0 while
+  :math:`D^2 \le 3`, all of :math:`\Delta\Delta^T` once :math:`D^2 \gg 3` (both parts
+  may then be off by about :math:`\Delta`);
+* the fit's covariance is scaled by :math:`\max(1, D^2/3)` (smoothly): the Birge ratio,
+  the factor by which the parts' covariances fall short of their disagreement.
+
+So :math:`\Sigma_w = \Sigma\max(1, D^2/3) + \frac{E}{D^2}\Delta\Delta^T`. ``radius95_cm`` is
 :math:`\sqrt{\chi^2_3(0.95)\,\lambda_\max}` of it — a Monte-Carlo-free *upper bound* on
 the radius of the 95 % sphere, since :math:`|e|^2 \le \lambda_\max\,\chi^2_3` — and
 ``quality`` is :math:`P(|e| < 5\,\text{cm})` from the same bound and the :math:`\chi^2_3`
@@ -45,7 +56,7 @@ from .layout import N_PARAMS, R_O, REST, TORQUE
 from .options import FusedOptions
 
 __all__ = ["CHI2_2_95", "CHI2_3_95", "Uncertainty", "chi2_3_cdf", "direction_radius95_deg",
-           "uncertainty"]
+           "uncertainty", "widen"]
 
 #: The chi-square(3) 95 % quantile.
 CHI2_3_95 = 7.814727903251178
@@ -98,6 +109,27 @@ class Uncertainty:
     converged: NDArray[np.bool_]   # (m,)
 
 
+def widen(cov: Array, diff: Array, maha: Array, share: float = 1.0) -> Array:
+    r"""The covariance behind ``radius95_cm`` and ``quality``: the fit's `cov` (m, 3, 3)
+    widened by the parts' disagreement `diff` (m, 3) beyond what their covariances
+    explain, `maha` (m,) its Mahalanobis square :math:`D^2` under them:
+    :math:`\Sigma\max(1, D^2/3) + \text{share}\,\frac{E}{D^2}\Delta\Delta^T`,
+    :math:`E = \max(0, D^2 - 3)`, both maxima smooth (module docstring)."""
+    # parts that disagree beyond their covariances (D^2 over its chi2_3 mean of 3) say the
+    # covariance is too small: scale it by that ratio, smoothly (at least 1)
+    birge = maha / 3.0 - 1.0
+    inflate = 1.0 + 0.5 * (birge + np.sqrt(birge * birge + _INFLATE_WIDTH**2))
+    # only the excess E = max(0, D^2 - 3) of the disagreement over its chi2_3 mean widens
+    # it along Delta (a difference the parts' own covariances explain says nothing they do
+    # not already say; e.g. torque lines of a force that barely changes, whose end moment
+    # then cannot be told from a shift of r_O, are loose, and their covariance says so)
+    gap = maha - 3.0
+    excess = 0.5 * (gap + np.sqrt(gap * gap + (3.0 * _INFLATE_WIDTH) ** 2))
+    along = share * excess / np.maximum(maha, excess + TINY)
+    return np.asarray(cov * inflate[:, None, None]
+                      + along[:, None, None] * (diff[:, :, None] * diff[:, None, :]))
+
+
 def uncertainty(ctx: Context, step: Step, opts: FusedOptions) -> Uncertainty:
     """The covariance, the parts, radius95 and quality at the end of `step`."""
     m = step.x.shape[0]
@@ -142,17 +174,7 @@ def uncertainty(ctx: Context, step: Step, opts: FusedOptions) -> Uncertainty:
     diff = r_torque - r_dm
     both = cov_torque + cov_dm
     maha = vecdot(diff, solve(both + both.transpose(0, 2, 1), 2.0 * diff[..., None])[..., 0])
-    # parts that disagree beyond their covariances (D^2 over its chi2_3 mean of 3) say the
-    # covariance is too small: scale it by that excess, smoothly (at least 1)
-    excess = maha / 3.0 - 1.0
-    inflate = 1.0 + 0.5 * (excess + np.sqrt(excess * excess + _INFLATE_WIDTH**2))
-    # Sigma_w = Sigma max(1, D^2 / 3) + share D^2 / (D^2 + 3) Delta Delta': a difference the
-    # parts' own covariances explain (D^2 about 3 or less: one part is loose, e.g. torque
-    # lines of a force that barely changes, whose end moment then cannot be told from a
-    # shift of r_O) says little; one far beyond them says both may be off by about Delta
-    share = opts.disagreement_share * maha / (maha + 3.0)
-    widened = cov * inflate[:, None, None] + share[:, None, None] * (
-        diff[:, :, None] * diff[:, None, :])
+    widened = widen(cov, diff, maha, opts.disagreement_share)
     lam_fit, lam = eigvalsh(np.concatenate((cov, widened)))[:, -1].reshape(2, m)
     # radius95 = sqrt(chi2_3(0.95) lambda_max)
     radius95 = np.sqrt(CHI2_3_95 * np.maximum(lam, 0.0))
