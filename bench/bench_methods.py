@@ -21,7 +21,10 @@ be read — it fits every method and prints:
   form, written with numpy) over all picks: bad is an error over 5 cm (what ``quality``
   rates) and over 2 cm (nan where one class is empty);
 
-then checks the targets of the fused method against the paper's, all from this one run.
+the reference and orchard rows are repeated with the windows cut at 2 and 3 N (``@2 N``)
+instead of the datasets' 5 N, for the honesty of ``radius95_cm`` earlier in the pull (what
+a streaming stop reads); then checks the targets of the fused method against the paper's,
+all from this one run.
 
 Run::
 
@@ -89,6 +92,10 @@ VIOLATIONS: dict[str, tuple[str, ...] | dict[str, object]] = {
         "stick_slip_step_n": PRESETS["orchard"]["stick_slip_step_n"]},
 }
 
+#: Tension thresholds (N) at which the reference and orchard picks are cut again, for the
+#: honesty of radius95 earlier in the pull (the datasets' own threshold is 5 N).
+EARLY_THRESHOLDS_N = (2.0, 3.0)
+
 #: Passes of a vectorised batch whose median time is reported.
 BATCH_REPEATS = 5
 
@@ -106,14 +113,20 @@ def auc(score: np.ndarray, good: np.ndarray) -> float:
     return float(((a > b).sum() + 0.5 * (a == b).sum()) / (a.size * b.size))
 
 
-def load(root: Path) -> tuple[list, list, np.ndarray, np.ndarray, int]:
-    """Windows, stems, probes and outcomes of a dataset's readable, scored picks."""
+def load(root: Path, threshold_n: float | None = None
+         ) -> tuple[list, list, np.ndarray, np.ndarray, int]:
+    """Windows, stems, probes and outcomes of a dataset's readable, scored picks (each
+    window cut where |F| reaches `threshold_n`, the dataset's own tension threshold when
+    None)."""
     ds = read_dataset(root)
+    config = ds.config
+    if threshold_n is not None:
+        config = replace(config, signal=replace(config.signal, tension_threshold=threshold_n))
     windows, stems, probes, outcomes, skipped = [], [], [], [], 0
     for trial in ds.trials:
         try:
             pick, stem = trial_inputs(ds, trial)
-            window = window_for(pick, ds.config, pull_start_s=trial.pull_start_s)
+            window = window_for(pick, config, pull_start_s=trial.pull_start_s)
         except Exception:  # unreadable here (e.g. a recording form not supported yet)
             skipped += 1
             continue
@@ -157,8 +170,9 @@ class Row:
     inside95: dict[str, float]  # share of picks within radius95_cm, per outcome
 
 
-def bench(name: str, root: Path, methods: list[str]) -> list[Row]:
-    windows, stems, probes, outcomes, skipped = load(root)
+def bench(name: str, root: Path, methods: list[str], threshold_n: float | None = None
+          ) -> list[Row]:
+    windows, stems, probes, outcomes, skipped = load(root, threshold_n)
     rows = []
     for method in methods:
         solver = METHODS[method]
@@ -265,6 +279,13 @@ def targets(rows: list[Row], method: str = "fused") -> list[str]:
                   v.inside95[outcome] >= 0.9, f"{100 * v.inside95[outcome]:.0f} %")
         check("mujoco_orchard: quality ROC AUC at 2 cm >= 0.8", v.auc2 >= 0.8,
               f"{v.auc2:.2f} (5 cm: {v.auc5:.2f})")
+    for name in (DEFAULT, ORCHARD):
+        for threshold in EARLY_THRESHOLDS_N:
+            e = by.get((f"{name} @{threshold:g} N", method))
+            if e is not None:
+                check(f"{name} cut at {threshold:g} N: radius95 covers >= 90 % per outcome",
+                      min(e.inside95.values()) >= 0.9,
+                      ", ".join(f"{o} {100 * c:.0f} %" for o, c in e.inside95.items()))
     i = by.get((IDEAL, method))
     if i is not None:
         check("< 1 mm on every ideal pick", i.max_loc_cm < 0.1, f"max {i.max_loc_cm * 10:.4f} mm")
@@ -295,12 +316,12 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path(tempfile.mkdtemp(prefix="pedloc-bench-"))
     ideal = SimParams().idealised()
     default = SimParams()
-    datasets: list[tuple[str, Path]] = []
+    datasets: list[tuple[str, Path, float | None]] = []
 
     def make(name: str, folder: str, **kwargs) -> None:
         path = out / folder
         simulate_dataset(path, progress=False, overwrite=True, **kwargs)
-        datasets.append((name, path))
+        datasets.append((name, path, None))
 
     make(IDEAL, "ideal", ideal=True)
     make(DEFAULT, "default")
@@ -313,9 +334,14 @@ def main(argv: list[str] | None = None) -> int:
              n_success=args.small, n_failed=args.small // 2)
     for preset in ("orchard", "paper_proxy"):
         make(f"preset {preset}", f"preset_{preset}", params=preset_params(preset))
-    datasets.append((PROXY, PROXY_PICKS))
+    # the same picks cut earlier in the pull (as a streaming stop would): is radius95 honest
+    # at lower tension too?
+    for name, folder in ((DEFAULT, "default"), (ORCHARD, "preset_orchard")):
+        for threshold in EARLY_THRESHOLDS_N:
+            datasets.append((f"{name} @{threshold:g} N", out / folder, threshold))
+    datasets.append((PROXY, PROXY_PICKS, None))
     if args.mujoco is not None and (args.mujoco / "trials.csv").is_file():
-        datasets.append((MUJOCO, args.mujoco))
+        datasets.append((MUJOCO, args.mujoco, None))
     else:
         print(f"note: no {MUJOCO} row ({'no path given' if args.mujoco is None else args.mujoco} "
               "holds no trials.csv)")
@@ -328,8 +354,8 @@ def main(argv: list[str] | None = None) -> int:
     print(header)
     print("-" * len(header))
     rows: list[Row] = []
-    for name, path in datasets:
-        found = bench(name, path, methods)
+    for name, path, threshold in datasets:
+        found = bench(name, path, methods, threshold)
         paper = next((r for r in found if r.method == "paper"), None)
         for row in found:
             print(fmt(row, paper), flush=True)
