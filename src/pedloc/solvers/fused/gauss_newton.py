@@ -124,6 +124,11 @@ def _coordinates(ctx: Context, x: Array) -> tuple[Array, Array, Array, Array]:
     return coords, v0, len0, b
 
 
+def _centre_distance(x: Array) -> Array:
+    """|r_O - r_a0| at `x`, (m,) (r_a0 is the origin): the rest block's length."""
+    return np.asarray(np.sqrt(vecdot(x[:, R_O], x[:, R_O]) + 1e-18))
+
+
 def linearise(ctx: Context, x: Array, *, weights_x: Array | None = None,
               model: Linearisation | None = None) -> Linearisation:
     """Every data block's normal equations at `x`.
@@ -144,11 +149,13 @@ def linearise(ctx: Context, x: Array, *, weights_x: Array | None = None,
     np.multiply((rho_rel[:, None] * b)[:, :, None], b[:, None, :], out=jz)
     jz += (1.0 - rho_rel)[:, None, None] * _EYE3
     stem_map[:, :3, STEM_END] = -b
-    # rest length at the pull's start, to the fruit centre (unit weight; scaled outside)
-    stem_map[:, 5, R_O] = b
     # every row's delta columns: minus its r_O columns times the sensor's rotation
-    np.negative(stem_map[:, :, R_O] @ rot0, out=stem_map[:, :, FRUIT_OFFSET])
-    rest_residual = len0 - x[:, REST_LENGTH]
+    np.negative(stem_map[:, :3, R_O] @ rot0, out=stem_map[:, :3, FRUIT_OFFSET])
+    # rest length at the pull's start, from the nominal fruit centre r_a0 (the origin; unit
+    # weight, scaled outside): |r_O| - l, gradient r_O / |r_O|, none in delta (rest.py)
+    centre = _centre_distance(x)
+    np.divide(x[:, R_O], centre[:, None], out=stem_map[:, 5, R_O])
+    rest_residual = centre - x[:, REST_LENGTH]
     u = coords[:, None, :10]                             # (1, y, z)
     chi2 = np.empty((m, 4))
     # chi2_T, chi2_D = u' Q u
@@ -270,7 +277,7 @@ def objective(ctx: Context, lin: Linearisation, x: Array, scales: Array,
     held weights and prior weights of the last step, the magnitude block from `lin`'s
     linear model and the torque and direction blocks without their errors-in-variables
     terms (which shift only their gradients)."""
-    coords, _, len0, _ = _coordinates(ctx, x)
+    coords = _coordinates(ctx, x)[0]
     u = coords[:, None, :10]
     chi2 = np.empty((x.shape[0], 4))
     # chi2_T, chi2_D = u' Q u
@@ -279,7 +286,7 @@ def objective(ctx: Context, lin: Linearisation, x: Array, scales: Array,
     model_coords = coords[:, 7:13]
     model_coords[:, :5] -= lin.model_point
     chi2[:, MAGNITUDE] = vecdot(matvec(lin.gram6, model_coords), model_coords)
-    rest = len0 - x[:, REST_LENGTH]
+    rest = _centre_distance(x) - x[:, REST_LENGTH]
     chi2[:, REST] = rest * rest
     prior_r = x - ctx.prior_mean
     return np.asarray(0.5 * (vecdot(chi2, ctx.block_use / scales)

@@ -3,8 +3,9 @@ r"""The unknowns of ``--method fused`` and where each sits in the parameter vect
 :math:`x = (r_O, \delta, l, c, \rho, s, o, t)`, 14 numbers:
 
 * ``R_O`` — :math:`r_O`, the attachment point in {W} (centred on r_a0 inside the fit);
-* ``FRUIT_OFFSET`` — :math:`\delta`, the fruit's offset from its nominal place in the
-  hand, in {S} (a few mm);
+* ``FRUIT_OFFSET`` — :math:`\delta`, the stem's fruit end's offset from the nominal
+  fruit centre across the stem, in {S}: the grasp's scatter (a few mm) and the stem's exit
+  from its cavity off the centre line (5–20 mm; :mod:`.rest`);
 * ``REST_LENGTH`` — :math:`l`, attachment to fruit centre at rest (SPEC.md);
 * ``COMPLIANCE`` — :math:`c`, the effective compliance of everything in series between
   tree and hand (stem :math:`1/k`, branch, grasp);

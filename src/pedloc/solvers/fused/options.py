@@ -26,7 +26,9 @@ class FusedOptions:
     fruit_offset_sigma_m : float
         Prior σ per axis of the stem's fruit end about the nominal fruit centre, m: the
         grasp's scatter (a few mm) and the stem's exit from its cavity off the centre
-        line, R sin(beta) = 5–20 mm on apples (PHYSICS.md §2).
+        line, R sin(beta) = 5–20 mm on apples (PHYSICS.md §2; 12 mm is R sin(beta) at a
+        typical 20° exit from a 35–40 mm fruit). It moves the stem's end only: the rest
+        length is measured from the nominal centre (:mod:`.rest`).
     rest_length_sigma_m : float
         Prior σ of l about its nominal value, m: fruit radius and stem length spread it by
         1–2 cm from fruit to fruit (PHYSICS.md §2).
@@ -115,7 +117,7 @@ class FusedOptions:
     """
 
     blocks: tuple[str, ...] = BLOCKS
-    fruit_offset_sigma_m: float = 0.008
+    fruit_offset_sigma_m: float = 0.012
     rest_length_sigma_m: float = 0.01
     stiffness_rel_sigma: float = 0.15
     compliance_sigma_ratio: float = 10.0

@@ -1,7 +1,8 @@
 r"""The priors of ``--method fused``: what is known of the nuisances before the pick.
 
-* :math:`\delta \sim N(0, \sigma_\delta^2 I)` (``fruit_offset_sigma_m``: a few mm);
-* :math:`l \sim N(l_0, \sigma_l^2)` (``rest_length_sigma_m``: l known to ~5 mm);
+* :math:`\delta \sim N(0, \sigma_\delta^2 I)` (``fruit_offset_sigma_m``: 12 mm, the stem's
+  exit from its cavity; :mod:`.rest`);
+* :math:`l \sim N(l_0, \sigma_l^2)` (``rest_length_sigma_m``: 1 cm);
 * :math:`c` one-sided: σ = 15 % of :math:`1/k` on the stiff side (k known to ~15 %,
   ``stiffness_rel_sigma``) but weak on the soft side (grasp and branch only add
   compliance; ``compliance_sigma_ratio``);
