@@ -207,3 +207,20 @@ def test_errors_in_variables_correction_removes_the_lines_bias() -> None:
     z_cor = abs(along_cor.mean()) / (along_cor.std() / np.sqrt(along_cor.size))
     assert z_raw > 5.0
     assert z_cor < 3.0
+
+
+def test_rest_length_is_measured_from_the_nominal_centre() -> None:
+    """By hand: r_O 5 cm from r_a0 (3-4-5 in x, y), l = 4.5 cm: the rest residual is 5 mm
+    whatever the stem end's offset delta, and its gradient is r_O / |r_O| with nothing in
+    delta (the offset moves the stem's end, not the fruit's centre)."""
+    ctx, x = _setup(30.0)
+    x[0, R_O] = [0.03, 0.04, 0.0]
+    x[0, REST_LENGTH] = 0.045
+    for offset in ([0.0, 0.0, 0.0], [0.01, -0.02, 0.005]):
+        x[0, FRUIT_OFFSET] = offset
+        assert rest.residuals(x, ctx)[0] == pytest.approx(0.005, abs=1e-15)
+        lin = linearise(ctx, x)
+        assert lin.rest_residual[0] == pytest.approx(0.005, abs=1e-12)
+        np.testing.assert_allclose(lin.stem_map[0, 5, R_O], [0.6, 0.8, 0.0], atol=1e-12)
+        np.testing.assert_array_equal(lin.stem_map[0, 5, FRUIT_OFFSET], 0.0)
+        assert lin.stem_map[0, 5, REST_LENGTH] == -1.0
