@@ -337,8 +337,8 @@ def main(argv: list[str] | None = None) -> int:
     # the same picks cut earlier in the pull (as a streaming stop would): is radius95 honest
     # at lower tension too?
     for name, folder in ((DEFAULT, "default"), (ORCHARD, "preset_orchard")):
-        for threshold in EARLY_THRESHOLDS_N:
-            datasets.append((f"{name} @{threshold:g} N", out / folder, threshold))
+        for early_n in EARLY_THRESHOLDS_N:
+            datasets.append((f"{name} @{early_n:g} N", out / folder, early_n))
     datasets.append((PROXY, PROXY_PICKS, None))
     if args.mujoco is not None and (args.mujoco / "trials.csv").is_file():
         datasets.append((MUJOCO, args.mujoco, None))
