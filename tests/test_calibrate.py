@@ -14,7 +14,7 @@ import pytest
 
 from pedloc.api import window_for
 from pedloc.calibrate import Calibration, ProbedPicks, calibrate_dataset
-from pedloc.calibrate.residuals import N_GLOBAL, Priors, calibration_data, jacobian, residuals
+from pedloc.calibrate import residuals as model
 from pedloc.cli import main
 from pedloc.config import config_from_mapping, read_config
 from pedloc.errors import ConfigError
@@ -123,13 +123,13 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def identifiable_force_columns(c: np.ndarray, fruit: np.ndarray) -> np.ndarray:
-    """What the data can see of a true correction C: its force columns with the torque
-    columns folded in through tau = a x F, less the wrench's common gain (see
-    pedloc.calibrate.residuals), (6, 3)."""
-    eff = c[:, :3] + (c[:, 3:] - np.vstack((np.zeros((3, 3)), np.eye(3)))) @ _skew(fruit)
-    gain = (np.trace(eff[:3]) - 3.0) / 3.0
-    return np.asarray(eff - gain * np.vstack((np.eye(3), _skew(fruit))))
+def identifiable_torque_block(c: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """What the calibration can see of a true correction C with its force-to-force block
+    held at the identity: the force-to-torque block the torque lines through `point` (in
+    {S}) see, the torque columns folded in through tau = point x F and the force-to-force
+    error through -[point]x (see pedloc.calibrate.residuals), (3, 3)."""
+    eff = c[:, :3] + (c[:, 3:] - np.vstack((np.zeros((3, 3)), np.eye(3)))) @ _skew(point)
+    return np.asarray(eff[3:] - _skew(point) @ (eff[:3] - np.eye(3)))
 
 
 def _known_errors_dataset(root: Path, *, seed: int = 1, n_success: int = 14,
@@ -168,40 +168,79 @@ def test_fruit_in_sensor_error_is_recovered_within_3_se(
 def test_cross_talk_is_recovered_within_3_se(known_errors: Path,
                                              calibrated: tuple[Calibration, ProbedPicks]) -> None:
     cal, _ = calibrated
-    want = identifiable_force_columns(np.linalg.inv(_drawn_matrix(known_errors)), TRUE_FRUIT_M)
-    se = cal.wrench_correction_se[:, :3]
-    z = (cal.wrench_correction[:, :3] - want) / se
+    want = identifiable_torque_block(np.linalg.inv(_drawn_matrix(known_errors)), TRUE_FRUIT_M)
+    got = cal.wrench_correction[3:, :3]
+    se = cal.wrench_correction_se[3:, :3]
+    z = (got - want) / se
     assert np.all(np.abs(z) < 3.0), z
     # the force-to-torque block is what moves the torque lines: well determined, and the
-    # cross-talk is far beyond its errors
-    block = np.abs(want[3:] - 0.0)
-    assert np.all(se[3:] < 0.004)
-    assert block.max() > 3 * se[3:].max()
-    # the torque columns are kept as they were (identity here)
+    # cross-talk is far beyond its errors (the test has teeth)
+    assert np.all(se < 0.004)
+    assert np.abs(want).max() > 5 * se.max()
+    # the force-to-force block and the torque columns are kept as they were (identity)
+    np.testing.assert_array_equal(cal.wrench_correction[:3], np.eye(6)[:3])
     np.testing.assert_array_equal(cal.wrench_correction[:, 3:], np.eye(6)[:, 3:])
 
 
-def test_the_calibration_jacobian_matches_finite_differences(
-        calibrated: tuple[Calibration, ProbedPicks]) -> None:
+def test_the_correction_regressors_are_the_correction_applied_to_the_recording(
+        known_errors: Path) -> None:
+    # a force-to-torque correction B in [calibration] changes each bin's torque in {W} by
+    # G vec(B): the same windows cut under C = [[I, 0], [B, I]] give the model's bins
+    from pedloc.api import stem_for
+    from pedloc.solvers.fused import FusedOptions
+
+    ds = read_dataset(known_errors)
+    b = np.array([[0.0, 0.02, -0.01], [-0.015, 0.0, 0.03], [0.01, -0.02, 0.005]])
+    c = np.eye(6)
+    c[3:, :3] = b
+    corrected = dataclasses.replace(ds.config, calibration=dataclasses.replace(
+        ds.config.calibration, wrench_correction=tuple(c.ravel())))
+    trials = ds.trials[:3]
+    picks = [read_pick(ds.pick_path(t), ds.config) for t in trials]
+    plain = [window_for(p, ds.config) for p in picks]
+    moved = [window_for(p, corrected) for p in picks]
+    assert [w.n_samples for w in plain] == [w.n_samples for w in moved]
+    opts = FusedOptions()
+    stems = [stem_for(ds.config)] * 3
+    ctx, g = model.build(plain, stems, opts)
+    ctx_b, _ = model.build(moved, stems, opts)
+    predicted = ctx.bins.torque + np.einsum("makn,k->man", g, b.ravel())
+    change = ctx_b.bins.torque - ctx.bins.torque
+    assert np.abs(change).max() > 1e-3                  # B moves the torque measurably
+    np.testing.assert_allclose(predicted, ctx_b.bins.torque, atol=1e-6 * np.abs(change).max()
+                               + 1e-9)
+
+
+def test_the_torque_pieces_match_the_fused_blocks_finite_differences(
+        known_errors: Path, calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    # J_B' r(x, B) from the constant pieces against fused's own torque rows, with the
+    # Jacobian in B by differences of the rows at shifted torque data
+    from pedloc.api import stem_for
+    from pedloc.solvers.fused import FusedOptions
+
     _, probed = calibrated
-    data = calibration_data(list(probed.windows[:3]),
-                            np.array([t.probe_w for t in probed.trials[:3]]), max_bins=5)
+    windows = list(probed.windows[:3])
+    stems = [stem_for(read_dataset(known_errors).config)] * 3
+    ctx, g = model.build(windows, stems, FusedOptions())
+    pieces = model.torque_pieces(ctx, g)
     rng = np.random.default_rng(0)
-    x = np.concatenate((0.005 * rng.standard_normal(N_GLOBAL),
-                        np.tile([0.001, -0.002, 0.001, 0.08, 6.4, 0.001, 0.0, -0.002, 0.001, 0.002, 0.0], 3)))
-    x[21:23] = (0.08, 6.4)
-    priors = Priors(probe_sigma_m=0.002, rest_sigma_m=0.002, rest_length_sigma_m=0.005,
-                    stiffness_rel_sigma=0.15, correction_sigma=0.05, fruit_sigma_m=0.02,
-                    scales=np.array([0.005, 0.05, 0.002]))
-    jac = jacobian(x, data, priors).toarray()
-    h = 1e-7
-    numeric = np.empty_like(jac)
-    for i in range(x.size):
-        step = np.zeros_like(x)
-        step[i] = h
-        numeric[:, i] = (residuals(x + step, data, priors)
-                         - residuals(x - step, data, priors)) / (2 * h)
-    np.testing.assert_allclose(jac, numeric, atol=1e-4 * np.abs(numeric).max())
+    x = ctx.start + 0.003 * rng.standard_normal(ctx.start.shape)
+    b = 0.01 * rng.standard_normal(9)
+
+    def rows(bb: np.ndarray) -> np.ndarray:
+        shifted = dataclasses.replace(ctx, bins=dataclasses.replace(
+            ctx.bins, torque=ctx.bins.torque + np.einsum("makn,k->man", g, bb)))
+        return model.torque_rows(x, shifted)
+
+    r = rows(b)
+    h = 1e-4
+    jb = np.stack([(rows(b + h * np.eye(9)[k]) - rows(b - h * np.eye(9)[k])) / (2 * h)
+                   for k in range(9)], axis=2)
+    want = np.einsum("mrk,mr->mk", jb, r)
+    np.testing.assert_allclose(pieces.gradient_b(x, b), want,
+                               rtol=1e-6, atol=1e-9 * np.abs(want).max())
+    np.testing.assert_allclose(pieces.jb_jb, jb.transpose(0, 2, 1) @ jb, rtol=1e-6,
+                               atol=1e-9 * np.abs(pieces.jb_jb).max())
 
 
 def test_a_probe_typo_is_down_weighted_and_cannot_drag_it(tmp_path: Path,

@@ -1,11 +1,29 @@
-"""Fit the dataset-wide θ to the probed picks: robust, batched, sparse least squares.
+r"""Fit the dataset-wide θ to the probed picks: robust Gauss–Newton, the picks eliminated.
 
-:func:`calibrate_windows` solves :mod:`.residuals`' model with
-``scipy.optimize.least_squares`` (trust-region reflective, its Jacobian by finite
-analytic and sparse: every pick's rows depend on θ and on that pick's own five unknowns
-only) and a ``soft_l1`` loss, in a few passes that re-estimate the block
-scales and the spreads of l and k in between. A probe typo or a broken pick then pulls
-with a bounded force; the picks whose residuals the loss down-weighted are reported.
+:func:`calibrate_windows` solves :mod:`.residuals`' model. It starts where the fused
+method's own batch fit of the probed picks ends (their x_j, and the block scales each
+pick's fit found, held from there), then takes Gauss–Newton steps on all unknowns at
+once: per pick the fused method's own normal equations in :math:`x_j` (14 x 14, from
+``linearise`` and ``normal_equations``) plus the probe's tie and the torque block's
+terms in B; θ couples the picks only through small blocks :math:`H_{j\theta}`. As in
+bundle adjustment each step eliminates the picks' unknowns (a batched 14 x 14 solve per
+pick) and solves the reduced system in θ alone (Schur complement,
+:math:`S = H_{\theta\theta} - \sum_j H_{\theta j}H_{jj}^{-1}H_{j\theta}`), then
+back-substitutes: a step costs about one linearisation of the batch.
+
+Robust loss: the probe's tie carries a soft-L1 weight, :math:`w_j = 1/\sqrt{1 + q_j^2/c^2}`
+with :math:`q_j` the fitted r_O's distance from its probe in units of the picks' typical
+one (iteratively reweighted): a probe typo, or a pick whose data disagree with its probe
+(a broken pick), then pulls θ with a bounded force. Those weighed below half the median
+are reported.
+
+Two passes: the first with broad priors on the picks' :math:`l_j` and :math:`c_j`, whose
+spreads about :math:`l_0, c_0` then become the second pass's priors (the hierarchical
+model), and the reported ``rest_length_sigma_m`` and ``stiffness_rel_sigma``.
+
+Standard errors: the larger of the model's (:math:`S^{-1}`) and the picks' own scatter
+(the sandwich over picks, :math:`S^{-1}(\sum_j s_js_j^T)S^{-1}` with :math:`s_j` pick j's
+reduced score), since one pick's bins share its model error.
 """
 
 from __future__ import annotations
@@ -15,28 +33,19 @@ import time
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .._typing import Array
+from ..api import calibrated_options, stem_for
 from ..config import Config
 from ..solvers.fused.arrays import solve
+from ..solvers.fused.gauss_newton import linearise, normal_equations, steps
+from ..solvers.fused.layout import COMPLIANCE, FRUIT_OFFSET, R_O, REST_LENGTH, TORQUE
+from ..solvers.fused.options import FusedOptions
+from ..solvers.fused.priors import prior_template, priors
 from ..window import Window
-from .residuals import (
-    LAYOUT,
-    N_GLOBAL,
-    N_LOCAL,
-    CalibrationData,
-    Priors,
-    block_scales,
-    calibration_data,
-    jacobian,
-    residuals,
-    robust_rows,
-    rows_per_pick,
-)
+from .residuals import N_THETA, Theta, build, torque_pieces
 
 __all__ = ["Calibration", "CalibrationOptions", "calibrate_windows"]
-
 
 
 @dataclass(frozen=True)
@@ -47,27 +56,25 @@ class CalibrationOptions:
     ----------
     probe_sigma_m : float
         The probe's noise per axis, m.
-    rest_sigma_m : float
-        Model error of the stem at rest at the window's first sample, m.
     correction_sigma : float
-        Prior σ of each entry of the wrench correction about no correction (about 5 % of
-        reading: a sensor off by more is broken, not cross-talk).
+        Prior σ of each entry of the force-to-torque block about no correction, N m per N
+        (= m: a 5 cm shift of the torque lines; a sensor off by more is broken).
     fruit_sigma_m : float
         Prior σ of the correction of ``fruit_in_sensor`` per axis, m.
     loss_scale : float
-        Whitened residual beyond which the soft-L1 loss turns linear.
-    passes : int
-        Solves, with the block scales and spreads re-estimated after each but the last.
+        The probe's distance from the fitted r_O, in units of the picks' typical one,
+        beyond which the soft-L1 weight falls off.
+    max_steps : int
+        Gauss–Newton steps per pass at most.
     min_picks : int
         Fewer probed picks than this are refused.
     """
 
     probe_sigma_m: float = 0.002
-    rest_sigma_m: float = 0.002
     correction_sigma: float = 0.05
-    fruit_sigma_m: float = 0.005
-    loss_scale: float = 1.0
-    passes: int = 3
+    fruit_sigma_m: float = 0.01
+    loss_scale: float = 2.5
+    max_steps: int = 12
     min_picks: int = 3
 
 
@@ -81,8 +88,8 @@ class Calibration:
         The corrected fruit centre in {S} and its standard errors, m.
     wrench_correction, wrench_correction_se : ndarray, shape (6, 6)
         The whole correction C (the one the windows had, times the increment found) and
-        the standard errors of the increment's entries (0 for the torque columns, which
-        are not estimated: see :mod:`.residuals`).
+        the standard errors of the increment's entries (0 outside the force-to-torque
+        block, which alone is estimated: see :mod:`.residuals`).
     rest_length, rest_length_se : float
         Nominal l and its standard error, m.
     stiffness, stiffness_se : float
@@ -94,14 +101,15 @@ class Calibration:
     picks : tuple of str
         The picks it was fitted to.
     weights : ndarray, shape (m,)
-        Per pick, the loss's weight on its worst-fitting part (its probe, or its data): 1
-        for a pick the fit took at face value.
+        Per pick, the robust loss's weight on its probe's tie: 1 for a pick the fit took
+        at face value.
     probe_offset_m : ndarray, shape (m,)
         How far each pick's fitted r_O lies from its probe, m.
-    scales : ndarray, shape (3,)
-        The final torque (N m), direction (N) and magnitude (m) scales.
+    scales : ndarray, shape (m, 4)
+        The block weights each pick's own fused fit found (1 / block scale, per
+        :data:`pedloc.solvers.fused.BLOCKS`), held.
     iterations : int
-        Residual evaluations, all passes.
+        Gauss–Newton steps, both passes.
     elapsed_s : float
         Wall-clock time, s.
     """
@@ -147,117 +155,153 @@ class Calibration:
         return replace(config, model=model, calibration=cal)
 
 
-#: Starting scales of the torque (N m), direction (N) and magnitude (m) blocks.
-_START_SCALES = np.array([0.005, 0.05, 0.002])
-#: Lowest scales: a noiseless simulation still gets finite weights.
-_SCALE_FLOORS = np.array([2e-4, 0.005, 2e-4])
-#: The σ of the picks' l_j and ln k_j about l0 and ln k0 in the fit: broad, so that each
-#: pick's own values come from its data (the robust loss makes l0, ln k0 robust centres).
+#: The σ of the picks' l_j (m) and relative c_j about l0 and c0 in the first pass:
+#: broad, so that each pick's own values come from its data.
 _BROAD_SPREADS = (0.02, 0.5)
-#: Lowest spreads of l (m) and ln k.
-_SPREAD_FLOORS = (5e-4, 0.01)
+#: Lowest and highest spreads of l (m) and of ln k.
+_SPREAD_FLOORS = (1e-3, 0.02)
+_SPREAD_CEILINGS = (0.05, 1.0)
+#: A step is the last when θ moved by less than this in its own standard deviations
+#: (squared, summed) and every r_O by less than _STEP_TOL_M.
+_THETA_TOL = 1e-4
+_STEP_TOL_M = 1e-5
+#: Step caps: r_O per pick, Δa, m.
+_MAX_STEP_M = (0.01, 0.005)
 
 
-def _spread(x: Array, centre: float, var: Array, floor: float) -> float:
-    """A robust σ of `x` about `centre` (1.4826 MAD) less the typical variance `var` of
-    each value's own estimate, at least `floor`."""
-    raw = 1.4826 * float(np.median(np.abs(x - centre)))
-    return max(math.sqrt(max(raw**2 - float(np.median(var)), 0.0)), floor)
+def _spread(x: Array, centre: float, var: Array, floor: float, ceiling: float, *,
+            centres: Array | None = None) -> float:
+    """A robust σ of `x` about `centre` (or per value `centres`; 1.4826 MAD) less the
+    typical variance `var` of each value's own estimate, within [floor, ceiling]."""
+    raw = 1.4826 * float(np.median(np.abs(x - (centre if centres is None else centres))))
+    return min(max(math.sqrt(max(raw**2 - float(np.median(var)), 0.0)), floor), ceiling)
 
 
-def _start(data: CalibrationData, config: Config) -> Array:
-    m = data.n_picks
-    x = np.zeros(N_GLOBAL + N_LOCAL * m)
-    x[LAYOUT.rest_length] = config.model.rest_length
-    x[LAYOUT.log_stiffness] = math.log(config.model.stiffness)
-    local = x[N_GLOBAL:].reshape(m, N_LOCAL)
-    d0 = np.einsum("mji,mj->mi", data.rot0, data.probe_w - data.pos0) - data.fruit_in_sensor
-    local[:, 3] = np.linalg.norm(d0, axis=1)
-    local[:, 4] = math.log(config.model.stiffness)
-    return x
+@dataclass
+class _State:
+    x: Array             # (m, 14) the picks' unknowns, centred as the fused fit has them
+    theta: Array         # (14,)
+    weights: Array       # (m,) the probe ties' robust weights
+    cov: Array           # (14, 14) θ's covariance (model)
+    sandwich: Array      # (14, 14) θ's covariance (picks' scatter)
+    hinv_diag: Array     # (m, 14) the picks' own variances given θ
+    steps: int
 
 
-def _weights(x: Array, data: CalibrationData, priors: Priors, scale: float) -> Array:
-    """Per pick, the soft-L1 weight of its probe and of its data, the smaller."""
-    m = data.n_picks
-    rows = rows_per_pick(int(data.mask.shape[1]))
-    r = residuals(x, data, priors)[: m * rows].reshape(m, rows)
-    w = 1.0 / np.sqrt(1.0 + (r / scale) ** 2)
-    n = int(data.mask.shape[1])
-    keep = np.concatenate((np.repeat(data.mask, 3, axis=1), np.repeat(data.mask, 3, axis=1),
-                           data.mask), axis=1) > 0
-    data_w = np.array([float(np.sum((r[j, :7 * n] ** 2 * w[j, :7 * n])[keep[j]])
-                             / max(np.sum(r[j, :7 * n][keep[j]] ** 2), 1e-300))
-                       for j in range(m)])
-    probe_w = w[:, 7 * n + 1: 7 * n + 4].min(axis=1)
-    return np.asarray(np.minimum(data_w, probe_w))
+class _Problem:
+    """The probed picks as the fused method sees them, with their probes and θ's priors."""
+
+    def __init__(self, windows: list[Window], probes_w: Array, config: Config,
+                 opts: CalibrationOptions) -> None:
+        self.fused = FusedOptions(**calibrated_options(config, "fused", {}))
+        self.opts = opts
+        stems = [stem_for(config)] * len(windows)
+        self.ctx, regressors = build(windows, stems, self.fused)
+        self.pieces = torque_pieces(self.ctx, regressors)
+        self.probe = np.asarray(probes_w, dtype=float) - self.ctx.bins.origin   # centred
+        first = steps(self.ctx, self.fused)         # the uncalibrated fit: start and scales
+        self.start = first.x.copy()
+        self.block_weights = self.ctx.block_use[None, :] / first.scales
+        self.m = len(windows)
+        prior_diag = np.zeros(N_THETA)
+        prior_diag[Theta.fruit] = opts.fruit_sigma_m ** -2
+        prior_diag[Theta.torque_block] = opts.correction_sigma ** -2
+        self.theta_prior = prior_diag
+
+    def prior_pieces(self, theta: Array, spreads: tuple[float, float, float]
+                     ) -> tuple[Array, Array, Array]:
+        """The picks' priors (fused's, with the spreads of l, c and δ) centred on θ:
+        weight, mean, one-sided, each per pick."""
+        fused = replace(self.fused, rest_length_sigma_m=spreads[0],
+                        stiffness_rel_sigma=spreads[1], fruit_offset_sigma_m=spreads[2])
+        tpl = prior_template(fused)
+        m = self.m
+        c0 = float(theta[Theta.compliance])
+        weight = np.repeat(tpl.weight[None], m, axis=0)
+        mean = np.repeat(tpl.mean[None], m, axis=0)
+        mean[:, FRUIT_OFFSET] = theta[Theta.fruit]
+        mean[:, REST_LENGTH] = theta[Theta.rest_length]
+        mean[:, COMPLIANCE] = c0
+        one_sided = np.repeat(tpl.one_sided[None], m, axis=0)
+        one_sided[:, :2, 0] /= c0 * c0
+        one_sided[:, 2, 0] /= c0
+        return weight, mean, one_sided
 
 
-def _soft_l1(r: Array, scale: float, robust: NDArray[np.bool_]) -> tuple[float, Array]:
-    """The cost, soft-L1 on the `robust` rows (sum 2 f^2 (sqrt(1 + (r/f)^2) - 1)) and
-    quadratic on the others (the priors), and its IRLS weights."""
-    z = np.sqrt(1.0 + (r[robust] / scale) ** 2)
-    w = np.ones_like(r)
-    w[robust] = 1.0 / z
-    quad = r[~robust]
-    return float(2.0 * scale**2 * np.sum(z - 1.0) + np.dot(quad, quad)), w
+def _robust_weights(x: Array, probe: Array, sigma: float, c: float) -> Array:
+    """Soft-L1 weights of the probes' ties: the fitted r_O's distance from its probe in
+    units of the picks' typical one (1.4826 MAD per axis, at least the probe's σ)."""
+    e = x[:, R_O] - probe
+    typical = math.hypot(sigma, 1.4826 * float(np.median(np.abs(e))))
+    q2 = (e * e).sum(axis=1) / (3.0 * typical * typical)
+    return np.asarray(1.0 / np.sqrt(1.0 + q2 / (c * c)))
 
 
-def _robust_gauss_newton(x: Array, data: CalibrationData, priors: Priors,
-                         scale: float) -> tuple[Array, Array, int]:
-    """Minimise the soft-L1 cost of :func:`residuals` from `x`: Gauss-Newton on the
-    reweighted normal equations (iteratively reweighted least squares), Levenberg-damped
-    where a step would raise the cost. The normal matrix is small (41 + 5 per pick
-    unknowns) and built from the sparse Jacobian in one product.
-
-    Returns x, the inverse of the reweighted normal matrix there (the covariance of x for
-    whitened residuals) and the number of residual evaluations.
-    """
-    robust = robust_rows(data.n_picks, int(data.mask.shape[1]))
-    r = residuals(x, data, priors)
-    cost, w = _soft_l1(r, scale, robust)
-    damping = 1e-6
-    n_eval = 1
-    hessian = np.eye(x.size)
-    for _ in range(_MAX_STEPS):
-        jac = jacobian(x, data, priors)
-        jw = jac.multiply(w[:, None]).tocsr()
-        hessian = np.asarray((jac.T @ jw).todense())
-        grad = np.asarray(jw.T @ r).ravel()
-        diag = np.maximum(np.diag(hessian), 1e-12)
-        while True:
-            step = _solve(hessian + damping * np.diag(diag), -grad[:, None])[:, 0]
-            x_new = x + step
-            r_new = residuals(x_new, data, priors)
-            n_eval += 1
-            cost_new, w_new = _soft_l1(r_new, scale, robust)
-            if np.isfinite(cost_new) and cost_new <= cost:
-                damping = max(damping / 10.0, 1e-9)
-                break
-            damping *= 10.0
-            if damping > 1e8:
-                return x, _inverse(hessian), n_eval
-        done = cost - cost_new <= _RTOL * max(cost, 1e-300)
-        x, r, cost, w = x_new, r_new, cost_new, w_new
-        if done:
+def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, float, float],
+                weights: Array) -> _State:
+    """Gauss–Newton steps with the picks eliminated (see the module's text)."""
+    ctx, pieces, opts = prob.ctx, prob.pieces, prob.opts
+    m = prob.m
+    x, theta = x.copy(), theta.copy()
+    sigma_p2 = opts.probe_sigma_m ** 2
+    w_t = prob.block_weights[:, TORQUE]
+    n_steps = 0
+    cov = sandwich = np.eye(N_THETA)
+    for it in range(opts.max_steps + 1):
+        weights = _robust_weights(x, prob.probe, opts.probe_sigma_m, opts.loss_scale)
+        prior_weight, prior_mean, one_sided = prob.prior_pieces(theta, spreads)
+        lin = linearise(ctx, x)
+        prior_w, prior_g = priors(prior_weight, prior_mean, one_sided, x)
+        normal, grad, _ = normal_equations(ctx, lin, prob.block_weights, prior_w, prior_g)
+        b = theta[Theta.torque_block]
+        grad += w_t[:, None] * (pieces.jx_jb @ b)
+        # the probe's tie on r_O
+        wp = weights / sigma_p2
+        e = x[:, R_O] - prob.probe
+        normal[:, R_O, R_O] += wp[:, None, None] * np.eye(3)
+        grad[:, R_O] += wp[:, None] * e
+        # the couplings to θ: the priors' centres and the torque block's B
+        h_xt = np.zeros((m, 14, N_THETA))
+        h_tt = np.zeros((m, N_THETA, N_THETA))
+        g_t = np.zeros((m, N_THETA))
+        for k in range(3):
+            h_xt[:, FRUIT_OFFSET.start + k, Theta.fruit.start + k] = -prior_w[:, FRUIT_OFFSET.start + k]
+            h_tt[:, Theta.fruit.start + k, Theta.fruit.start + k] = prior_w[:, FRUIT_OFFSET.start + k]
+        for xi, ti in ((REST_LENGTH, Theta.rest_length), (COMPLIANCE, Theta.compliance)):
+            h_xt[:, xi, ti] = -prior_w[:, xi]
+            h_tt[:, ti, ti] = prior_w[:, xi]
+            g_t[:, ti] = -prior_g[:, xi]
+        g_t[:, Theta.fruit] = -prior_g[:, FRUIT_OFFSET]
+        h_xt[:, :, Theta.torque_block] = w_t[:, None, None] * pieces.jx_jb
+        h_tt[:, Theta.torque_block, Theta.torque_block] = w_t[:, None, None] * pieces.jb_jb
+        g_t[:, Theta.torque_block] = w_t[:, None] * pieces.gradient_b(x, b)
+        # eliminate the picks: H_jj^-1 [g_j, H_jθ]
+        sol = solve(normal, np.concatenate((grad[:, :, None], h_xt), axis=2))
+        hinv_g, hinv_h = sol[:, :, 0], sol[:, :, 1:]
+        h_tx = h_xt.transpose(0, 2, 1)
+        schur_j = h_tt - h_tx @ hinv_h
+        score_j = g_t - (h_tx @ hinv_g[..., None])[..., 0]     # pick j's reduced gradient
+        schur = schur_j.sum(axis=0) + np.diag(prob.theta_prior)
+        score = score_j.sum(axis=0) + prob.theta_prior * theta      # (0 on l0 and c0)
+        cov = np.asarray(np.linalg.pinv(schur, hermitian=True))
+        sandwich = cov @ (score_j.T @ score_j) @ cov
+        if it == opts.max_steps:
             break
-    return x, _inverse(hessian), n_eval
-
-
-def _solve(a: Array, b: Array) -> Array:
-    """a^-1 b for one symmetric a (through LAPACK directly: small matrices)."""
-    return np.asarray(solve(a[None], b[None])[0])
-
-
-def _inverse(a: Array) -> Array:
-    """The inverse of the normal matrix, the pseudo-inverse if it is singular."""
-    out = _solve(a, np.eye(a.shape[0]))
-    return out if np.isfinite(out).all() else np.asarray(np.linalg.pinv(a), dtype=float)
-
-
-#: Steps per solve at most, and the relative cost decrease at which a solve stops.
-_MAX_STEPS = 30
-_RTOL = 1e-9
+        d_theta = -cov @ score
+        dx = -(hinv_g + (hinv_h @ d_theta[:, None])[..., 0])
+        # caps: r_O per pick, Δa
+        scale = min(1.0, _MAX_STEP_M[0] / max(float(np.abs(dx[:, R_O]).max()), 1e-300),
+                    _MAX_STEP_M[1] / max(float(np.abs(d_theta[Theta.fruit]).max()), 1e-300))
+        x += scale * dx
+        theta += scale * d_theta
+        theta[Theta.compliance] = max(float(theta[Theta.compliance]), 1e-6)
+        n_steps += 1
+        if (scale == 1.0 and float(d_theta @ schur @ d_theta) < _THETA_TOL
+                and float(np.abs(dx[:, R_O]).max()) < _STEP_TOL_M):
+            break
+    hinv_diag = np.diagonal(np.linalg.inv(normal), axis1=1, axis2=2)
+    return _State(x=x, theta=theta, weights=weights, cov=cov, sandwich=sandwich,
+                  hinv_diag=hinv_diag, steps=n_steps)
 
 
 def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
@@ -275,7 +319,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         Their trial names (for the report).
     config : Config
         The configuration the windows were cut with (its ``fruit_in_sensor``, wrench
-        correction, nominal k and l are the starting point).
+        correction, nominal k and l and the fused priors it sets are the starting point).
 
     Raises
     ------
@@ -290,47 +334,51 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     if m < opts.min_picks:
         raise ConfigError(f"calibrate: {m} probed pick(s) could be windowed, need at least "
                           f"{opts.min_picks}")
-    data = calibration_data(windows, np.asarray(probes_w, dtype=float))
-    x = _start(data, config)
-    priors = Priors(probe_sigma_m=opts.probe_sigma_m, rest_sigma_m=opts.rest_sigma_m,
-                    rest_length_sigma_m=_BROAD_SPREADS[0], stiffness_rel_sigma=_BROAD_SPREADS[1],
-                    correction_sigma=opts.correction_sigma, fruit_sigma_m=opts.fruit_sigma_m,
-                    scales=_START_SCALES.copy())
-    nfev = 0
-    cov = np.eye(x.size)
-    for p in range(opts.passes):
-        x, cov, n_eval = _robust_gauss_newton(x, data, priors, opts.loss_scale)
-        nfev += n_eval
-        if p < opts.passes - 1:
-            priors = replace(priors, scales=block_scales(x, data, _SCALE_FLOORS))
-    local = x[N_GLOBAL:].reshape(m, N_LOCAL)
-    # the spreads: of the picks' own l_j and ln k_j (their priors are broad), less what
-    # their own standard errors add
-    var_local = np.diag(cov)[N_GLOBAL:].reshape(m, N_LOCAL)
-    sigma_l = _spread(local[:, 3], x[LAYOUT.rest_length], var_local[:, 3], _SPREAD_FLOORS[0])
-    sigma_k = _spread(local[:, 4], x[LAYOUT.log_stiffness], var_local[:, 4], _SPREAD_FLOORS[1])
-    # a last solve with those spreads as the priors of l_j and ln k_j: l0 and ln k0, and
-    # their standard errors, as the hierarchical model has them
-    priors = replace(priors, rest_length_sigma_m=sigma_l, stiffness_rel_sigma=sigma_k)
-    x, cov, n_eval = _robust_gauss_newton(x, data, priors, opts.loss_scale)
-    nfev += n_eval
-    local = x[N_GLOBAL:].reshape(m, N_LOCAL)
-    se = np.sqrt(np.maximum(np.diag(cov)[:N_GLOBAL], 0.0))
+    prob = _Problem(list(windows), np.asarray(probes_w, dtype=float).reshape(m, 3), config,
+                    opts)
+    theta = np.zeros(N_THETA)
+    theta[Theta.rest_length] = config.model.rest_length
+    theta[Theta.compliance] = 1.0 / config.model.stiffness
+    weights = np.ones(m)
+    state = _solve_pass(prob, prob.start, theta,
+                        (*_BROAD_SPREADS, prob.fused.fruit_offset_sigma_m), weights)
+    # the spreads of the picks' own l_j and c_j (their priors broad), less what their own
+    # standard errors add; then the hierarchical model with those spreads
+    c0 = float(state.theta[Theta.compliance])
+    sigma_l = _spread(state.x[:, REST_LENGTH], float(state.theta[Theta.rest_length]),
+                      state.hinv_diag[:, REST_LENGTH], _SPREAD_FLOORS[0], _SPREAD_CEILINGS[0])
+    sigma_k = _spread(np.log(np.maximum(state.x[:, COMPLIANCE], 1e-9)), math.log(c0),
+                      state.hinv_diag[:, COMPLIANCE] / np.maximum(state.x[:, COMPLIANCE], 1e-9) ** 2,
+                      _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1])
+    # the fruit offsets' spread about Δa (their prior's σ in the hierarchical model; the
+    # fused method's own σ at most: its prior also carries the stem's exit off the centre)
+    sigma_a = _spread(state.x[:, FRUIT_OFFSET].ravel(),
+                      0.0, state.hinv_diag[:, FRUIT_OFFSET].ravel(), _SPREAD_FLOORS[0],
+                      prob.fused.fruit_offset_sigma_m, centres=np.repeat(
+                          state.theta[None, Theta.fruit], m, axis=0).ravel())
+    final = _solve_pass(prob, state.x, state.theta, (sigma_l, sigma_k, sigma_a),
+                        state.weights)
+    var = np.maximum(np.diag(final.cov), np.diag(final.sandwich) * m / max(m - N_THETA, 1))
+    se = np.sqrt(np.maximum(var, 0.0))
+    theta = final.theta
     increment = np.eye(6)
-    increment[:, :3] += x[LAYOUT.correction].reshape(6, 3)
+    increment[3:, :3] = theta[Theta.torque_block].reshape(3, 3)
     correction_se = np.zeros((6, 6))
-    correction_se[:, :3] = se[LAYOUT.correction].reshape(6, 3)
-    k0 = math.exp(x[LAYOUT.log_stiffness])
+    correction_se[3:, :3] = se[Theta.torque_block].reshape(3, 3)
+    c0 = float(theta[Theta.compliance])
+    k0 = 1.0 / c0
     spread_se = 1.0 / math.sqrt(2.0 * max(m - 1, 1))
+    fruit = np.asarray(config.model.fruit_in_sensor, dtype=float)
     return Calibration(
-        fruit_in_sensor=data.fruit_in_sensor + x[LAYOUT.fruit],
-        fruit_in_sensor_se=se[LAYOUT.fruit],
+        fruit_in_sensor=fruit + theta[Theta.fruit], fruit_in_sensor_se=se[Theta.fruit],
         wrench_correction=increment @ config.calibration.correction_matrix,
         wrench_correction_se=correction_se,
-        rest_length=float(x[LAYOUT.rest_length]), rest_length_se=float(se[LAYOUT.rest_length]),
-        stiffness=k0, stiffness_se=k0 * float(se[LAYOUT.log_stiffness]),
+        rest_length=float(theta[Theta.rest_length]),
+        rest_length_se=float(se[Theta.rest_length]),
+        stiffness=k0, stiffness_se=k0 * k0 * float(se[Theta.compliance]),
         rest_length_sigma_m=sigma_l, rest_length_sigma_se=sigma_l * spread_se,
         stiffness_rel_sigma=sigma_k, stiffness_rel_sigma_se=sigma_k * spread_se,
-        picks=tuple(names), weights=_weights(x, data, priors, opts.loss_scale),
-        probe_offset_m=np.linalg.norm(local[:, :3], axis=1), scales=priors.scales,
-        iterations=nfev, elapsed_s=time.perf_counter() - started)
+        picks=tuple(names), weights=final.weights,
+        probe_offset_m=np.linalg.norm(final.x[:, R_O] - prob.probe, axis=1),
+        scales=prob.block_weights, iterations=state.steps + final.steps,
+        elapsed_s=time.perf_counter() - started)

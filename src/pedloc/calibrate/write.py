@@ -83,8 +83,8 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
     se = cal.wrench_correction_se
     lines += ["", "[calibration]",
               "# W = C @ W_recorded, W = (F N, tau N m) in {S}, applied before force_sign and",
-              "# the tare; only the force columns are estimated (the torque columns kept), se",
-              "# per row of those three",
+              "# the tare; only the force-to-torque block (rows Tx..Tz, columns Fx..Fz) is",
+              "# estimated, the rest kept; se per row of the force columns",
               "wrench_correction = ["]
     for i in range(6):
         row = ", ".join(f"{_num(v, 8)!r}" for v in c[i])
