@@ -6,9 +6,10 @@ degrees) per outcome for the default method uncalibrated and 5-fold cross-valida
 learning curve's held median at 10 and 20 labelled picks, and the calibration's time on
 all probed picks as a multiple of one batch fit of the same picks. On simulated datasets
 it also prints what the calibration recovered against what was drawn: the systematic
-grasp offset (``fruit_in_sensor``'s error) and the identifiable part of the sensor's
-cross-talk (the force columns of M^-1, the torque columns folded in through
-tau = a x F, less the common gain: see ``pedloc.calibrate.residuals``).
+grasp offset (``fruit_in_sensor``'s error) and the part of the sensor's cross-talk the
+calibration estimates (the force-to-torque block of M^-1, the torque columns folded in
+through tau = a x F and the force-to-force block through -[a]x: see
+``pedloc.calibrate.residuals``).
 
 Datasets: the reference dataset (``pedloc simulate`` defaults, seed 0: 70 + 35 picks),
 the ``orchard`` preset (seed 0, 70 + 35: its 3 mm grasp offset and 1 % cross-talk are
@@ -23,7 +24,7 @@ picks at most 100 batch fits.
 
 Run::
 
-    python bench/bench_calibrate.py [--validation DIR] [--folds 5]
+    python bench/bench_calibrate.py [--validation DIR] [--folds 5] [--cache DIR]
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from pedloc.api import localize_many, stem_for
 from pedloc.calibrate import calibrate_dataset, probed_picks
 from pedloc.evaluate import evaluate_dataset, summarize
 from pedloc.evaluate.cv import evaluate_cv
@@ -50,10 +52,11 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def _identifiable(c: np.ndarray, fruit: np.ndarray) -> np.ndarray:
-    eff = c[:, :3] + (c[:, 3:] - np.vstack((np.zeros((3, 3)), np.eye(3)))) @ _skew(fruit)
-    gain = (np.trace(eff[:3]) - 3.0) / 3.0
-    return np.asarray(eff - gain * np.vstack((np.eye(3), _skew(fruit))))
+def _identifiable(c: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """The force-to-torque block a correction C shows to torque lines through `point`
+    with the force-to-force block held at the identity (see pedloc.calibrate.residuals)."""
+    eff = c[:, :3] + (c[:, 3:] - np.vstack((np.zeros((3, 3)), np.eye(3)))) @ _skew(point)
+    return np.asarray(eff[3:] - _skew(point) @ (eff[:3] - np.eye(3)))
 
 
 def _medians(summary: dict[str, Any]) -> dict[str, float]:
@@ -68,13 +71,18 @@ def bench(name: str, root: Path, folds: int) -> dict[str, Any]:
     ds = read_dataset(root, strict=False)
     raw = evaluate_dataset(ds, progress=False)
     probed = probed_picks(ds)
-    # one batch fit of the probed picks (the unit the calibration's cost is counted in)
-    started = time.perf_counter()
-    from pedloc.api import localize_many, stem_for
-
-    localize_many(list(probed.windows), [stem_for(ds.config)] * len(probed.windows))
-    batch_s = time.perf_counter() - started
+    # one batch fit of the probed picks (the unit the calibration's cost is counted in);
+    # both timed as the best of a few runs (the machine is shared)
+    stems = [stem_for(ds.config)] * len(probed.windows)
+    batch_s = np.inf
+    for _ in range(5):
+        started = time.perf_counter()
+        localize_many(list(probed.windows), stems)
+        batch_s = min(batch_s, time.perf_counter() - started)
     cal, _ = calibrate_dataset(ds, probed=probed)
+    calibrate_s = cal.elapsed_s
+    for _ in range(2):
+        calibrate_s = min(calibrate_s, calibrate_dataset(ds, probed=probed)[0].elapsed_s)
     all_cfg = cal.apply(ds.config)
     cal_all = evaluate_dataset(ds.__class__(root=ds.root, config=all_cfg, trials=ds.trials),
                                progress=False)
@@ -82,7 +90,7 @@ def bench(name: str, root: Path, folds: int) -> dict[str, Any]:
     row: dict[str, Any] = {"name": name, "n": len(probed.trials), "raw": _medians(summarize(raw)),
                            "cv": _medians(summarize(cv)),
                            "in_sample": _medians(summarize(cal_all)),
-                           "calibrate_s": cal.elapsed_s, "batch_s": batch_s,
+                           "calibrate_s": calibrate_s, "batch_s": batch_s,
                            "down_weighted": cal.down_weighted()}
     assert cv.cv is not None
     points = cv.cv["learning_curve"]["points"]
@@ -102,12 +110,16 @@ def bench(name: str, root: Path, folds: int) -> dict[str, Any]:
             row["fruit_drawn_mm"] = offset * 1e3
             want = _identifiable(np.linalg.inv(np.asarray(drawn["sensor_matrix"])),
                                  nominal + offset)
-            got = cal.wrench_correction[:, :3]
-            se = cal.wrench_correction_se[:, :3]
-            row["f2t_z"] = np.abs((got[3:] - want[3:]) / se[3:])
-            row["f2t_rms_true_cm"] = float(np.sqrt(np.mean(want[3:] ** 2)) * 100)
-            row["f2t_rms_err_cm"] = float(np.sqrt(np.mean((got[3:] - want[3:]) ** 2)) * 100)
+            got = cal.wrench_correction[3:, :3]
+            se = cal.wrench_correction_se[3:, :3]
+            row["f2t_z"] = np.abs((got - want) / se)
+            row["f2t_rms_true_cm"] = float(np.sqrt(np.mean(want ** 2)) * 100)
+            row["f2t_rms_err_cm"] = float(np.sqrt(np.mean((got - want) ** 2)) * 100)
     return row
+
+
+def _f(v: float | None) -> str:
+    return "-" if v is None or not np.isfinite(v) else f"{v:.2f}"
 
 
 def _print(rows: list[dict[str, Any]], folds: int) -> None:
@@ -118,7 +130,8 @@ def _print(rows: list[dict[str, Any]], folds: int) -> None:
     for r in rows:
         cells = []
         for key in ("success_cm", "success_deg", "failed_cm", "failed_deg"):
-            cells.append(f"{r['raw'][key]:.2f} -> {r['cv'][key]:.2f} [{r['in_sample'][key]:.2f}]")
+            cells.append(f"{_f(r['raw'][key])} -> {_f(r['cv'][key])} "
+                         f"[{_f(r['in_sample'][key])}]")
         print(f"{r['name']:16s} {cells[0]:>22s} {cells[1]:>20s} {cells[2]:>22s} {cells[3]:>20s}")
     print("\nLearning curve (held median cm, mean over folds) and cost")
     print(f"{'dataset':16s} {'uncal':>6s} {'10':>6s} {'20':>6s} {'all':>6s} {'halfway@20':>10s} "
@@ -148,16 +161,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--validation", type=Path, default=None, metavar="DIR")
     parser.add_argument("--folds", type=int, default=5)
     parser.add_argument("--skip-simulated", action="store_true")
+    parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                        help="keep the simulated datasets here and reuse them")
     args = parser.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        work = args.cache or Path(tmp)
         if not args.skip_simulated:
-            ref = Path(tmp) / "reference"
-            simulate_dataset(ref, seed=0, progress=False)
-            rows.append(bench("reference", ref, args.folds))
-            orchard = Path(tmp) / "orchard"
-            simulate_dataset(orchard, seed=0, params=preset_params("orchard"), progress=False)
-            rows.append(bench("orchard", orchard, args.folds))
+            for name, params in (("reference", None), ("orchard", preset_params("orchard"))):
+                root = work / name
+                if not (root / "trials.csv").exists():
+                    simulate_dataset(root, seed=0, params=params, progress=False)
+                rows.append(bench(name, root, args.folds))
         if args.validation is None or not (args.validation / "trials.csv").exists():
             print(f"note: validation set {args.validation} absent: its row is skipped",
                   file=sys.stderr)

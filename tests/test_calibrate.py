@@ -202,8 +202,8 @@ def test_the_correction_regressors_are_the_correction_applied_to_the_recording(
     assert [w.n_samples for w in plain] == [w.n_samples for w in moved]
     opts = FusedOptions()
     stems = [stem_for(ds.config)] * 3
-    ctx, g = model.build(plain, stems, opts)
-    ctx_b, _ = model.build(moved, stems, opts)
+    ctx, g, _ = model.build(plain, stems, opts)
+    ctx_b, _, _ = model.build(moved, stems, opts)
     predicted = ctx.bins.torque + np.einsum("makn,k->man", g, b.ravel())
     change = ctx_b.bins.torque - ctx.bins.torque
     assert np.abs(change).max() > 1e-3                  # B moves the torque measurably
@@ -221,8 +221,8 @@ def test_the_torque_pieces_match_the_fused_blocks_finite_differences(
     _, probed = calibrated
     windows = list(probed.windows[:3])
     stems = [stem_for(read_dataset(known_errors).config)] * 3
-    ctx, g = model.build(windows, stems, FusedOptions())
-    pieces = model.torque_pieces(ctx, g)
+    ctx, g, rot = model.build(windows, stems, FusedOptions())
+    pieces = model.torque_pieces(ctx, g, rot)
     rng = np.random.default_rng(0)
     x = ctx.start + 0.003 * rng.standard_normal(ctx.start.shape)
     b = 0.01 * rng.standard_normal(9)
@@ -241,6 +241,28 @@ def test_the_torque_pieces_match_the_fused_blocks_finite_differences(
                                rtol=1e-6, atol=1e-9 * np.abs(want).max())
     np.testing.assert_allclose(pieces.jb_jb, jb.transpose(0, 2, 1) @ jb, rtol=1e-6,
                                atol=1e-9 * np.abs(pieces.jb_jb).max())
+    # the errors-in-variables term: fused's own at B = 0, and its gradients in B and in x
+    # (the part B adds) against differences of the formula
+    from pedloc.solvers.fused import torque
+
+    np.testing.assert_allclose(pieces.eiv_total(x, np.zeros(9), ctx, rot),
+                               torque.errors_in_variables(x, ctx), rtol=1e-9)
+    e_total = pieces.eiv_total
+    grad_b = np.stack([(e_total(x, b + h * np.eye(9)[k], ctx, rot)
+                        - e_total(x, b - h * np.eye(9)[k], ctx, rot)) / (4 * h)
+                       for k in range(9)], axis=1)
+    np.testing.assert_allclose(pieces.eiv_b(x, b), grad_b, rtol=1e-5,
+                               atol=1e-8 * np.abs(grad_b).max())
+    hx = 1e-6
+
+    def b_part(xx: np.ndarray) -> np.ndarray:
+        return np.asarray(e_total(xx, b, ctx, rot) - e_total(xx, np.zeros(9), ctx, rot))
+
+    grad_x = np.stack([(b_part(x + hx * np.eye(14)[k]) - b_part(x - hx * np.eye(14)[k]))
+                       / (4 * hx) for k in range(14)], axis=1)
+    assert np.abs(grad_x).max() > 0
+    np.testing.assert_allclose(pieces.eiv_x(b), grad_x, rtol=1e-4,
+                               atol=1e-6 * np.abs(grad_x).max())
 
 
 def test_a_probe_typo_is_down_weighted_and_cannot_drag_it(tmp_path: Path,

@@ -196,8 +196,8 @@ class _Problem:
         self.fused = FusedOptions(**calibrated_options(config, "fused", {}))
         self.opts = opts
         stems = [stem_for(config)] * len(windows)
-        self.ctx, regressors = build(windows, stems, self.fused)
-        self.pieces = torque_pieces(self.ctx, regressors)
+        self.ctx, regressors, rot = build(windows, stems, self.fused)
+        self.pieces = torque_pieces(self.ctx, regressors, rot)
         self.probe = np.asarray(probes_w, dtype=float) - self.ctx.bins.origin   # centred
         first = steps(self.ctx, self.fused)         # the uncalibrated fit: start and scales
         self.start = first.x.copy()
@@ -254,7 +254,7 @@ def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, fl
         prior_w, prior_g = priors(prior_weight, prior_mean, one_sided, x)
         normal, grad, _ = normal_equations(ctx, lin, prob.block_weights, prior_w, prior_g)
         b = theta[Theta.torque_block]
-        grad += w_t[:, None] * (pieces.jx_jb @ b)
+        grad += w_t[:, None] * (pieces.jx_jb @ b - pieces.eiv_x(b))
         # the probe's tie on r_O
         wp = weights / sigma_p2
         e = x[:, R_O] - prob.probe
@@ -274,7 +274,8 @@ def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, fl
         g_t[:, Theta.fruit] = -prior_g[:, FRUIT_OFFSET]
         h_xt[:, :, Theta.torque_block] = w_t[:, None, None] * pieces.jx_jb
         h_tt[:, Theta.torque_block, Theta.torque_block] = w_t[:, None, None] * pieces.jb_jb
-        g_t[:, Theta.torque_block] = w_t[:, None] * pieces.gradient_b(x, b)
+        g_t[:, Theta.torque_block] = w_t[:, None] * (pieces.gradient_b(x, b)
+                                                     - pieces.eiv_b(x, b))
         # eliminate the picks: H_jj^-1 [g_j, H_jθ]
         sol = solve(normal, np.concatenate((grad[:, :, None], h_xt), axis=2))
         hinv_g, hinv_h = sol[:, :, 0], sol[:, :, 1:]
