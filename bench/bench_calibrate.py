@@ -30,6 +30,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tempfile
 import time
@@ -84,8 +85,7 @@ def bench(name: str, root: Path, folds: int) -> dict[str, Any]:
     for _ in range(2):
         calibrate_s = min(calibrate_s, calibrate_dataset(ds, probed=probed)[0].elapsed_s)
     all_cfg = cal.apply(ds.config)
-    cal_all = evaluate_dataset(ds.__class__(root=ds.root, config=all_cfg, trials=ds.trials),
-                               progress=False)
+    cal_all = evaluate_dataset(dataclasses.replace(ds, config=all_cfg), progress=False)
     cv = evaluate_cv(ds, folds)
     row: dict[str, Any] = {"name": name, "n": len(probed.trials), "raw": _medians(summarize(raw)),
                            "cv": _medians(summarize(cv)),

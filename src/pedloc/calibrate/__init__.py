@@ -1,9 +1,10 @@
 """``pedloc calibrate``: learn a robot's systematic errors from probed picks.
 
-* :mod:`.residuals` — the model: the default method's physics over many picks, with the
-  dataset-wide unknowns θ (``fruit_in_sensor``'s correction, the wrench correction, the
-  nominal l and k and their spreads) shared by all;
-* :mod:`.fit` — the robust sparse least-squares fit of θ;
+* :mod:`.residuals` — the model: the default method's own blocks and priors over many
+  picks, with the dataset-wide unknowns θ (``fruit_in_sensor``'s correction, the
+  wrench correction's force-to-torque block, the nominal l and k) shared by all;
+* :mod:`.fit` — the robust Gauss–Newton fit of θ, the picks' own unknowns eliminated
+  at each step, and the spreads of l and k;
 * :mod:`.run` — reading a dataset's probed picks for it;
 * :mod:`.write` — the calibrated ``dataset.toml``.
 """

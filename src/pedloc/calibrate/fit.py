@@ -37,6 +37,7 @@ import numpy as np
 from .._typing import Array
 from ..api import calibrated_options, stem_for
 from ..config import Config
+from ..limits import REST_LENGTH_M, STIFFNESS_N_PER_M
 from ..solvers.fused.arrays import solve
 from ..solvers.fused.gauss_newton import linearise, normal_equations, steps
 from ..solvers.fused.layout import COMPLIANCE, FRUIT_OFFSET, R_O, REST_LENGTH, TORQUE
@@ -169,12 +170,43 @@ _STEP_TOL_M = 1e-5
 _MAX_STEP_M = (0.01, 0.005)
 
 
-def _spread(x: Array, centre: float, var: Array, floor: float, ceiling: float, *,
-            centres: Array | None = None) -> float:
-    """A robust σ of `x` about `centre` (or per value `centres`; 1.4826 MAD) less the
-    typical variance `var` of each value's own estimate, within [floor, ceiling]."""
-    raw = 1.4826 * float(np.median(np.abs(x - (centre if centres is None else centres))))
-    return min(max(math.sqrt(max(raw**2 - float(np.median(var)), 0.0)), floor), ceiling)
+def _spread(x: Array, centre: Array | float, var: Array, floor: float,
+            ceiling: float) -> float:
+    """The picks' spread about `centre` for the next pass, within [floor, ceiling]: the
+    expectation step of an EM for a hierarchical variance, robust, σ² = (1.4826 MAD of
+    the estimates `x`)² + the median of their own variances `var` (estimates under a
+    prior shrink towards its centre; their variances put back what they lost)."""
+    raw = 1.4826 * float(np.median(np.abs(x - centre)))
+    return min(max(math.sqrt(raw**2 + float(np.median(var))), floor), ceiling)
+
+
+def _centre_compliance(state: _State) -> float:
+    """c0 for the next pass: the picks' median c_j (in logs), within pedloc's plausible
+    stiffnesses. Not a least-squares centre: c's prior is one-sided (tight on the stiff
+    side, weak on the soft), and its weighted centre runs to the stiffest pick's c_j,
+    to c = 0 if one pick's is."""
+    c = np.maximum(state.x[:, COMPLIANCE], 1e-12)
+    lo, hi = STIFFNESS_N_PER_M
+    return float(min(max(math.exp(float(np.median(np.log(c)))), 1.0 / hi), 1.0 / lo))
+
+
+def _spreads(state: _State, prob: _Problem) -> tuple[float, float, float]:
+    """The spreads of l_j (m), ln c_j and δ_j (m, per axis) about their centres in θ."""
+    x, theta, var = state.x, state.theta, state.hinv_diag
+    c = np.maximum(x[:, COMPLIANCE], 1e-9)
+    return (_spread(x[:, REST_LENGTH], float(theta[Theta.rest_length]), var[:, REST_LENGTH],
+                    _SPREAD_FLOORS[0], _SPREAD_CEILINGS[0]),
+            _spread(np.log(c), math.log(float(theta[Theta.compliance])),
+                    var[:, COMPLIANCE] / c**2, _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1]),
+            # the fused method's own σ of δ at most: its prior also carries the stem's
+            # exit off the centre
+            _spread(x[:, FRUIT_OFFSET], theta[Theta.fruit][None, :], var[:, FRUIT_OFFSET],
+                    _SPREAD_FLOORS[0], prob.fused.fruit_offset_sigma_m))
+
+
+#: Passes after the first at most, and the relative change of the spreads that ends them.
+_SPREAD_PASSES = 4
+_SPREAD_RTOL = 0.1
 
 
 @dataclass
@@ -267,10 +299,10 @@ def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, fl
         for k in range(3):
             h_xt[:, FRUIT_OFFSET.start + k, Theta.fruit.start + k] = -prior_w[:, FRUIT_OFFSET.start + k]
             h_tt[:, Theta.fruit.start + k, Theta.fruit.start + k] = prior_w[:, FRUIT_OFFSET.start + k]
-        for xi, ti in ((REST_LENGTH, Theta.rest_length), (COMPLIANCE, Theta.compliance)):
-            h_xt[:, xi, ti] = -prior_w[:, xi]
-            h_tt[:, ti, ti] = prior_w[:, xi]
-            g_t[:, ti] = -prior_g[:, xi]
+        h_xt[:, REST_LENGTH, Theta.rest_length] = -prior_w[:, REST_LENGTH]
+        h_tt[:, Theta.rest_length, Theta.rest_length] = prior_w[:, REST_LENGTH]
+        g_t[:, Theta.rest_length] = -prior_g[:, REST_LENGTH]
+        # (c0 is not stepped: see _centre_compliance; its row and column stay empty)
         g_t[:, Theta.fruit] = -prior_g[:, FRUIT_OFFSET]
         h_xt[:, :, Theta.torque_block] = w_t[:, None, None] * pieces.jx_jb
         h_tt[:, Theta.torque_block, Theta.torque_block] = w_t[:, None, None] * pieces.jb_jb
@@ -283,6 +315,7 @@ def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, fl
         schur_j = h_tt - h_tx @ hinv_h
         score_j = g_t - (h_tx @ hinv_g[..., None])[..., 0]     # pick j's reduced gradient
         schur = schur_j.sum(axis=0) + np.diag(prob.theta_prior)
+        schur[Theta.compliance, Theta.compliance] = 1.0
         score = score_j.sum(axis=0) + prob.theta_prior * theta      # (0 on l0 and c0)
         cov = np.asarray(np.linalg.pinv(schur, hermitian=True))
         sandwich = cov @ (score_j.T @ score_j) @ cov
@@ -295,7 +328,6 @@ def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, fl
                     _MAX_STEP_M[1] / max(float(np.abs(d_theta[Theta.fruit]).max()), 1e-300))
         x += scale * dx
         theta += scale * d_theta
-        theta[Theta.compliance] = max(float(theta[Theta.compliance]), 1e-6)
         n_steps += 1
         if (scale == 1.0 and float(d_theta @ schur @ d_theta) < _THETA_TOL
                 and float(np.abs(dx[:, R_O]).max()) < _STEP_TOL_M):
@@ -343,22 +375,27 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     weights = np.ones(m)
     state = _solve_pass(prob, prob.start, theta,
                         (*_BROAD_SPREADS, prob.fused.fruit_offset_sigma_m), weights)
-    # the spreads of the picks' own l_j and c_j (their priors broad), less what their own
-    # standard errors add; then the hierarchical model with those spreads
-    c0 = float(state.theta[Theta.compliance])
-    sigma_l = _spread(state.x[:, REST_LENGTH], float(state.theta[Theta.rest_length]),
-                      state.hinv_diag[:, REST_LENGTH], _SPREAD_FLOORS[0], _SPREAD_CEILINGS[0])
-    sigma_k = _spread(np.log(np.maximum(state.x[:, COMPLIANCE], 1e-9)), math.log(c0),
-                      state.hinv_diag[:, COMPLIANCE] / np.maximum(state.x[:, COMPLIANCE], 1e-9) ** 2,
-                      _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1])
-    # the fruit offsets' spread about Δa (their prior's σ in the hierarchical model; the
-    # fused method's own σ at most: its prior also carries the stem's exit off the centre)
-    sigma_a = _spread(state.x[:, FRUIT_OFFSET].ravel(),
-                      0.0, state.hinv_diag[:, FRUIT_OFFSET].ravel(), _SPREAD_FLOORS[0],
-                      prob.fused.fruit_offset_sigma_m, centres=np.repeat(
-                          state.theta[None, Theta.fruit], m, axis=0).ravel())
-    final = _solve_pass(prob, state.x, state.theta, (sigma_l, sigma_k, sigma_a),
-                        state.weights)
+    # the spreads of the picks' own l_j, c_j and δ_j; then the hierarchical model with
+    # those spreads, until they settle
+    spreads = _spreads(state, prob)
+    steps_taken = state.steps
+    for _ in range(_SPREAD_PASSES):
+        state.theta[Theta.compliance] = _centre_compliance(state)
+        state = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
+        steps_taken += state.steps
+        new = _spreads(state, prob)
+        settled = all(abs(a - b) <= _SPREAD_RTOL * b for a, b in zip(new, spreads, strict=True))
+        spreads = new
+        if settled:
+            break
+    state.theta[Theta.compliance] = _centre_compliance(state)
+    final = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
+    steps_taken += final.steps
+    sigma_l, sigma_k, _ = spreads
+    # the median's standard error, 1.2533 sigma / sqrt(m), in logs
+    final.cov[Theta.compliance, Theta.compliance] = (
+        1.2533 * sigma_k * float(final.theta[Theta.compliance])) ** 2 / m
+    final.sandwich[Theta.compliance, Theta.compliance] = 0.0
     var = np.maximum(np.diag(final.cov), np.diag(final.sandwich) * m / max(m - N_THETA, 1))
     se = np.sqrt(np.maximum(var, 0.0))
     theta = final.theta
@@ -368,18 +405,19 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     correction_se[3:, :3] = se[Theta.torque_block].reshape(3, 3)
     c0 = float(theta[Theta.compliance])
     k0 = 1.0 / c0
+    rest_length = min(max(float(theta[Theta.rest_length]), REST_LENGTH_M[0]), REST_LENGTH_M[1])
     spread_se = 1.0 / math.sqrt(2.0 * max(m - 1, 1))
     fruit = np.asarray(config.model.fruit_in_sensor, dtype=float)
     return Calibration(
         fruit_in_sensor=fruit + theta[Theta.fruit], fruit_in_sensor_se=se[Theta.fruit],
         wrench_correction=increment @ config.calibration.correction_matrix,
         wrench_correction_se=correction_se,
-        rest_length=float(theta[Theta.rest_length]),
+        rest_length=rest_length,
         rest_length_se=float(se[Theta.rest_length]),
         stiffness=k0, stiffness_se=k0 * k0 * float(se[Theta.compliance]),
         rest_length_sigma_m=sigma_l, rest_length_sigma_se=sigma_l * spread_se,
         stiffness_rel_sigma=sigma_k, stiffness_rel_sigma_se=sigma_k * spread_se,
         picks=tuple(names), weights=final.weights,
         probe_offset_m=np.linalg.norm(final.x[:, R_O] - prob.probe, axis=1),
-        scales=prob.block_weights, iterations=state.steps + final.steps,
+        scales=prob.block_weights, iterations=steps_taken,
         elapsed_s=time.perf_counter() - started)
