@@ -17,13 +17,16 @@ one (iteratively reweighted): a probe typo, or a pick whose data disagree with i
 (a broken pick), then pulls θ with a bounded force. Those weighed below half the median
 are reported.
 
-Two passes: the first with broad priors on the picks' :math:`l_j` and :math:`c_j`, whose
-spreads about :math:`l_0, c_0` then become the second pass's priors (the hierarchical
-model), and the reported ``rest_length_sigma_m`` and ``stiffness_rel_sigma``.
+Passes: the first with broad priors on the picks' :math:`l_j` and :math:`c_j`; then,
+until they settle, the spreads of :math:`l_j`, :math:`\ln c_j` and :math:`\delta_j` about
+their centres become the next pass's priors (a robust EM for the hierarchical variances,
+:func:`_spread`); the last ones are the reported ``rest_length_sigma_m`` and
+``stiffness_rel_sigma``. :math:`c_0` is the picks' median :math:`c_j` between passes
+(:func:`_centre_compliance`), not a Gauss–Newton unknown.
 
 Standard errors: the larger of the model's (:math:`S^{-1}`) and the picks' own scatter
-(the sandwich over picks, :math:`S^{-1}(\sum_j s_js_j^T)S^{-1}` with :math:`s_j` pick j's
-reduced score), since one pick's bins share its model error.
+(the sandwich over picks, :math:`S^{-1}(\sum_j s_js_j^T)S^{-1}\,m/(m-1)` with :math:`s_j`
+pick j's reduced score), since one pick's bins share its model error.
 """
 
 from __future__ import annotations
@@ -59,7 +62,8 @@ class CalibrationOptions:
         The probe's noise per axis, m.
     correction_sigma : float
         Prior σ of each entry of the force-to-torque block about no correction, N m per N
-        (= m: a 5 cm shift of the torque lines; a sensor off by more is broken).
+        (= m: the shift of the torque lines it makes). PHYSICS.md §4: cross-talk of order
+        1 % from force into torque is 0.05 N m at 5 N, 1 cm; 2 cm leaves room for a few %.
     fruit_sigma_m : float
         Prior σ of the correction of ``fruit_in_sensor`` per axis, m.
     loss_scale : float
@@ -72,7 +76,7 @@ class CalibrationOptions:
     """
 
     probe_sigma_m: float = 0.002
-    correction_sigma: float = 0.05
+    correction_sigma: float = 0.02
     fruit_sigma_m: float = 0.01
     loss_scale: float = 2.5
     max_steps: int = 12
@@ -396,7 +400,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     final.cov[Theta.compliance, Theta.compliance] = (
         1.2533 * sigma_k * float(final.theta[Theta.compliance])) ** 2 / m
     final.sandwich[Theta.compliance, Theta.compliance] = 0.0
-    var = np.maximum(np.diag(final.cov), np.diag(final.sandwich) * m / max(m - N_THETA, 1))
+    var = np.maximum(np.diag(final.cov), np.diag(final.sandwich) * m / max(m - 1, 1))
     se = np.sqrt(np.maximum(var, 0.0))
     theta = final.theta
     increment = np.eye(6)

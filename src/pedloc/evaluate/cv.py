@@ -7,7 +7,8 @@ fold's picks are windowed and localised under that calibration; Table I is then 
 cross-validated one. The learning curve repeats the fold's calibration on the first 5,
 10, 20, 40 of the other folds' probed picks (again dealt by outcome) and records the
 fold's held and failed median errors: mean and spread over the folds, against the
-number of labelled picks used.
+number of labelled picks used; the uncalibrated medians are given for all picks and,
+like for like with the curve, per fold (mean and spread over the folds).
 """
 
 from __future__ import annotations
@@ -181,17 +182,22 @@ def evaluate_cv(
     cv: dict[str, Any] = {"k": k, "folds": fold_of, "calibrations": per_fold,
                           "stratified_by": "outcome"}
     if learning_curve:
-        uncalibrated = _medians(_localise(dataset, config, list(trials), method, options,
-                                          cache))
-        cv["learning_curve"] = _curve_summary(curve, uncalibrated)
+        raw = _localise(dataset, config, list(trials), method, options, cache)
+        uncalibrated = _medians(raw)
+        # each fold's own uncalibrated medians, like for like with the curve's points
+        # (a mean of fold medians is not the median of all picks)
+        per_fold_raw = [_medians([r for r in raw if fold_of[r.trial.name] == f])
+                        for f in range(k)]
+        cv["learning_curve"] = _curve_summary(curve, uncalibrated, per_fold_raw)
     return Evaluation(dataset=dataset, method=method, results=done,
                       options=MappingProxyType(calibrated_options(config, method, options)),
                       elapsed_s=time.perf_counter() - started, cv=MappingProxyType(cv))
 
 
-def _curve_summary(curve: dict[str, list[list[float]]],
-                   uncalibrated: dict[str, float]) -> dict[str, Any]:
-    """Mean and spread over folds per size (the last size is "all but the fold")."""
+def _curve_summary(curve: dict[str, list[list[float]]], uncalibrated: dict[str, float],
+                   per_fold_raw: list[dict[str, float]]) -> dict[str, Any]:
+    """Mean and spread over folds per size (the last size is "all but the fold"), and the
+    uncalibrated medians: of all picks, and each fold's, mean and spread over folds."""
     width = min(len(r) for r in curve["n"])
     # every fold has the same sizes but the last, all but the fold (about the same)
     points = []
@@ -204,8 +210,14 @@ def _curve_summary(curve: dict[str, list[list[float]]],
             **{f"{o}_median_loc_err_cm_mean": _nanmean(col[o]) for o in ("success", "failed")},
             **{f"{o}_median_loc_err_cm_std": _nanstd(col[o]) for o in ("success", "failed")},
         })
+    fold_raw = {o: np.array([f[o] for f in per_fold_raw]) for o in ("success", "failed")}
     return {"points": points,
-            "uncalibrated": {f"{o}_median_loc_err_cm": v for o, v in uncalibrated.items()},
+            "uncalibrated": {
+                **{f"{o}_median_loc_err_cm": v for o, v in uncalibrated.items()},
+                **{f"{o}_median_loc_err_cm_fold_mean": _nanmean(fold_raw[o])
+                   for o in ("success", "failed")},
+                **{f"{o}_median_loc_err_cm_fold_std": _nanstd(fold_raw[o])
+                   for o in ("success", "failed")}},
             "sizes": list(LEARNING_CURVE_SIZES)}
 
 
