@@ -97,9 +97,13 @@ def bench(name: str, root: Path, folds: int) -> dict[str, Any]:
     for p in points:
         if not p["all_but_fold"]:
             row[f"lc{int(p['labelled_picks'])}"] = p["success_median_loc_err_cm_mean"]
+            row[f"lcf{int(p['labelled_picks'])}"] = p["failed_median_loc_err_cm_mean"]
     row["lc_all"] = points[-1]["success_median_loc_err_cm_mean"]
     row["lc_raw"] = cv.cv["learning_curve"]["uncalibrated"][
         "success_median_loc_err_cm_fold_mean"]
+    row["lcf_raw"] = cv.cv["learning_curve"]["uncalibrated"][
+        "failed_median_loc_err_cm_fold_mean"]
+    row["lcf_all"] = points[-1]["failed_median_loc_err_cm_mean"]
     sim = root / "simulation.toml"
     if sim.exists():
         with open(sim, "rb") as fh:
@@ -146,6 +150,11 @@ def _print(rows: list[dict[str, Any]], folds: int) -> None:
               f"{r.get('lc20', np.nan):6.2f} {r['lc_all']:6.2f} {ok:>10s} "
               f"{r['calibrate_s']:6.2f} {r['batch_s']:8.3f} "
               f"{r['calibrate_s'] / r['batch_s']:8.1f}")
+    print("\nLearning curve, failed (the same, failed median cm)")
+    print(f"{'dataset':16s} {'uncal':>6s} {'10':>6s} {'20':>6s} {'all':>6s}")
+    for r in rows:
+        print(f"{r['name']:16s} {r['lcf_raw']:6.2f} {r.get('lcf10', np.nan):6.2f} "
+              f"{r.get('lcf20', np.nan):6.2f} {r['lcf_all']:6.2f}")
     for r in rows:
         if "fruit_found_mm" in r:
             print(f"\n{r['name']}: fruit_in_sensor error found "

@@ -113,11 +113,12 @@ def moved_table(config: Config, cal: Calibration) -> str:
                  cal.stiffness_rel_sigma * 100, cal.stiffness_rel_sigma_se * 100, "%"))
     c0 = config.calibration.correction_matrix
     names = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
-    for i in range(6):
+    # the force-to-torque block, the one estimated (the rest of C is kept as it was)
+    for i in range(3, 6):
         for j in range(3):
             rows.append((f"C[{names[i]},{names[j]}]", c0[i, j] * 100,
                          cal.wrench_correction[i, j] * 100, cal.wrench_correction_se[i, j] * 100,
-                         "%" if i < 3 else "cm"))
+                         "cm"))
     out = [f"{'':22s} {'before':>10s} {'after':>10s} {'moved':>10s} {'se':>8s}  unit"]
     for name, b, a, s, unit in rows:
         moved = a - b
@@ -125,7 +126,7 @@ def moved_table(config: Config, cal: Calibration) -> str:
         out.append(f"{name:22s} {_fmt(b):>10s} {_fmt(a):>10s} {_fmt(moved):>10s} "
                    f"{_fmt(s):>8s}  {unit}{flag}")
     out.append("(* moved by more than 3 se; C[T,F] in N m per N, shown as cm: the torque "
-               "line's shift per unit force)")
+               "line's shift per unit force; the rest of C is kept)")
     return "\n".join(out)
 
 
