@@ -381,18 +381,18 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
                         (*_BROAD_SPREADS, prob.fused.fruit_offset_sigma_m), weights)
     # the spreads of the picks' own l_j, c_j and δ_j; then the hierarchical model with
     # those spreads, until they settle
+    state.theta[Theta.compliance] = _centre_compliance(state)
     spreads = _spreads(state, prob)
     steps_taken = state.steps
     for _ in range(_SPREAD_PASSES):
-        state.theta[Theta.compliance] = _centre_compliance(state)
         state = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
+        state.theta[Theta.compliance] = _centre_compliance(state)
         steps_taken += state.steps
         new = _spreads(state, prob)
         settled = all(abs(a - b) <= _SPREAD_RTOL * b for a, b in zip(new, spreads, strict=True))
         spreads = new
         if settled:
             break
-    state.theta[Theta.compliance] = _centre_compliance(state)
     final = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
     steps_taken += final.steps
     sigma_l, sigma_k, _ = spreads
