@@ -278,7 +278,8 @@ def test_a_probe_typo_is_down_weighted_and_cannot_drag_it(tmp_path: Path,
     assert np.all(np.abs(z) < 3.0), z
     # and it did not move: taken at face value the typo drags fruit_in_sensor by 3 mm
     # (and widens its se, so the z above alone would not tell)
-    assert np.abs(cal.fruit_in_sensor - TRUE_FRUIT_M).max() < 0.0015
+    clean, _ = calibrate_dataset(ds)
+    assert np.abs(cal.fruit_in_sensor - clean.fruit_in_sensor).max() < 0.001
 
 
 def test_a_broken_pick_is_down_weighted_and_cannot_drag_it(known_errors: Path) -> None:
@@ -287,14 +288,17 @@ def test_a_broken_pick_is_down_weighted_and_cannot_drag_it(known_errors: Path) -
     ds = read_dataset(known_errors)
     other = ds.trials[9]
     broken = dataclasses.replace(ds.trials[4], file=other.file)
+    assert broken.probe_w is not None, "every trial is probed"
+    assert other.probe_w is not None, "every trial is probed"
     assert np.linalg.norm(broken.probe_w - other.probe_w) > 0.02
     mixed = dataclasses.replace(ds, trials=(*ds.trials[:4], broken, *ds.trials[5:]))
     cal, _ = calibrate_dataset(mixed)
     assert broken.name in [name for name, _, _ in cal.down_weighted()]
     z = (cal.fruit_in_sensor - TRUE_FRUIT_M) / cal.fruit_in_sensor_se
     assert np.all(np.abs(z) < 3.0), z
-    # taken at face value it drags fruit_in_sensor's z by 10 mm
-    assert np.abs(cal.fruit_in_sensor - TRUE_FRUIT_M).max() < 0.0015
+    # taken at face value it drags fruit_in_sensor by 10 mm
+    clean, _ = calibrate_dataset(ds)
+    assert np.abs(cal.fruit_in_sensor - clean.fruit_in_sensor).max() < 0.001
 
 
 def test_calibrate_writes_a_complete_config_that_fit_reads(
