@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
 from pedloc.simulate import SimParams, simulate_dataset
 from pedloc.stream import STOP_CONSECUTIVE, StreamingLocalizer, push_pick
+from pedloc.stream.pull import SampleBuffers, WorldRows
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +104,35 @@ def test_pose_noise_gives_the_batch_start_and_estimate(noisy: pedloc.Dataset, i:
     _same_as_batch(pick, noisy.config)
 
 
+@pytest.mark.parametrize("capacity", [4, 1024])
+def test_the_window_built_ahead_is_the_batch_window(sim: pedloc.Dataset, capacity: int,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """The threshold's window is built on the sample before, its last row written in place
+    after; with buffers of 4 rows they grow all along the pull, and around it."""
+    import pedloc.stream.localizer as localizer
+
+    monkeypatch.setattr(localizer, "WorldRows", functools.partial(WorldRows, capacity=capacity))
+    monkeypatch.setattr(localizer, "SampleBuffers", lambda _: SampleBuffers(capacity))
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    batch = _same_as_batch(pick, sim.config)
+    loc = StreamingLocalizer(sim.config)
+    push_pick(loc, pick)
+    assert loc._ahead is not None
+    assert loc._ahead[0] == batch.window.end_index
+    assert loc.final.window is loc._ahead[1]
+    # joint pushes: the rows come in one chunk at the threshold, into the same room
+    jpath, data = _csv(sim, 1)
+    jloc = StreamingLocalizer(sim.config)
+    for row in data:
+        jloc.push_joints(row[0], row[1:4], row[4:7], row[7:13])
+        if jloc.state == "done":
+            break
+    jbatch = pedloc.localize(jpath, sim.config)
+    assert jloc.final.window is jloc._ahead[1]
+    np.testing.assert_allclose(jloc.final.window.force_w, jbatch.window.force_w, atol=1e-9)
+    assert np.linalg.norm(jloc.final.position_w - jbatch.position_w) <= 1e-4
+
+
 def test_a_saturated_spike_neither_ends_the_window_nor_enters_the_fit(sim: pedloc.Dataset) -> None:
     pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
     w = pedloc.localize(pick, sim.config).window
@@ -139,14 +170,20 @@ def test_each_pull_sample_is_moved_to_the_world_frame_as_it_comes(sim: pedloc.Da
     {S} lies at (1, 2, 3.12) m."""
     loc = StreamingLocalizer(sim.config)
     h = np.sqrt(0.5)
-    loc._tare_f, loc._tare_tau_t, loc._fruit_t = (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0, 0, 0.12)
-    loc.pull_start_index, loc._world = 0, 0
+    rows = WorldRows(0, np.array([0.0, 0.0, 1.0]), np.zeros(3), np.array([0, 0, 0.12]), 10)
+    loc._rows, loc.pull_start_index = rows, 0
     loc._world_row(0, (1.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 2 * h, 2 * h, 0, 0),
                    (1.0, 2.0, 3.0), None)           # an unnormalised quaternion (norm 2)
-    np.testing.assert_allclose(loc._buf.rot[0], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
-    np.testing.assert_allclose(loc._force_w[0], (0, 1, 0), atol=1e-15)
-    np.testing.assert_allclose(loc._torque_w[0], (-3, 0, 1), atol=1e-15)
-    np.testing.assert_allclose(loc._fruit_w[0], (1, 2, 3.12), atol=1e-15)
+    rot = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    np.testing.assert_allclose(loc._buf.rot[0], rot, atol=1e-15)
+    # the same row, and a second, through the vectorised chunk
+    rows.fill(np.array([rot, rot], dtype=float), np.array([[1.0, 2, 3]] * 2),
+              np.array([[1.0, 0, 1]] * 2), np.zeros((2, 3)))
+    assert rows.end == 3
+    for j in range(3):
+        np.testing.assert_allclose(rows.force_w[j], (0, 1, 0), atol=1e-15)
+        np.testing.assert_allclose(rows.torque_w[j], (-3, 0, 1), atol=1e-15)
+        np.testing.assert_allclose(rows.fruit_w[j], (1, 2, 3.12), atol=1e-15)
 
 
 def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> None:
@@ -225,12 +262,22 @@ def test_early_stop_comes_before_the_threshold_on_a_sure_estimate(sim: pedloc.Da
     assert stop.index < batch.window.end_index
     assert stop.force_n >= 1.0
     running = [e for e in events if e.kind == "estimate"]
-    # two consecutive running estimates sure enough, the stopping one the second
-    assert running[-1].estimate is stop.estimate
+    # the stop's radius holds the last two running estimates' spheres about the newest
     assert STOP_CONSECUTIVE == 2
+    last, newest = (e.estimate for e in running[-2:])
+    assert np.array_equal(stop.estimate.position_w, newest.position_w)
+    gap_cm = 100 * np.linalg.norm(newest.position_w - last.position_w)
+    held = max(newest.radius95_cm, last.radius95_cm + gap_cm)
+    assert stop.estimate.radius95_cm == pytest.approx(held)
+    assert stop.estimate.radius95_cm >= newest.radius95_cm
+    assert held < 25.0
     for e in running[-2:]:
-        assert e.estimate.radius95_cm < 25.0
         assert e.force_n >= 1.0
+    # the look before them did not hold: the stop came on the first look that did
+    prev = running[-3].estimate
+    assert max(last.radius95_cm, prev.radius95_cm
+               + 100 * np.linalg.norm(last.position_w - prev.position_w)) >= 25.0 or \
+        running[-3].force_n < 1.0
     # nothing is taken after the stop
     assert loc.push(99.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)) == ()
 

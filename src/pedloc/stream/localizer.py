@@ -9,86 +9,63 @@ buffered, so the final estimate is the batch fit of the same window.
 
 How each part stays cheap per sample:
 
-- a push writes one row into preallocated buffers that double when full; before the
-  pull, quaternions (and joint angles, through forward kinematics) become rotation
-  matrices in chunks, only when something needs them;
-- before the pull, each look for its start (at ``detect_hz``, and at once when the raw
-  force has moved half the threshold) tests only the rows pushed since the last look
-  against the still hand's reference (:func:`pedloc.window.still_reference`); on the
-  first row ``motion_threshold`` away, :func:`pedloc.window.pull_start_and_tare` (the
-  batch window's own rules, which use nothing after that row) decides the start and
-  the tare, once;
+- a push writes one row into preallocated buffers that double when full
+  (:mod:`pedloc.stream.pull`); before the pull, quaternions (and joint angles, through
+  forward kinematics) become rotation matrices in chunks, only when something needs them;
+- before the pull, each look for its start tests only the rows pushed since the last
+  look (:mod:`pedloc.stream.detect`), and the batch window's rules decide the start and
+  the tare once;
 - during the pull each sample is tared and moved to {W} as it comes (a few dozen float
   operations), and the window ends where :func:`pedloc.window.window_end` would end it:
   the first sample whose tared |F| reaches the threshold and that is not saturated (a
   spike is left out of the window, as in the batch). At the threshold only the fit is
   left to do.
 
-Wrench and pose on their own stamps (:meth:`StreamingLocalizer.push_wrench`,
-:meth:`StreamingLocalizer.push_pose`) are put together the way the readers do it
-(:func:`pedloc.io.align.interpolate_pose`: linear in position, slerp in rotation): a
-wrench sample waits until a pose stamped at or after it has come; wrench samples older
-than the first pose are dropped.
+Wrench and pose on their own stamps are paired by :class:`~pedloc.stream.align.PoseAligner`;
+what is buffered lives in :mod:`pedloc.stream.pull`, and when to stop early is
+:class:`~pedloc.stream.stop.StopRule`'s.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ._typing import Array
-from .api import calibrated_options
-from .config import Config
-from .errors import ConfigError, DataError, PedlocError
-from .frames import (
-    QUAT_NORM_TOLERANCE,
-    normalize_quaternions,
-    quat_to_matrix,
-    transform_points,
-    wrench_world_from_sensor,
-)
-from .io.align import interpolate_pose
-from .model import StemModel
-from .pick import Pick
-from .solvers import DEFAULT_METHOD, Estimate, get_method
-from .window import (
-    REFERENCE_S,
+from .._typing import Array
+from ..api import calibrated_options
+from ..config import Config
+from ..errors import ConfigError, DataError, PedlocError
+from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
+from ..model import StemModel
+from ..pick import Pick
+from ..solvers import DEFAULT_METHOD, Estimate, get_method
+from ..window import (
     Window,
     WindowError,
     beyond_spike_reach,
-    kept_samples,
-    pull_start_and_tare,
     saturated_samples,
-    still_reference,
     window_end,
 )
+from .align import PoseAligner, Vector
+from .detect import PullStartFinder
+from .pull import SampleBuffers, WorldRows, frozen
+from .stop import StopRule
 
-__all__ = ["STOP_CONSECUTIVE", "EventKind", "State", "StreamEvent", "StreamingLocalizer"]
-
-#: One sample's vector: a sequence of floats or a 1-d array.
-Vector = Sequence[float] | NDArray[np.floating[Any]]
+__all__ = ["EventKind", "State", "StreamEvent", "StreamingLocalizer", "push_pick"]
 
 State = Literal["waiting", "still", "pulling", "done"]
 EventKind = Literal["still", "pull_start", "estimate", "stop", "threshold", "error"]
 
 _NO_EVENTS: tuple[StreamEvent, ...] = ()
+#: No sample left out (a clean window's mask).
+_CLEAN = np.zeros(0, dtype=bool)
 
-
-#: Running estimates in a row whose 95 % radius must be below ``stop_radius_cm`` to stop.
-#:
-#: Stopping at the first running estimate whose radius is below R picks the estimate at a
-#: moment the data chose: a radius that noise made small is the likelier to stop the pull,
-#: so coverage at the stop can be optimistic. On ``pedloc simulate``'s reference picks
-#: (seed 0, 105 picks, fused method) the first-below rule still covered the true r_O with
-#: 95 % of the stops at R = 2 cm (98.6 % of the successes); asking for two estimates in a
-#: row covers 98 % (100 %) and lowers the held median error from 0.76 to 0.65 cm, for 50 ms
-#: more of pulling (bench/bench_stream.py measures it).
-STOP_CONSECUTIVE = 2
 
 @dataclass(frozen=True)
 class StreamEvent:
@@ -125,37 +102,6 @@ class StreamEvent:
     message: str = ""
 
 
-@dataclass
-class _Buffers:
-    """Growing per-sample arrays (capacity doubles), and the rows turned into poses."""
-
-    capacity: int
-    stamp_s: Array = field(init=False)
-    force_s: Array = field(init=False)
-    torque_s: Array = field(init=False)
-    raw: Array = field(init=False)          # quaternion or joint angles, as pushed
-    rot: Array = field(init=False)
-    pos: Array = field(init=False)
-
-    def __post_init__(self) -> None:
-        c = self.capacity
-        self.stamp_s = np.empty(c)
-        self.force_s = np.empty((c, 3))
-        self.torque_s = np.empty((c, 3))
-        self.raw = np.empty((c, 6))
-        self.rot = np.empty((c, 3, 3))
-        self.pos = np.empty((c, 3))
-
-    def grow(self) -> None:
-        c = self.capacity * 2
-        for name in ("stamp_s", "force_s", "torque_s", "raw", "rot", "pos"):
-            old = getattr(self, name)
-            new = np.empty((c, *old.shape[1:]))
-            new[: self.capacity] = old
-            setattr(self, name, new)
-        self.capacity = c
-
-
 class StreamingLocalizer:
     """Localise one pick from its samples as they arrive.
 
@@ -170,9 +116,12 @@ class StreamingLocalizer:
     estimate_hz : float
         Running estimates per second of stamps during the pull (0: none).
     stop_radius_cm : float, optional
-        Say ``stop`` once :data:`STOP_CONSECUTIVE` running estimates in a row have a
-        95 % radius below this (cm) at a tared |F| of at least `stop_min_force_n`. The
-        localiser is then ``done`` and :attr:`final` is that estimate.
+        Say ``stop`` once the last :data:`~pedloc.stream.stop.STOP_CONSECUTIVE` running
+        estimates, all at a tared |F| of at least `stop_min_force_n`, are sure enough:
+        the sphere about the newest that holds each one's 95 % sphere has a radius below
+        this (cm; :class:`~pedloc.stream.stop.StopRule`). The localiser is then ``done``
+        and :attr:`final` is the newest estimate with that radius as its
+        ``radius95_cm`` (the method's own is never larger).
     stop_min_force_n : float
         Tared |F| below which no stop is made, N.
     detect_hz : float
@@ -229,16 +178,15 @@ class StreamingLocalizer:
         self.estimate_hz = float(estimate_hz)
         self.stop_radius_cm = stop_radius_cm
         self.stop_min_force_n = float(stop_min_force_n)
-        self._detect_period = 1.0 / detect_hz
+        self._finder = PullStartFinder(config.signal, detect_hz)
         self._signal = config.signal
         self._threshold = float(config.signal.tension_threshold)
-        self._fruit = _frozen(np.array(config.model.fruit_in_sensor, dtype=float))
+        self._fruit = frozen(np.array(config.model.fruit_in_sensor, dtype=float))
         self._robot: Any = None
         self._flange = np.asarray(config.robot.flange_to_sensor, dtype=float)
-        self._buf = _Buffers(1024)
+        self._buf = SampleBuffers(1024)
         self._n = 0
         self._ready = 0              # rows [0, _ready) have rot/pos
-        self._world = 0              # rows [start, _world) have their {W} wrench and fruit
         self._mode: str | None = None
         self.state: State = "waiting"
         self.final: Estimate | None = None
@@ -246,33 +194,19 @@ class StreamingLocalizer:
         self.status = "ok"
         self.message = ""
         self.estimates: list[Estimate] = []
-        self.dropped = 0
+        self._dropped = 0
         self.pull_start_index: int | None = None
-        self._tare_f: tuple[float, float, float] = (0.0, 0.0, 0.0)
-        self._tare_tau = np.zeros(3)
-        self._tare_f_w = np.zeros(3)
-        self._tare_tau_t = (0.0, 0.0, 0.0)
+        self._rows: WorldRows | None = None   # the pull's rows in {W}, from its start
+        self._last_f = 0.0                     # the last pushed sample's tared |F|
+        self._ahead: tuple[int, Window] | None = None   # a window built ahead of its end
         self._max_f = self._max_tau = 0.0   # the pull's largest tared |F| and |τ| so far
         self._rated = (config.signal.force_range_n is not None
                        or config.signal.torque_range_nm is not None)
-        self._fruit_t = tuple(float(v) for v in self._fruit)
-        self._f0: tuple[float, float, float] | None = None
-        self._t0 = math.nan
-        self._n_still = 0
-        self._next_detect = -math.inf
         self._next_estimate = math.inf
-        self._below = 0
-        self._force_w = np.empty((1024, 3))
-        self._torque_w = np.empty((1024, 3))
-        self._fruit_w = np.empty((1024, 3))
-        self._ref: Array | None = None   # the still hand's reference position
-        self._checked = 0            # rows [0, _checked) are not yet motion_threshold away
+        self._stop = (None if stop_radius_cm is None
+                      else StopRule(stop_radius_cm, self.stop_min_force_n))
         self._saturated = np.zeros(0, dtype=bool)   # over the final window's rows
-        # wrench waiting for a pose after it (push_wrench / push_pose)
-        self._pending: list[tuple[float, tuple[float, ...], tuple[float, ...]]] = []
-        self._pose_t: list[float] = []
-        self._pose_p: list[tuple[float, float, float]] = []
-        self._pose_q: list[tuple[float, float, float, float]] = []
+        self._aligner = PoseAligner()   # push_wrench / push_pose
 
     # ------------------------------------------------------------------ the pushes
 
@@ -280,6 +214,12 @@ class StreamingLocalizer:
     def n_samples(self) -> int:
         """Samples taken so far (dropped ones not counted)."""
         return self._n
+
+    @property
+    def dropped(self) -> int:
+        """Samples dropped: repeated or earlier stamps, wrench samples older than the first
+        pose, poses not after the last."""
+        return self._dropped + self._aligner.dropped
 
     @property
     def rates_estimate(self) -> bool:
@@ -328,7 +268,7 @@ class StreamingLocalizer:
         ``flange_to_sensor``, as the joint-form readers compute it.
         """
         if self._robot is None:
-            from .kinematics import get_robot_model
+            from ..kinematics import get_robot_model
 
             self._robot = get_robot_model(self.config.robot.model)
         self._set_mode("joints")
@@ -350,54 +290,21 @@ class StreamingLocalizer:
             return _NO_EVENTS
         f = tuple(float(v) for v in force_s)
         tau = tuple(float(v) for v in torque_s)
-        self._pending.append((float(stamp_s), f, tau))
-        if self._pose_t and self._pose_t[-1] >= stamp_s:
-            return self._resolve()
-        return _NO_EVENTS
+        return self._resolve() if self._aligner.add_wrench(stamp_s, f, tau) else _NO_EVENTS
 
     def push_pose(self, stamp_s: float, position_w: Vector,
                   quaternion_w: Vector) -> tuple[StreamEvent, ...]:
         """Take a pose sample of {S} in {W} (for :meth:`push_wrench`)."""
         self._set_mode("aligned")
-        t = float(stamp_s)
         if self.state == "done":
             return _NO_EVENTS
-        if self._pose_t and t <= self._pose_t[-1]:
-            self.dropped += 1
-            return _NO_EVENTS
-        try:
-            quat = normalize_quaternions(np.asarray(quaternion_w, dtype=float).reshape(1, 4))[0]
-        except ValueError as exc:
-            raise DataError(f"pose at t = {t!r} s: {exc}") from None
-        px, py, pz = (float(v) for v in position_w)
-        if not all(map(math.isfinite, (t, px, py, pz))):
-            raise DataError(f"pose at t = {t!r} s: position is not finite")
-        self._pose_t.append(t)
-        self._pose_p.append((px, py, pz))
-        self._pose_q.append((float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])))
-        if len(self._pose_t) > 64:          # only the last two are ever bracketed
-            del self._pose_t[:-2], self._pose_p[:-2], self._pose_q[:-2]
-        return self._resolve() if self._pending else _NO_EVENTS
+        waiting = self._aligner.add_pose(stamp_s, position_w, quaternion_w)
+        return self._resolve() if waiting else _NO_EVENTS
 
     def _resolve(self) -> tuple[StreamEvent, ...]:
-        last = self._pose_t[-1]
-        first = self._pose_t[0] if not self._n else -math.inf
-        if len(self._pose_t) < 2:          # nothing to interpolate between yet
-            return _NO_EVENTS
-        ready = [w for w in self._pending if first <= w[0] <= last]
-        self.dropped += sum(1 for w in self._pending if w[0] < first)
-        self._pending = [w for w in self._pending if w[0] > last]
-        if not ready:
-            return _NO_EVENTS
-        query = np.array([w[0] for w in ready])
-        keys = np.asarray(self._pose_t)
-        lo = max(0, int(np.searchsorted(keys, query[0], side="right")) - 1)
-        lo = min(lo, keys.size - 2)
-        rot, pos = interpolate_pose(keys[lo:], np.asarray(self._pose_p)[lo:],
-                                    np.asarray(self._pose_q)[lo:], query)
         events: list[StreamEvent] = []
-        for (t, f, tau), r, p in zip(ready, rot, pos, strict=True):
-            events.extend(self._take(t, f, tau, None, p, rot=r))
+        for t, f, tau, rot, pos in self._aligner.ready(started=self._n > 0):
+            events.extend(self._take(t, f, tau, None, pos, rot=rot))
             if self.state == "done":
                 break
         return tuple(events)
@@ -416,7 +323,7 @@ class StreamingLocalizer:
         t = float(stamp_s)
         i = self._n
         if i and not t > self._buf.stamp_s[i - 1]:
-            self.dropped += 1
+            self._dropped += 1
             return _NO_EVENTS
         sign = self._signal.force_sign
         fx, fy, fz = (sign * float(v) for v in force_s)
@@ -444,25 +351,19 @@ class StreamingLocalizer:
             b.rot[i] = rot
             self._ready = i + 1
         self._n = i + 1
-        if self._f0 is None:
-            self._f0 = (fx, fy, fz)
-            self._next_detect = t + REFERENCE_S
-            self._t0 = t
         if self.state == "pulling":
-            if self._world == i and self._mode != "joints":
+            rows = self._rows
+            assert rows is not None
+            if rows.end == i and self._mode != "joints":
                 self._world_row(i, (fx, fy, fz), (tx, ty, tz), raw, position_w, rot)
             return self._pulling(i, t, (fx, fy, fz), (tx, ty, tz))
         # waiting for the pull: look for its start at detect_hz, or at once when the raw
         # force has moved half the threshold
         events: tuple[StreamEvent, ...] = _NO_EVENTS
-        if self.state == "waiting" and t - self._t0 >= REFERENCE_S and \
-                self._n >= self._signal.min_still_samples:
+        if self.state == "waiting" and self._finder.still(t, self._n):
             self.state = "still"
             events = (StreamEvent("still", t, i),)
-        a, c, d = self._f0
-        moved = math.sqrt((fx - a) ** 2 + (fy - c) ** 2 + (fz - d) ** 2) >= 0.5 * self._threshold
-        if self.state == "still" and (t >= self._next_detect or moved):
-            self._next_detect = t + self._detect_period
+        if self._finder.due(t, (fx, fy, fz), still=self.state == "still"):
             return events + self._detect()
         return events
 
@@ -477,7 +378,7 @@ class StreamingLocalizer:
         if self._mode == "pose":
             b.rot[lo:upto] = quat_to_matrix(normalize_quaternions(b.raw[lo:upto, :4]))
         elif self._mode == "joints":
-            from .kinematics import sensor_pose_from_joints
+            from ..kinematics import sensor_pose_from_joints
 
             b.rot[lo:upto], b.pos[lo:upto] = sensor_pose_from_joints(
                 self._robot, b.raw[lo:upto], self._flange)
@@ -492,45 +393,21 @@ class StreamingLocalizer:
                     sensor2world_rot=b.rot[:n], sensor2world_pos=b.pos[:n], source="stream")
 
     def _detect(self) -> tuple[StreamEvent, ...]:
-        """Look for the pull's start in the rows pushed since the last look.
-
-        The still hand's reference (:func:`~pedloc.window.still_reference`) is taken once;
-        each look then tests only the new rows' distance from it, so its cost does not grow
-        with a long still phase. On the first row `motion_threshold` away,
-        :func:`~pedloc.window.pull_start_and_tare` (the batch window's own rules, which use
-        nothing after that row) decides the start and the tare, once.
-        """
+        """Look for the pull's start in the rows pushed since the last look
+        (:class:`~pedloc.stream.detect.PullStartFinder`)."""
         n = self._n
         b = self._buf
         if self._mode == "joints":
             self._poses(n)
-        if self._ref is None:
-            n_ref, ref = still_reference(b.stamp_s[:n], b.pos[:n])
-            if n_ref > n or b.stamp_s[n - 1] < self._t0 + REFERENCE_S:
-                return _NO_EVENTS
-            self._ref = ref
-        lo = self._checked
-        rel = b.pos[lo:n] - self._ref
-        moved = np.flatnonzero(np.einsum("ij,ij->i", rel, rel)
-                               > self._signal.motion_threshold ** 2)
-        if not moved.size:
-            self._checked = n
-            return _NO_EVENTS
-        first = lo + int(moved[0]) + 1
         try:
-            ps = pull_start_and_tare(b.stamp_s[:first], b.force_s[:first], b.torque_s[:first],
-                                     b.pos[:first], self._signal, where="stream")
+            ps = self._finder.look(b.stamp_s[:n], b.force_s[:n], b.torque_s[:n], b.pos[:n])
         except WindowError as exc:
             return self._fail(exc)
+        if ps is None:
+            return _NO_EVENTS
         start = ps.start
         self.pull_start_index = start
-        fa, fb, fc = (float(v) for v in ps.tare_force_s)
-        ta, tb, tc = (float(v) for v in ps.tare_torque_s)
-        self._tare_f, self._tare_tau_t = (fa, fb, fc), (ta, tb, tc)
-        self._tare_f_w = _frozen(np.array(ps.tare_force_s))    # shared by the windows
-        self._tare_tau = _frozen(np.array(ps.tare_torque_s))
-        self._n_still = ps.n_still
-        self._world = start
+        self._rows = WorldRows(start, ps.tare_force_s, ps.tare_torque_s, self._fruit, ps.n_still)
         self.state = "pulling"
         t_start = float(b.stamp_s[start])
         self._next_estimate = t_start + 1.0 / self.estimate_hz if self.rates_estimate else math.inf
@@ -550,8 +427,10 @@ class StreamingLocalizer:
         return tuple(events)
 
     def _tared(self, lo: int, hi: int) -> tuple[Array, Array]:
+        rows = self._rows
+        assert rows is not None
         b = self._buf
-        return (b.force_s[lo:hi] - np.asarray(self._tare_f), b.torque_s[lo:hi] - self._tare_tau)
+        return b.force_s[lo:hi] - rows.tare_force_s, b.torque_s[lo:hi] - rows.tare_torque_s
 
     def _window_end(self, upto: int) -> int | None:
         """The window's end among rows [start, upto] by the batch rule
@@ -569,19 +448,25 @@ class StreamingLocalizer:
 
     def _pulling(self, i: int, t: float, force_s: tuple[float, float, float],
                  torque_s: tuple[float, float, float]) -> tuple[StreamEvent, ...]:
-        a, b, c = self._tare_f
+        rows = self._rows
+        assert rows is not None
+        a, b, c = rows.tare_f
         force = math.sqrt((force_s[0] - a) ** 2 + (force_s[1] - b) ** 2 + (force_s[2] - c) ** 2)
-        a, b, c = self._tare_tau_t
+        a, b, c = rows.tare_tau
         torque = math.sqrt((torque_s[0] - a) ** 2 + (torque_s[1] - b) ** 2
                            + (torque_s[2] - c) ** 2)
         self._max_f = max(self._max_f, force)
         self._max_tau = max(self._max_tau, torque)
-        if force >= self._threshold:
+        rise, self._last_f = force - self._last_f, force
+        if force < self._threshold:
+            if force + 2.0 * abs(rise) >= self._threshold:
+                self._window_ahead(i + 1)
+        else:
             # the batch rule ends here unless this or an earlier sample is saturated; when
             # none can be (no rated range, and nothing within reach of the spike test) the
             # rule's answer is known without asking it
             if not self._rated and beyond_spike_reach(self._max_f, self._max_tau, self._signal):
-                self._saturated = np.zeros(i + 1 - (self.pull_start_index or 0), dtype=bool)
+                self._saturated = _CLEAN
                 return (self._finish(i, force),)
             if self._window_end(i) == i:
                 return (self._finish(i, force),)
@@ -605,120 +490,79 @@ class StreamingLocalizer:
             return _NO_EVENTS
         self.estimates.append(est)
         events = [StreamEvent("estimate", t, i, force_n=force, estimate=est)]
-        radius = est.radius95_cm
-        if self.stop_radius_cm is not None and radius is not None and math.isfinite(radius):
-            if force >= self.stop_min_force_n and radius < self.stop_radius_cm:
-                self._below += 1
-            else:
-                self._below = 0
-            if self._below >= STOP_CONSECUTIVE:
-                self.final, self.stopped, self.state = est, True, "done"
-                events.append(StreamEvent("stop", t, i, force_n=force, estimate=est))
+        held = self._stop.look(est, force) if self._stop is not None else None
+        if held is not None:
+            # the stop's radius holds the last looks' spheres (pedloc.stream.stop)
+            final = dataclasses.replace(est, radius95_cm=held)
+            self.final, self.stopped, self.state = final, True, "done"
+            events.append(StreamEvent("stop", t, i, force_n=force, estimate=final))
         return tuple(events)
 
-    def _reserve(self, rows: int) -> None:
-        """Room for `rows` rows in the {W} arrays (which hold the rows from the pull's start)."""
-        have = self._force_w.shape[0]
-        if rows <= have:
-            return
-        used = self._world - (self.pull_start_index or 0)
-        size = max(rows, 2 * have)
-        for name in ("_force_w", "_torque_w", "_fruit_w"):
-            old = getattr(self, name)
-            new = np.empty((size, 3))
-            new[:used] = old[:used]
-            setattr(self, name, new)
-
     def _to_world(self, n: int) -> None:
-        """The tared wrench and the fruit centre in {W} for rows [_world, n), in one chunk
-        (the {W} arrays hold the rows from the pull's start on)."""
-        lo = self._world
+        """The pull's {W} rows up to `n` (exclusive), in one chunk."""
+        rows = self._rows
+        assert rows is not None
+        lo = rows.end
         if n <= lo:
             return
-        start = self.pull_start_index
-        assert start is not None
         self._poses(n)
         b = self._buf
-        self._reserve(n - start)
-        rot, pos = b.rot[lo:n], b.pos[lo:n]
-        f, tau = self._tared(lo, n)
-        w = slice(lo - start, n - start)
-        self._force_w[w], self._torque_w[w] = wrench_world_from_sensor(rot, pos, f, tau)
-        self._fruit_w[w] = transform_points(rot, pos, self._fruit)
-        self._world = n
+        rows.fill(b.rot[lo:n], b.pos[lo:n], b.force_s[lo:n], b.torque_s[lo:n])
 
     def _world_row(self, i: int, force_s: tuple[float, float, float],
                    torque_s: tuple[float, float, float], raw: tuple[float, ...] | None,
                    position_w: Vector | None, rot: Array | None) -> None:
-        r"""Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
-        only the fit remains.
-
-        One sample's arithmetic, the same maps as the vectorised
-        :func:`~pedloc.frames.quat_to_matrix` (for a pose push),
-        :func:`~pedloc.frames.wrench_world_from_sensor` (:math:`F_W = R F_S`,
-        :math:`\tau_W = R \tau_S + p \times F_W`, tared in {S} first) and
-        :func:`~pedloc.frames.transform_points` (:math:`r_a = R\,r_{a,S} + p`): a numpy
-        call per sample would cost more than all of it.
-        """
-        start = self.pull_start_index
-        assert start is not None
+        """Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
+        only the fit remains: its rotation (from the quaternion, as
+        :func:`~pedloc.frames.quat_to_matrix` makes it, for a pose push) and
+        :meth:`WorldRows.append`."""
+        rows = self._rows
+        assert rows is not None
+        assert position_w is not None
         if rot is not None:
-            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
+            r = rot.tolist()
         else:
             assert raw is not None
             x, y, z, w = raw[:4]
             k = 2.0 / (x * x + y * y + z * z + w * w)   # normalises the quaternion too
-            r00, r01, r02 = 1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w)
-            r10, r11, r12 = k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w)
-            r20, r21, r22 = k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y)
-            self._buf.rot[i] = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
-        assert position_w is not None
+            r = ((1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w)),
+                 (k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w)),
+                 (k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y)))
+            self._buf.rot[i] = r
         px, py, pz = (float(v) for v in position_w)
-        a, b, c = self._tare_f
-        fx, fy, fz = force_s[0] - a, force_s[1] - b, force_s[2] - c
-        a, b, c = self._tare_tau_t
-        tx, ty, tz = torque_s[0] - a, torque_s[1] - b, torque_s[2] - c
-        gx = r00 * fx + r01 * fy + r02 * fz
-        gy = r10 * fx + r11 * fy + r12 * fz
-        gz = r20 * fx + r21 * fy + r22 * fz
-        a, b, c = self._fruit_t
-        j = i - start
-        self._reserve(j + 1)
-        self._force_w[j] = (gx, gy, gz)
-        self._torque_w[j] = (r00 * tx + r01 * ty + r02 * tz + py * gz - pz * gy,
-                             r10 * tx + r11 * ty + r12 * tz + pz * gx - px * gz,
-                             r20 * tx + r21 * ty + r22 * tz + px * gy - py * gx)
-        self._fruit_w[j] = (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
-                            r20 * a + r21 * b + r22 * c + pz)
+        rows.append(r, (px, py, pz), force_s, torque_s)
         self._ready = max(self._ready, i + 1)
-        self._world = i + 1
 
     def _window(self, end: int, saturated: NDArray[np.bool_]) -> Window:
         """The window from the pull's start to `end` (inclusive) without the `saturated`
-        samples (a mask over those rows), tared, in {W}: what the batch window holds."""
-        start = self.pull_start_index
-        assert start is not None
+        samples: what the batch window holds."""
+        rows = self._rows
+        assert rows is not None
         self._to_world(end + 1)
-        b = self._buf
-        found = kept_samples(saturated, b.stamp_s[start:end + 1], self._signal, where="stream")
-        kept: NDArray[np.intp] | slice
-        sl: NDArray[np.intp] | slice
-        left_out: tuple[int, ...] = ()
-        if found.size == end + 1 - start:     # nothing left out: views (rows never change)
-            kept, sl = slice(0, end + 1 - start), slice(start, end + 1)
-        else:
-            kept, sl = found, start + found
-            left_out = tuple(int(j) for j in start + np.flatnonzero(saturated))
-        return Window(
-            stamp_s=_frozen(b.stamp_s[sl]), force_w=_frozen(self._force_w[kept]),
-            torque_w=_frozen(self._torque_w[kept]), fruit_w=_frozen(self._fruit_w[kept]),
-            sensor2world_rot=_frozen(b.rot[sl]), sensor2world_pos=_frozen(b.pos[sl]),
-            start_index=start, end_index=end, tare_force_s=self._tare_f_w, tare_torque_s=self._tare_tau,
-            n_still=self._n_still, pull_start_given=False, fruit_in_sensor=self._fruit,
-            saturated_index=left_out)
+        return rows.window(end, saturated, self._buf, self._signal)
+
+    def _window_ahead(self, end: int) -> None:
+        """Build the clean window through `end` before its last row has come, when the
+        next sample may reach the threshold: its arrays are views of rows that are written
+        in place (room is made now, so that no buffer moves), and the threshold's push is
+        then left with only the fit."""
+        rows = self._rows
+        assert rows is not None
+        if end + 1 - rows.start < self._signal.min_window_samples:
+            return
+        while end >= self._buf.capacity:
+            self._buf.grow()
+        rows.reserve(end + 1 - rows.start)
+        self._ahead = (end, rows.window(end, _CLEAN, self._buf, self._signal))
 
     def _fit(self, end: int, saturated: NDArray[np.bool_]) -> Estimate:
-        return self._method.fit(self._window(end, saturated), self.stem, **self.options)
+        ahead = self._ahead
+        if ahead is not None and ahead[0] == end and not saturated.any():
+            self._to_world(end + 1)          # joint pushes: the chunk's rows, in place
+            window = ahead[1]
+        else:
+            window = self._window(end, saturated)
+        return self._method.fit(window, self.stem, **self.options)
 
     def _finish(self, end: int, force: float) -> StreamEvent:
         """The final estimate on the window ending at `end` (:meth:`_window_end` found it)."""
@@ -758,16 +602,8 @@ class StreamingLocalizer:
                             message=self.message),)
 
 
-def _frozen(a: Array) -> Array:
-    """`a` made read-only (a window's arrays may be views of the localiser's buffers)."""
-    a.flags.writeable = False
-    return a
-
-
 def push_pick(loc: StreamingLocalizer, pick: Pick) -> list[StreamEvent]:
     """Push every sample of a read pick (pose form), in stamp order, until done."""
-    from .frames import matrix_to_quat
-
     quats = matrix_to_quat(pick.sensor2world_rot)
     events: list[StreamEvent] = []
     sign = loc.config.signal.force_sign

@@ -1,0 +1,177 @@
+r"""What the streaming localiser buffers: the pushed samples, and the pull's rows in {W}.
+
+:class:`SampleBuffers` holds every pushed sample (capacity doubles when full).
+:class:`WorldRows` holds, from the pull's start on, each sample's tared wrench and fruit
+centre in {W}, filled as the samples come, so that at the threshold only the fit is left;
+:meth:`WorldRows.window` hands the batch's :class:`~pedloc.window.Window` of them without
+copying (views of rows that never change again).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._typing import Array
+from ..config import SignalConfig
+from ..frames import transform_points, wrench_world_from_sensor
+from ..window import Window, kept_samples
+
+__all__ = ["SampleBuffers", "WorldRows", "frozen"]
+
+
+def frozen(a: Array) -> Array:
+    """`a` made read-only (a window's arrays may be views of the localiser's buffers)."""
+    a.flags.writeable = False
+    return a
+
+
+@dataclass
+class SampleBuffers:
+    """Growing per-sample arrays (capacity doubles), and the rows turned into poses."""
+
+    capacity: int
+    stamp_s: Array = field(init=False)
+    force_s: Array = field(init=False)
+    torque_s: Array = field(init=False)
+    raw: Array = field(init=False)          # quaternion or joint angles, as pushed
+    rot: Array = field(init=False)
+    pos: Array = field(init=False)
+
+    def __post_init__(self) -> None:
+        c = self.capacity
+        self.stamp_s = np.empty(c)
+        self.force_s = np.empty((c, 3))
+        self.torque_s = np.empty((c, 3))
+        self.raw = np.empty((c, 6))
+        self.rot = np.empty((c, 3, 3))
+        self.pos = np.empty((c, 3))
+
+    def grow(self) -> None:
+        """Double the capacity, keeping the rows."""
+        c = self.capacity * 2
+        for name in ("stamp_s", "force_s", "torque_s", "raw", "rot", "pos"):
+            old = getattr(self, name)
+            new = np.empty((c, *old.shape[1:]))
+            new[: self.capacity] = old
+            setattr(self, name, new)
+        self.capacity = c
+
+
+class WorldRows:
+    r"""The pull's samples from its start on, tared and in {W}.
+
+    Parameters
+    ----------
+    start : int
+        The pull's first sample (index in the pushed stream).
+    tare_force_s, tare_torque_s : ndarray, shape (3,)
+        The still hand's mean wrench in {S}, subtracted from every row.
+    fruit_in_sensor : ndarray, shape (3,)
+        r_a in {S}, m.
+    n_still : int
+        Samples the tare averaged.
+    """
+
+    def __init__(self, start: int, tare_force_s: Array, tare_torque_s: Array,
+                 fruit_in_sensor: Array, n_still: int, capacity: int = 1024) -> None:
+        self.start = start
+        self.tare_force_s = frozen(np.array(tare_force_s, dtype=float))    # shared by windows
+        self.tare_torque_s = frozen(np.array(tare_torque_s, dtype=float))
+        self.fruit_in_sensor = fruit_in_sensor
+        self.n_still = n_still
+        self.tare_f = tuple(float(v) for v in self.tare_force_s)
+        self.tare_tau = tuple(float(v) for v in self.tare_torque_s)
+        self._fruit_t = tuple(float(v) for v in fruit_in_sensor)
+        self.force_w = np.empty((capacity, 3))
+        self.torque_w = np.empty((capacity, 3))
+        self.fruit_w = np.empty((capacity, 3))
+        self.end = start             # rows [start, end) are filled
+
+    def reserve(self, rows: int) -> None:
+        """Room for `rows` rows (the filled ones kept)."""
+        have = self.force_w.shape[0]
+        if rows <= have:
+            return
+        used = self.end - self.start
+        size = max(rows, 2 * have)
+        for name in ("force_w", "torque_w", "fruit_w"):
+            old = getattr(self, name)
+            new = np.empty((size, 3))
+            new[:used] = old[:used]
+            setattr(self, name, new)
+
+    def fill(self, rot: Array, pos: Array, force_s: Array, torque_s: Array) -> None:
+        """Append rows in one vectorised chunk: poses (k, 3, 3), (k, 3), wrench (k, 3) as
+        pushed (untared)."""
+        k = rot.shape[0]
+        lo = self.end - self.start
+        self.reserve(lo + k)
+        w = slice(lo, lo + k)
+        self.force_w[w], self.torque_w[w] = wrench_world_from_sensor(
+            rot, pos, force_s - self.tare_force_s, torque_s - self.tare_torque_s)
+        self.fruit_w[w] = transform_points(rot, pos, self.fruit_in_sensor)
+        self.end += k
+
+    def append(self, rot: tuple[tuple[float, float, float], ...],
+               position_w: tuple[float, float, float], force_s: tuple[float, float, float],
+               torque_s: tuple[float, float, float]) -> None:
+        r"""Append one row, as it comes.
+
+        One sample's arithmetic, the same maps as the vectorised
+        :func:`~pedloc.frames.wrench_world_from_sensor` (:math:`F_W = R F_S`,
+        :math:`\tau_W = R \tau_S + p \times F_W`, tared in {S} first) and
+        :func:`~pedloc.frames.transform_points` (:math:`r_a = R\,r_{a,S} + p`): a numpy
+        call per sample would cost more than all of it.
+        """
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+        px, py, pz = position_w
+        a, b, c = self.tare_f
+        fx, fy, fz = force_s[0] - a, force_s[1] - b, force_s[2] - c
+        a, b, c = self.tare_tau
+        tx, ty, tz = torque_s[0] - a, torque_s[1] - b, torque_s[2] - c
+        gx = r00 * fx + r01 * fy + r02 * fz
+        gy = r10 * fx + r11 * fy + r12 * fz
+        gz = r20 * fx + r21 * fy + r22 * fz
+        a, b, c = self._fruit_t
+        j = self.end - self.start
+        self.reserve(j + 1)
+        self.force_w[j] = (gx, gy, gz)
+        self.torque_w[j] = (r00 * tx + r01 * ty + r02 * tz + py * gz - pz * gy,
+                            r10 * tx + r11 * ty + r12 * tz + pz * gx - px * gz,
+                            r20 * tx + r21 * ty + r22 * tz + px * gy - py * gx)
+        self.fruit_w[j] = (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
+                           r20 * a + r21 * b + r22 * c + pz)
+        self.end += 1
+
+    def window(self, end: int, saturated: NDArray[np.bool_], samples: SampleBuffers,
+               signal: SignalConfig) -> Window:
+        """The window from the pull's start to `end` (inclusive) without the `saturated`
+        samples (a mask over those rows; an empty mask: none): what the batch window holds.
+
+        A clean window's arrays are views, so it may be built before its last rows are
+        written (their room reserved): they are written in place."""
+        start = self.start
+        b = samples
+        n = end + 1 - start
+        kept: NDArray[np.intp] | slice
+        sl: NDArray[np.intp] | slice
+        left_out: tuple[int, ...] = ()
+        if not saturated.any():            # nothing left out: views (rows never change)
+            if n < signal.min_window_samples:    # its error
+                kept_samples(np.zeros(n, dtype=bool), b.stamp_s[start:end + 1], signal,
+                             where="stream")
+            kept, sl = slice(0, n), slice(start, end + 1)
+        else:
+            found = kept_samples(saturated, b.stamp_s[start:end + 1], signal, where="stream")
+            kept, sl = found, start + found
+            left_out = tuple(int(j) for j in start + np.flatnonzero(saturated))
+        return Window(
+            stamp_s=frozen(b.stamp_s[sl]), force_w=frozen(self.force_w[kept]),
+            torque_w=frozen(self.torque_w[kept]), fruit_w=frozen(self.fruit_w[kept]),
+            sensor2world_rot=frozen(b.rot[sl]), sensor2world_pos=frozen(b.pos[sl]),
+            start_index=start, end_index=end, tare_force_s=self.tare_force_s,
+            tare_torque_s=self.tare_torque_s, n_still=self.n_still, pull_start_given=False,
+            fruit_in_sensor=self.fruit_in_sensor, saturated_index=left_out)
