@@ -17,11 +17,13 @@ running estimates) and this one run prints:
   against one batch fit of the same window (``method.fit`` on it, timed in the same run,
   the least of three),
   and the largest distance between the streamed final and the batch estimate;
-* per ``--stop-radius-cm`` R in 1, 2, 3: how many picks stopped early, the median stop
-  time (from the pull's start to the stopping sample; the time to the threshold for picks
-  that did not stop) against the median time to 5 N, the held median error against the
-  fused and the paper method's at 5 N on the same picks, and the coverage of r_O by the
-  95 % radius at the stop;
+* per ``--stop-radius-cm`` R in 1, 2, 3 (and 4, 6, where the method's radius gets below R
+  before 5 N): how many picks stopped early, the median stop time (from the pull's start
+  to the stopping sample; the time to the threshold for picks that did not stop) against
+  the median time to 5 N, the held median error against the fused and the paper method's
+  at 5 N on the same picks, the coverage of r_O by the radius at the stop (the stop
+  rule's, :mod:`pedloc.stream.stop`), and, for comparison, by the radius of the first
+  running estimate below R (the naive rule, whose data-chosen stop is optimistic);
 
 * the still phase: the pushes before the pull's start is found (the looks for it at
   50 Hz among them), on the first reference pick as recorded and with 20 s more of
@@ -53,7 +55,7 @@ from pedloc.simulate import simulate_dataset
 from pedloc.simulate.params import preset_params
 from pedloc.stream import StreamingLocalizer
 
-RADII_CM = (1.0, 2.0, 3.0)
+RADII_CM = (1.0, 2.0, 3.0, 4.0, 6.0)
 #: Timed passes per pick (each push and fit timed at its least).
 REPEATS = 3
 #: The CPU time of this thread: time lost to other processes on a shared machine (a fit
@@ -121,7 +123,7 @@ def _push_all(loc: StreamingLocalizer, rows: list[tuple], joints: bool) -> tuple
 
 
 def _timed(cfg: pedloc.Config, rows: list[tuple], *, joints: bool
-           ) -> tuple[StreamingLocalizer, np.ndarray]:
+           ) -> tuple[StreamingLocalizer, np.ndarray, list]:
     """Push a pick REPEATS times; each push's time is its least over the repeats.
 
     The machine is shared: a fit that loses its time slice to another process takes
@@ -130,13 +132,14 @@ def _timed(cfg: pedloc.Config, rows: list[tuple], *, joints: bool
     """
     best: np.ndarray | None = None
     loc = StreamingLocalizer(cfg)
+    events: list = []
     for _ in range(REPEATS):
         gc.collect()
         loc = StreamingLocalizer(cfg)
-        times, _ = _push_all(loc, rows, joints=joints)
+        times, events = _push_all(loc, rows, joints=joints)
         best = times if best is None else np.minimum(best, times)
     assert best is not None
-    return loc, best
+    return loc, best, events
 
 
 def still_phase(root: Path, extra_s: float = 20.0) -> None:
@@ -177,7 +180,7 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
     trials = ds.trials[:small] if small else ds.trials
     runs: list[PickRun] = []
     joint_costs: list[tuple[float, float, float]] = []
-    stops: dict[float, list[tuple[float, float, bool, bool]]] = {r: [] for r in RADII_CM}
+    stops: dict[float, list[tuple[float, float, bool, bool, bool]]] = {r: [] for r in RADII_CM}
     paper = pedloc.get_method("paper")
     sign = cfg.signal.force_sign
     for trial in trials:
@@ -190,7 +193,7 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
         if r_o is None:
             continue
         rows = _rows(pick, sign)
-        loc, times = _timed(cfg, rows, joints=False)
+        loc, times, events = _timed(cfg, rows, joints=False)
         if loc.final is None:
             continue
         w = loc.final.window
@@ -210,7 +213,7 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
             paper_error_cm=float(np.linalg.norm(paper_est.position_w - r_o) * 100)))
         if joint_root is not None:
             jpath = joint_root / trial.file
-            _, jt = _timed(cfg, _joint_rows(jpath), joints=True)
+            _, jt, _ = _timed(cfg, _joint_rows(jpath), joints=True)
             joint_costs.append((float(np.median(jt)), float(np.percentile(jt, 99)),
                                 float(jt.sum() / jt.size)))
         for radius in RADII_CM:
@@ -221,8 +224,21 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
             err = float(np.linalg.norm(est.position_w - r_o) * 100)
             stop_s = est.window.end_s - est.window.start_s
             covered = est.radius95_cm is not None and err <= est.radius95_cm
-            stops[radius].append((stop_s, err, covered, sloc.stopped))
+            stops[radius].append((stop_s, err, covered, sloc.stopped,
+                                  _first_below_covers(events, radius, r_o)))
     return {"runs": runs, "joints": joint_costs, "stops": stops}
+
+
+def _first_below_covers(events: list, radius_cm: float, r_o: np.ndarray) -> bool:
+    """Whether r_O lies within the radius of the estimate the naive rule would stop on:
+    the first running estimate (at |F| >= 1 N) whose radius is below R, else the final."""
+    for e in events:
+        est = e.estimate
+        if e.kind == "threshold" or (
+                e.kind == "estimate" and e.force_n >= 1.0 and est.radius95_cm is not None
+                and est.radius95_cm < radius_cm):
+            return bool(np.linalg.norm(est.position_w - r_o) * 100 <= est.radius95_cm)
+    return False
 
 
 def _us(x: float) -> str:
@@ -256,10 +272,10 @@ def report(name: str, res: dict) -> list[tuple[str, bool, str]]:
     fused5 = np.array([r.error_cm for r in runs])
     paper5 = np.array([r.paper_error_cm for r in runs])
     print("| stop | stopped early | median stop time (s) | x time to 5 N | median error (cm) "
-          "| coverage at stop |")
-    print("|---|---|---|---|---|---|")
-    print(f"| fused at 5 N | - | {np.median(t5):.3f} | 1.00 | {np.median(fused5):.2f} | - |")
-    print(f"| paper at 5 N | - | {np.median(t5):.3f} | 1.00 | {np.median(paper5):.2f} | - |")
+          "| coverage at stop | coverage, first radius below R |")
+    print("|---|---|---|---|---|---|---|")
+    print(f"| fused at 5 N | - | {np.median(t5):.3f} | 1.00 | {np.median(fused5):.2f} | - | - |")
+    print(f"| paper at 5 N | - | {np.median(t5):.3f} | 1.00 | {np.median(paper5):.2f} | - | - |")
     checks = [
         ("amortised pose push <= 1/20 fit", float(np.median(amort)) <= fit / 20,
          f"{np.median(amort) * 1e6:.1f} µs vs {fit / 20 * 1e6:.1f} µs"),
@@ -275,7 +291,7 @@ def report(name: str, res: dict) -> list[tuple[str, bool, str]]:
         cov = float(a[:, 2].mean())
         err = float(np.median(a[:, 1]))
         print(f"| R = {radius:g} cm | {a[:, 3].mean():.0%} | {np.median(a[:, 0]):.3f} | {ratio:.2f} "
-              f"| {err:.2f} | {cov:.1%} |")
+              f"| {err:.2f} | {cov:.1%} | {a[:, 4].mean():.1%} |")
         if radius == 2.0:
             checks += [
                 ("R=2: stop time <= 0.55x time to 5 N", ratio <= 0.55, f"{ratio:.2f}x"),

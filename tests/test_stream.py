@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -359,3 +360,28 @@ def test_the_stream_figure_is_drawn(sim: pedloc.Dataset, tmp_path: Path) -> None
     one = dataclasses.replace(sim, trials=sim.trials[:1])     # a few seconds of fits
     out = stream_figure(one, tmp_path / "stream_stop.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_stop_radius_holds_the_last_two_spheres() -> None:
+    """Hand-computed: estimates 1 cm apart with radii 1.5 and 1.2 cm hold a sphere of
+    max(1.2, 1.5 + 1) = 2.5 cm about the newer; R = 3 stops on it, R = 2.5 does not."""
+    from types import SimpleNamespace
+
+    from pedloc.stream import StopRule
+
+    def est(x_cm: float, r_cm: float | None) -> Any:
+        return SimpleNamespace(position_w=np.array([x_cm / 100, 0.0, 0.0]), radius95_cm=r_cm)
+
+    rule = StopRule(3.0, min_force_n=1.0)
+    assert rule.look(est(0.0, 1.5), 2.0) is None          # one look is not enough
+    assert rule.look(est(1.0, 1.2), 2.0) == pytest.approx(2.5)
+    strict = StopRule(2.5, min_force_n=1.0)
+    strict.look(est(0.0, 1.5), 2.0)
+    assert strict.look(est(1.0, 1.2), 2.0) is None        # not below R
+    # a look below the minimum force, or without a radius, starts the count again
+    for broken in ((est(0.5, 0.1), 0.5), (est(0.5, None), 2.0)):
+        rule = StopRule(3.0, min_force_n=1.0)
+        rule.look(est(0.0, 1.5), 2.0)
+        assert rule.look(*broken) is None
+        assert rule.look(est(1.0, 1.2), 2.0) is None
+        assert rule.look(est(1.0, 1.2), 2.0) == pytest.approx(1.2)

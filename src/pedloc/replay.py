@@ -276,7 +276,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--realtime", action="store_true",
                         help="push each sample when its stamp comes (the replay lasts the recording)")
     parser.add_argument("--stop-radius-cm", type=positive_float, metavar="R",
-                        help="stop once two running estimates in a row have a 95 %% radius below R")
+                        help="stop once the sphere about the last running estimate that holds "
+                             "the last two estimates' 95 %% spheres has a radius below R (cm)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per event")
     parser.add_argument("--out", metavar="BAGDIR",
                         help="write a ROS 2 bag (mcap) of the recording with the estimates")

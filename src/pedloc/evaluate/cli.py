@@ -38,8 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="push every pick sample by sample through the streaming "
                              "localiser (estimates.csv gains its stop time and costs)")
     parser.add_argument("--stop-radius-cm", type=positive_float, metavar="R",
-                        help="with --stream: stop once two running estimates in a row have a "
-                             "95 %% radius below R")
+                        help="with --stream: stop once the sphere about the last running "
+                             "estimate that holds the last two estimates' 95 %% spheres has a "
+                             "radius below R (cm)")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar (there is none when stderr is not a terminal)")
     add_topic_args(parser)
