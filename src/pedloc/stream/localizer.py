@@ -195,6 +195,7 @@ class StreamingLocalizer:
         self.message = ""
         self.estimates: list[Estimate] = []
         self._dropped = 0
+        self._last_t = -math.inf    # the last taken sample's stamp
         self.pull_start_index: int | None = None
         self._rows: WorldRows | None = None   # the pull's rows in {W}, from its start
         self._last_f = 0.0                     # the last pushed sample's tared |F|
@@ -252,8 +253,10 @@ class StreamingLocalizer:
         DataError
             A value that is not finite, or a bad quaternion.
         """
-        self._set_mode("pose")
-        qx, qy, qz, qw = (float(v) for v in quaternion_w)
+        if self._mode != "pose":
+            self._set_mode("pose")
+        q0, q1, q2, q3 = quaternion_w
+        qx, qy, qz, qw = float(q0), float(q1), float(q2), float(q3)
         norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if not abs(norm - 1.0) <= QUAT_NORM_TOLERANCE:
             raise DataError(f"sample at t = {stamp_s!r} s: quaternion norm {norm:.6g}, expected 1 "
@@ -322,12 +325,14 @@ class StreamingLocalizer:
             return _NO_EVENTS
         t = float(stamp_s)
         i = self._n
-        if i and not t > self._buf.stamp_s[i - 1]:
+        if i and not t > self._last_t:
             self._dropped += 1
             return _NO_EVENTS
         sign = self._signal.force_sign
-        fx, fy, fz = (sign * float(v) for v in force_s)
-        tx, ty, tz = (sign * float(v) for v in torque_s)
+        f0, f1, f2 = force_s
+        m0, m1, m2 = torque_s
+        fx, fy, fz = sign * float(f0), sign * float(f1), sign * float(f2)
+        tx, ty, tz = sign * float(m0), sign * float(m1), sign * float(m2)
         if not all(map(math.isfinite, (t, fx, fy, fz, tx, ty, tz))):
             raise DataError(f"sample at t = {stamp_s!r} s: stamp, force or torque is not finite")
         if self._correction is not None:
@@ -343,19 +348,23 @@ class StreamingLocalizer:
             b.raw[i] = raw
             if not all(map(math.isfinite, raw)):
                 raise DataError(f"sample at t = {stamp_s!r} s: pose or joint angle is not finite")
+        pos: tuple[float, float, float] | None = None
         if position_w is not None:
-            b.pos[i] = position_w
-            if not np.isfinite(b.pos[i]).all():
+            p0, p1, p2 = position_w
+            pos = (float(p0), float(p1), float(p2))
+            b.pos[i] = pos
+            if not all(map(math.isfinite, pos)):
                 raise DataError(f"sample at t = {stamp_s!r} s: position is not finite")
         if rot is not None:
             b.rot[i] = rot
             self._ready = i + 1
         self._n = i + 1
+        self._last_t = t
         if self.state == "pulling":
             rows = self._rows
             assert rows is not None
             if rows.end == i and self._mode != "joints":
-                self._world_row(i, (fx, fy, fz), (tx, ty, tz), raw, position_w, rot)
+                self._world_row(i, (fx, fy, fz), (tx, ty, tz), raw, pos, rot)
             return self._pulling(i, t, (fx, fy, fz), (tx, ty, tz))
         # waiting for the pull: look for its start at detect_hz, or at once when the raw
         # force has moved half the threshold
@@ -511,7 +520,7 @@ class StreamingLocalizer:
 
     def _world_row(self, i: int, force_s: tuple[float, float, float],
                    torque_s: tuple[float, float, float], raw: tuple[float, ...] | None,
-                   position_w: Vector | None, rot: Array | None) -> None:
+                   position_w: tuple[float, float, float] | None, rot: Array | None) -> None:
         """Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
         only the fit remains: its rotation (from the quaternion, as
         :func:`~pedloc.frames.quat_to_matrix` makes it, for a pose push) and
@@ -519,18 +528,18 @@ class StreamingLocalizer:
         rows = self._rows
         assert rows is not None
         assert position_w is not None
+        r: tuple[float, ...]
         if rot is not None:
-            r = rot.tolist()
+            r = tuple(rot.ravel().tolist())
         else:
             assert raw is not None
             x, y, z, w = raw[:4]
             k = 2.0 / (x * x + y * y + z * z + w * w)   # normalises the quaternion too
-            r = ((1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w)),
-                 (k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w)),
-                 (k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y)))
-            self._buf.rot[i] = r
-        px, py, pz = (float(v) for v in position_w)
-        rows.append(r, (px, py, pz), force_s, torque_s)
+            r = (1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w),
+                 k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w),
+                 k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y))
+            self._buf.rot_flat[i] = r
+        rows.append(r, position_w, force_s, torque_s)
         self._ready = max(self._ready, i + 1)
 
     def _window(self, end: int, saturated: NDArray[np.bool_]) -> Window:

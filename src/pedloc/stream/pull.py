@@ -38,6 +38,7 @@ class SampleBuffers:
     torque_s: Array = field(init=False)
     raw: Array = field(init=False)          # quaternion or joint angles, as pushed
     rot: Array = field(init=False)
+    rot_flat: Array = field(init=False)     # rot's rows of 9 (a view)
     pos: Array = field(init=False)
 
     def __post_init__(self) -> None:
@@ -47,6 +48,7 @@ class SampleBuffers:
         self.torque_s = np.empty((c, 3))
         self.raw = np.empty((c, 6))
         self.rot = np.empty((c, 3, 3))
+        self.rot_flat = self.rot.reshape(c, 9)
         self.pos = np.empty((c, 3))
 
     def grow(self) -> None:
@@ -57,6 +59,7 @@ class SampleBuffers:
             new = np.empty((c, *old.shape[1:]))
             new[: self.capacity] = old
             setattr(self, name, new)
+        self.rot_flat = self.rot.reshape(c, 9)
         self.capacity = c
 
 
@@ -115,10 +118,10 @@ class WorldRows:
         self.fruit_w[w] = transform_points(rot, pos, self.fruit_in_sensor)
         self.end += k
 
-    def append(self, rot: tuple[tuple[float, float, float], ...],
-               position_w: tuple[float, float, float], force_s: tuple[float, float, float],
-               torque_s: tuple[float, float, float]) -> None:
-        r"""Append one row, as it comes.
+    def append(self, rot: tuple[float, ...], position_w: tuple[float, float, float],
+               force_s: tuple[float, float, float], torque_s: tuple[float, float, float]) -> None:
+        r"""Append one row, as it comes: the rotation's 9 entries row by row, the position,
+        the wrench as pushed (untared).
 
         One sample's arithmetic, the same maps as the vectorised
         :func:`~pedloc.frames.wrench_world_from_sensor` (:math:`F_W = R F_S`,
@@ -126,7 +129,7 @@ class WorldRows:
         :func:`~pedloc.frames.transform_points` (:math:`r_a = R\,r_{a,S} + p`): a numpy
         call per sample would cost more than all of it.
         """
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
         px, py, pz = position_w
         a, b, c = self.tare_f
         fx, fy, fz = force_s[0] - a, force_s[1] - b, force_s[2] - c
