@@ -18,8 +18,10 @@ How each part stays cheap per sample:
 - during the pull each sample is tared and moved to {W} as it comes (a few dozen float
   operations), and the window ends where :func:`pedloc.window.window_end` would end it:
   the first sample whose tared |F| reaches the threshold and that is not saturated (a
-  spike is left out of the window, as in the batch). At the threshold only the fit is
-  left to do.
+  spike is left out of the window, as in the batch). When the next sample may reach the
+  threshold (the last rise, twice over, would take it there), the clean window through
+  it is built ahead, over rows written in place: the threshold's push is then an
+  ordinary push and the fit.
 
 Wrench and pose on their own stamps are paired by :class:`~pedloc.stream.align.PoseAligner`;
 what is buffered lives in :mod:`pedloc.stream.pull`, and when to stop early is
@@ -31,8 +33,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,52 +55,13 @@ from ..window import (
 )
 from .align import PoseAligner, Vector
 from .detect import PullStartFinder
-from .pull import SampleBuffers, WorldRows, frozen
+from .events import State, StreamEvent
+from .pull import NO_SATURATION, SampleBuffers, WorldRows, frozen, rotation_row
 from .stop import StopRule
 
-__all__ = ["EventKind", "State", "StreamEvent", "StreamingLocalizer", "push_pick"]
-
-State = Literal["waiting", "still", "pulling", "done"]
-EventKind = Literal["still", "pull_start", "estimate", "stop", "threshold", "error"]
+__all__ = ["StreamingLocalizer", "push_pick"]
 
 _NO_EVENTS: tuple[StreamEvent, ...] = ()
-#: No sample left out (a clean window's mask).
-_CLEAN = np.zeros(0, dtype=bool)
-
-
-@dataclass(frozen=True)
-class StreamEvent:
-    """Something the localiser noticed on a push.
-
-    Attributes
-    ----------
-    kind : str
-        ``still`` (the still hand's reference period has been seen), ``pull_start`` (the
-        pull's start was found; ``stamp_s`` is its first sample's), ``estimate`` (a
-        running estimate), ``stop`` (a running estimate sure enough to stop pulling:
-        ``stop_radius_cm``), ``threshold`` (the final estimate, on the sample whose tared
-        |F| reaches the threshold), ``error`` (the pick cannot be localised; ``status``
-        says why).
-    stamp_s : float
-        The stamp of the sample it refers to, s.
-    index : int
-        That sample's index in the pushed stream (after dropped samples).
-    force_n : float
-        Tared |F| at that sample, N (NaN before the pull's start is known).
-    estimate : Estimate or None
-        For ``estimate``, ``stop`` and ``threshold``.
-    status : str
-        ``ok``, or for ``error`` the estimates.csv status.
-    message : str
-    """
-
-    kind: EventKind
-    stamp_s: float
-    index: int
-    force_n: float = float("nan")
-    estimate: Estimate | None = None
-    status: str = "ok"
-    message: str = ""
 
 
 class StreamingLocalizer:
@@ -475,7 +437,7 @@ class StreamingLocalizer:
             # none can be (no rated range, and nothing within reach of the spike test) the
             # rule's answer is known without asking it
             if not self._rated and beyond_spike_reach(self._max_f, self._max_tau, self._signal):
-                self._saturated = _CLEAN
+                self._saturated = NO_SATURATION
                 return (self._finish(i, force),)
             if self._window_end(i) == i:
                 return (self._finish(i, force),)
@@ -522,9 +484,8 @@ class StreamingLocalizer:
                    torque_s: tuple[float, float, float], raw: tuple[float, ...] | None,
                    position_w: tuple[float, float, float] | None, rot: Array | None) -> None:
         """Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
-        only the fit remains: its rotation (from the quaternion, as
-        :func:`~pedloc.frames.quat_to_matrix` makes it, for a pose push) and
-        :meth:`WorldRows.append`."""
+        only the fit remains (:meth:`WorldRows.append`; a pose push's rotation from
+        :func:`~pedloc.stream.pull.rotation_row`)."""
         rows = self._rows
         assert rows is not None
         assert position_w is not None
@@ -533,11 +494,7 @@ class StreamingLocalizer:
             r = tuple(rot.ravel().tolist())
         else:
             assert raw is not None
-            x, y, z, w = raw[:4]
-            k = 2.0 / (x * x + y * y + z * z + w * w)   # normalises the quaternion too
-            r = (1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w),
-                 k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w),
-                 k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y))
+            r = rotation_row(raw)
             self._buf.rot_flat[i] = r
         rows.append(r, position_w, force_s, torque_s)
         self._ready = max(self._ready, i + 1)
@@ -551,18 +508,13 @@ class StreamingLocalizer:
         return rows.window(end, saturated, self._buf, self._signal)
 
     def _window_ahead(self, end: int) -> None:
-        """Build the clean window through `end` before its last row has come, when the
-        next sample may reach the threshold: its arrays are views of rows that are written
-        in place (room is made now, so that no buffer moves), and the threshold's push is
-        then left with only the fit."""
+        """The clean window through `end`, built before its last row has come
+        (:meth:`WorldRows.window_ahead`), when the next sample may reach the threshold."""
         rows = self._rows
         assert rows is not None
-        if end + 1 - rows.start < self._signal.min_window_samples:
-            return
-        while end >= self._buf.capacity:
-            self._buf.grow()
-        rows.reserve(end + 1 - rows.start)
-        self._ahead = (end, rows.window(end, _CLEAN, self._buf, self._signal))
+        window = rows.window_ahead(end, self._buf, self._signal)
+        if window is not None:
+            self._ahead = (end, window)
 
     def _fit(self, end: int, saturated: NDArray[np.bool_]) -> Estimate:
         ahead = self._ahead

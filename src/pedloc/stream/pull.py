@@ -19,13 +19,26 @@ from ..config import SignalConfig
 from ..frames import transform_points, wrench_world_from_sensor
 from ..window import Window, kept_samples
 
-__all__ = ["SampleBuffers", "WorldRows", "frozen"]
+__all__ = ["NO_SATURATION", "SampleBuffers", "WorldRows", "frozen", "rotation_row"]
+
+#: No sample left out (a clean window's mask).
+NO_SATURATION = np.zeros(0, dtype=bool)
 
 
 def frozen(a: Array) -> Array:
     """`a` made read-only (a window's arrays may be views of the localiser's buffers)."""
     a.flags.writeable = False
     return a
+
+
+def rotation_row(quaternion: tuple[float, ...]) -> tuple[float, ...]:
+    """The rotation of a quaternion ``x, y, z, w`` (any norm: it is normalised), its 9
+    entries row by row: one sample's :func:`~pedloc.frames.quat_to_matrix` in floats."""
+    x, y, z, w = quaternion[:4]
+    k = 2.0 / (x * x + y * y + z * z + w * w)
+    return (1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w),
+            k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w),
+            k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y))
 
 
 @dataclass
@@ -148,6 +161,18 @@ class WorldRows:
         self.fruit_w[j] = (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
                            r20 * a + r21 * b + r22 * c + pz)
         self.end += 1
+
+    def window_ahead(self, end: int, samples: SampleBuffers,
+                     signal: SignalConfig) -> Window | None:
+        """The clean window through `end` before its last rows have come (None if it would
+        be too short): room is made now in `samples` and here, so that no buffer moves
+        before those rows are written in place."""
+        if end + 1 - self.start < signal.min_window_samples:
+            return None
+        while end >= samples.capacity:
+            samples.grow()
+        self.reserve(end + 1 - self.start)
+        return self.window(end, NO_SATURATION, samples, signal)
 
     def window(self, end: int, saturated: NDArray[np.bool_], samples: SampleBuffers,
                signal: SignalConfig) -> Window:
