@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
 from pedloc.simulate import SimParams, simulate_dataset
 from pedloc.stream import STOP_CONSECUTIVE, StreamEvent, StreamingLocalizer, push_pick
+from pedloc.stream.pull import SampleBuffers, WorldRows
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +84,18 @@ def test_pose_pushes_pass_the_states_and_end_on_the_batch_window(sim: pedloc.Dat
     assert radii[-1] < radii[0]
 
 
+def _estimate(event: StreamEvent) -> pedloc.Estimate:
+    """The Estimate an estimate or stop event carries."""
+    assert event.estimate is not None, "an estimate event carries its estimate"
+    return event.estimate
+
+
+def _radius(estimate: pedloc.Estimate) -> float:
+    """radius95_cm, which every fused estimate reports."""
+    assert estimate.radius95_cm is not None, "fused reports a radius"
+    return estimate.radius95_cm
+
+
 def _same_as_batch(pick: pedloc.Pick, config: pedloc.Config, **kw: object) -> pedloc.Estimate:
     """Stream `pick` and check the final against the batch fit: same window, ≤ 0.1 mm."""
     batch = pedloc.localize(pick, config)
@@ -105,6 +120,38 @@ def test_pose_noise_gives_the_batch_start_and_estimate(noisy: pedloc.Dataset, i:
     step = np.linalg.norm(np.diff(pick.sensor2world_pos[:50], axis=0), axis=1)
     assert np.median(step) > 2e-5            # the still hand's position really is noisy
     _same_as_batch(pick, noisy.config)
+
+
+@pytest.mark.parametrize("capacity", [4, 1024])
+def test_the_window_built_ahead_is_the_batch_window(sim: pedloc.Dataset, capacity: int,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """The threshold's window is built on the sample before, its last row written in place
+    after; with buffers of 4 rows they grow all along the pull, and around it."""
+    import pedloc.stream.localizer as localizer
+
+    monkeypatch.setattr(localizer, "WorldRows", functools.partial(WorldRows, capacity=capacity))
+    monkeypatch.setattr(localizer, "SampleBuffers", lambda _: SampleBuffers(capacity))
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    batch = _same_as_batch(pick, sim.config)
+    loc = StreamingLocalizer(sim.config)
+    push_pick(loc, pick)
+    assert loc._ahead is not None
+    assert loc.final is not None, "the pick crosses the threshold"
+    assert loc._ahead[0] == batch.window.end_index
+    assert loc.final.window is loc._ahead[1]
+    # joint pushes: the rows come in one chunk at the threshold, into the same room
+    jpath, data = _csv(sim, 1)
+    jloc = StreamingLocalizer(sim.config)
+    for row in data:
+        jloc.push_joints(row[0], row[1:4], row[4:7], row[7:13])
+        if jloc.state == "done":
+            break
+    jbatch = pedloc.localize(jpath, sim.config)
+    assert jloc.final is not None, "the joint pick crosses the threshold"
+    assert jloc._ahead is not None
+    assert jloc.final.window is jloc._ahead[1]
+    np.testing.assert_allclose(jloc.final.window.force_w, jbatch.window.force_w, atol=1e-9)
+    assert np.linalg.norm(jloc.final.position_w - jbatch.position_w) <= 1e-4
 
 
 def test_a_saturated_spike_neither_ends_the_window_nor_enters_the_fit(sim: pedloc.Dataset) -> None:
@@ -144,14 +191,20 @@ def test_each_pull_sample_is_moved_to_the_world_frame_as_it_comes(sim: pedloc.Da
     {S} lies at (1, 2, 3.12) m."""
     loc = StreamingLocalizer(sim.config)
     h = np.sqrt(0.5)
-    loc._tare_f, loc._tare_tau_t, loc._fruit_t = (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0, 0, 0.12)
-    loc.pull_start_index, loc._world = 0, 0
+    rows = WorldRows(0, np.array([0.0, 0.0, 1.0]), np.zeros(3), np.array([0, 0, 0.12]), 10)
+    loc._rows, loc.pull_start_index = rows, 0
     loc._world_row(0, (1.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 2 * h, 2 * h, 0, 0),
                    (1.0, 2.0, 3.0), None)           # an unnormalised quaternion (norm 2)
-    np.testing.assert_allclose(loc._buf.rot[0], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
-    np.testing.assert_allclose(loc._force_w[0], (0, 1, 0), atol=1e-15)
-    np.testing.assert_allclose(loc._torque_w[0], (-3, 0, 1), atol=1e-15)
-    np.testing.assert_allclose(loc._fruit_w[0], (1, 2, 3.12), atol=1e-15)
+    rot = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    np.testing.assert_allclose(loc._buf.rot[0], rot, atol=1e-15)
+    # the same row, and a second, through the vectorised chunk
+    rows.fill(np.array([rot, rot], dtype=float), np.array([[1.0, 2, 3]] * 2),
+              np.array([[1.0, 0, 1]] * 2), np.zeros((2, 3)))
+    assert rows.end == 3
+    for j in range(3):
+        np.testing.assert_allclose(rows.force_w[j], (0, 1, 0), atol=1e-15)
+        np.testing.assert_allclose(rows.torque_w[j], (-3, 0, 1), atol=1e-15)
+        np.testing.assert_allclose(rows.fruit_w[j], (1, 2, 3.12), atol=1e-15)
 
 
 def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> None:
@@ -231,14 +284,24 @@ def test_early_stop_comes_before_the_threshold_on_a_sure_estimate(sim: pedloc.Da
     assert stop.index < batch.window.end_index
     assert stop.force_n >= 1.0
     running = [e for e in events if e.kind == "estimate"]
-    # two consecutive running estimates sure enough, the stopping one the second
-    assert running[-1].estimate is stop.estimate
+    # the stop's radius holds the last two running estimates' spheres about the newest
     assert STOP_CONSECUTIVE == 2
+    last, newest = (_estimate(e) for e in running[-2:])
+    stop_est = _estimate(stop)
+    r_last, r_newest, r_stop = (_radius(e) for e in (last, newest, stop_est))
+    assert np.array_equal(stop_est.position_w, newest.position_w)
+    gap_cm = 100 * float(np.linalg.norm(newest.position_w - last.position_w))
+    held = max(r_newest, r_last + gap_cm)
+    assert r_stop == pytest.approx(held)
+    assert r_stop >= r_newest
+    assert held < 25.0
     for e in running[-2:]:
-        assert e.estimate is not None, "an estimate event carries its estimate"
-        assert e.estimate.radius95_cm is not None
-        assert e.estimate.radius95_cm < 25.0
         assert e.force_n >= 1.0
+    # the look before them did not hold: the stop came on the first look that did
+    prev = _estimate(running[-3])
+    assert max(r_last, _radius(prev)
+               + 100 * float(np.linalg.norm(last.position_w - prev.position_w))) >= 25.0 or \
+        running[-3].force_n < 1.0
     # nothing is taken after the stop
     assert loc.push(99.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)) == ()
 
@@ -320,3 +383,28 @@ def test_the_stream_figure_is_drawn(sim: pedloc.Dataset, tmp_path: Path) -> None
     one = dataclasses.replace(sim, trials=sim.trials[:1])     # a few seconds of fits
     out = stream_figure(one, tmp_path / "stream_stop.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_stop_radius_holds_the_last_two_spheres() -> None:
+    """Hand-computed: estimates 1 cm apart with radii 1.5 and 1.2 cm hold a sphere of
+    max(1.2, 1.5 + 1) = 2.5 cm about the newer; R = 3 stops on it, R = 2.5 does not."""
+    from types import SimpleNamespace
+
+    from pedloc.stream import StopRule
+
+    def est(x_cm: float, r_cm: float | None) -> Any:
+        return SimpleNamespace(position_w=np.array([x_cm / 100, 0.0, 0.0]), radius95_cm=r_cm)
+
+    rule = StopRule(3.0, min_force_n=1.0)
+    assert rule.look(est(0.0, 1.5), 2.0) is None          # one look is not enough
+    assert rule.look(est(1.0, 1.2), 2.0) == pytest.approx(2.5)
+    strict = StopRule(2.5, min_force_n=1.0)
+    strict.look(est(0.0, 1.5), 2.0)
+    assert strict.look(est(1.0, 1.2), 2.0) is None        # not below R
+    # a look below the minimum force, or without a radius, starts the count again
+    for broken in ((est(0.5, 0.1), 0.5), (est(0.5, None), 2.0)):
+        rule = StopRule(3.0, min_force_n=1.0)
+        rule.look(est(0.0, 1.5), 2.0)
+        assert rule.look(*broken) is None
+        assert rule.look(est(1.0, 1.2), 2.0) is None
+        assert rule.look(est(1.0, 1.2), 2.0) == pytest.approx(1.2)
