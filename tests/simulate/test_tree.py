@@ -191,6 +191,34 @@ def test_grasp_offset_is_the_same_on_every_pick() -> None:
         np.testing.assert_allclose(sim.state.fruit_w, fruit, atol=1e-12)  # rigid grasp
 
 
+def test_failed_seat_offset_moves_the_fitted_r_o_by_the_offset() -> None:
+    """A failed grasp held 5 cm out at the fingertips: the fruit and the stem force are
+    where they were, the hand 5 cm further back along z_S; held grasps are unchanged. The
+    paper's model, given the seated fruit_in_sensor, then fits the force exactly with r_O
+    moved by the offset, -5 cm along z_S (hand check: F depends on r_O - r_a only)."""
+    import pedloc
+
+    from .conftest import config_for, to_pick
+
+    res = _run(n_success=1, n_failed=2, seed=3, failed_seat_offset_m=(0.05, 0.05))
+    plain = _run(n_success=1, n_failed=2, seed=3)
+    np.testing.assert_array_equal(res.outcome("success")[0].force_s,
+                                  plain.outcome("success")[0].force_s)
+    config = config_for(res)
+    for sim, ref in zip(res.outcome("failed"), plain.outcome("failed"), strict=True):
+        rot = quat_to_matrix(sim.sensor2world_quat)
+        z_s = rot[0][:, 2]
+        np.testing.assert_allclose(np.asarray(sim.truth.fruit_in_sensor_true_s),
+                                   np.asarray(ref.truth.fruit_in_sensor_true_s) + [0, 0, 0.05])
+        np.testing.assert_allclose(sim.state.stem_force_w, ref.state.stem_force_w, atol=1e-9)
+        np.testing.assert_allclose(sim.sensor2world_pos, ref.sensor2world_pos - 0.05 * z_s,
+                                   atol=1e-12)
+        est = pedloc.localize(to_pick(sim), config, method="paper")
+        np.testing.assert_allclose(est.position_w - np.asarray(sim.truth.r_o_w), -0.05 * z_s,
+                                   atol=2e-4)
+        assert est.final_mse < 1e-6
+
+
 def test_failed_grasps_slip_in_plateaus() -> None:
     """Stick-slip (slide 1.5 cm, +1 N per re-stick) on failed grasps: while the fruit slides
     on a plateau, the stem's pull is flat at f_y + k Δf (k plateaus passed) for tenths of a
@@ -261,6 +289,7 @@ def test_orchard_preset_simulates() -> None:
     ({"cavity_angle_deg": (0.0, 120.0)}, r"--cavity-angle-deg: expected values in"),
     ({"sensor_crosstalk": -0.1}, r"--sensor-crosstalk: expected a non-negative"),
     ({"node_friction_nm": (-1.0, 0.0)}, r"--node-friction-nm: expected non-negative"),
+    ({"failed_seat_offset_m": (-0.01, 0.0)}, r"--failed-seat-offset-m: expected non-negative"),
 ])
 def test_bad_tree_parameters_name_the_option(kwargs: dict[str, object], message: str) -> None:
     """Bad values of the new options are refused with the option's name."""

@@ -141,6 +141,10 @@ stick_slip_slide_m                  0 (off)             failed grasps slip in pl
 stick_slip_step_n                   0 (off)             slide per plateau, the load gained
                                                         per re-stick (replaces the linear
                                                         hardening of those grasps)
+failed_seat_offset_m                0 (off)             failed grasps hold the fruit out at
+                                                        the fingertips: its centre this far
+                                                        beyond fruit_in_sensor along z_S
+                                                        (drawn per failed pick)
 grasp_offset_m                      0                   systematic fruit-centre offset in
                                                         the hand, one random direction per
                                                         dataset, on top of each grasp's
@@ -200,6 +204,19 @@ the parameters the paper does not give are set so that the paper's method on it 
 near its Table I (held 3.8 cm / 16.8° / 0.63 N², failed 9.8 cm / 3.07 N²). This is the
 one preset fitted to a method's published numbers, because it stands for that rig; how
 each value was set is in :data:`PAPER_PROXY_FIT`.
+
+====================================  ================  ===================================
+option                                paper_proxy       fitted to (paper's Table I)
+====================================  ================  ===================================
+fruit_offset_sigma_m                  0.017             held 3.8 cm, 16.8°
+rest_length_sigma_m                   0.03              held 16.8° at 3.8 cm
+failed_seat_offset_m                  0.05 – 0.07       failed 9.8 cm
+grasp_stiffness_failed_n_m            250 – 550         failed 3.07 N²
+slip_threshold_failed_n               6 – 12            failed grasps reach 5 N first
+====================================  ================  ===================================
+
+Seed 0, ``pedloc evaluate --method paper``: held 3.57 cm / 18.8° / 0.65 N², failed 9.10 cm /
+3.05 N² (paper 3.8 / 16.8 / 0.63, 9.8 / 3.07).
 
 ``ideal=True`` (``--ideal``) replaces the violations by :meth:`SimParams.idealised`:
 rigid grasp at exactly the nominal ``fruit_in_sensor``, stem at the fruit centre, rigid
@@ -413,6 +430,13 @@ class SimParams:
         default=(0.0, 0.0),
         metadata=_meta("N", "failed grasps: load gained per re-stick between plateaus",
                        "examples/proxy_picks failed picks"))
+    failed_seat_offset_m: Range = field(
+        default=(0.0, 0.0),
+        metadata=_meta("m", "failed grasps: the fruit held out at the fingertips, not seated "
+                            "against the palm: its centre this far beyond fruit_in_sensor "
+                            "along z_S (0: seated)",
+                       "paper: its first assumption, a power grasp with the fruit against "
+                       "the palm, is what failed grasps violate"))
     grasp_offset_m: float = field(
         default=0.0,
         metadata=_meta("m", "systematic fruit-centre offset in the hand, one direction and "
@@ -480,7 +504,7 @@ class SimParams:
                          "node_bending_nm_rad", "node_friction_nm", "cavity_bending_nm_rad",
                          "cavity_friction_nm", "branch_stiffness_across_n_m",
                          "branch_stiffness_along_n_m", "stick_slip_slide_m",
-                         "stick_slip_step_n")
+                         "stick_slip_step_n", "failed_seat_offset_m")
         for name in nonneg_ranges:
             lo, _ = getattr(self, name)
             if lo < 0:
@@ -586,6 +610,7 @@ class SimParams:
             branch_stiffness_along_n_m=(0.0, 0.0),
             stick_slip_slide_m=(0.0, 0.0),
             stick_slip_step_n=(0.0, 0.0),
+            failed_seat_offset_m=(0.0, 0.0),
             grasp_offset_m=0.0,
             sensor_crosstalk=0.0,
             fruit_offset_sigma_m=0.0,
@@ -680,29 +705,44 @@ PRESETS: Final[dict[str, dict[str, Any]]] = {
     },
     "paper_proxy": {
         "fruit_offset_sigma_m": 0.017,
-        "grasp_stiffness_failed_n_m": (30.0, 100.0),
-        "grasp_rot_stiffness_failed_nm_rad": (3.0, 8.0),
-        "slip_threshold_failed_n": (20.0, 40.0),
+        "rest_length_sigma_m": 0.03,
+        "failed_seat_offset_m": (0.05, 0.07),
+        "grasp_stiffness_failed_n_m": (250.0, 550.0),
+        "slip_threshold_failed_n": (6.0, 12.0),
     },
 }
 
 #: How each ``paper_proxy`` value was set: option -> the published number it was fitted
-#: to (seed 0, 70 + 35 picks, ``pedloc evaluate --method paper``; a handful of runs).
-#: Everything else is the reference dataset, which already is the paper's rig: the
-#: 632 N/m mechanism, a compliant hand (held 1-4 kN/m), 70 + 35 picks, its noise.
+#: to (seed 0, 70 + 35 picks, ``pedloc evaluate --method paper``; a handful of runs, each
+#: value tried at two or three settings). Everything else is the reference dataset, which
+#: already is the paper's rig: the 632 N/m mechanism, a compliant hand (held 1-4 kN/m),
+#: 70 + 35 picks, its noise (which alone gives the held MSE: 0.61 N^2, paper 0.63).
 PAPER_PROXY_FIT: Final[dict[str, str]] = {
-    "fruit_offset_sigma_m": "held 3.8 cm and 16.8 deg: where the passively compliant hand "
-                            "holds the fruit scatters; 0.01 / 0.017 / 0.02 m gave held "
-                            "medians 3.3 cm 22 deg (with a softer grasp) / 3.05 cm 20.1 deg / "
-                            "3.5 cm 22.7 deg; the held MSE stayed at 0.61 N^2 (paper 0.63)",
-    "grasp_stiffness_failed_n_m": "failed 9.8 cm: 150-400 / 50-150 / 40-120 / 30-100 N/m gave "
-                                  "6.3 / 6.9 / 7.7 / 9.0 cm",
-    "grasp_rot_stiffness_failed_nm_rad": "failed 3.07 N^2, not reached: softer rotation "
-                                         "raised the failed MSE (0.3-1: 12 N^2), 3-8 kept "
-                                         "it lowest at the fitted translational stiffness",
-    "slip_threshold_failed_n": "slip made little difference to the failed medians "
-                               "(3-8 N with the fruit offset at 0.02 m: 7.2 cm 7.7 N^2; none "
-                               "at 0.017 m: 6.9 cm 7.6 N^2); the fit kept none",
+    "fruit_offset_sigma_m": "held 3.8 cm and 16.8 deg, with rest_length_sigma_m: where the "
+                            "passively compliant hand holds the fruit scatters across as well "
+                            "as along the stem. 0.014 / 0.015 / 0.017 m (with l's sigma "
+                            "0.03 / 0.04 / 0.03 m) gave held medians 3.16 cm 16.7 deg / "
+                            "3.56 cm 16.9 deg / 3.57 cm 18.8 deg",
+    "rest_length_sigma_m": "held 16.8 deg at 3.8 cm: the paper's errors are more along the "
+                           "stem than an isotropic scatter gives (3.05 cm with 20.1 deg at "
+                           "0.005 m); the model is given one l while the mechanism's rest "
+                           "state, with friction in it, varies pick to pick. 0.015 / 0.02 / "
+                           "0.03 m (fruit sigma 0.014 / 0.012 / 0.017 m) gave 2.86 cm 17.1 deg "
+                           "/ 2.79 cm 15.0 deg / 3.57 cm 18.8 deg",
+    "failed_seat_offset_m": "failed 9.8 cm: a failed grasp holds the fruit out at the "
+                            "fingertips (the paper's first assumption, a power grasp with "
+                            "the fruit against the palm, is what it says failed grasps "
+                            "violate), a displacement that stays put over the window, so "
+                            "the spring model still fits it (F depends on r_O - r_a only) "
+                            "with r_O moved by it. 0 / 0.04-0.06 / 0.05-0.07 m gave failed "
+                            "medians 3.9 / 8.5 / 9.1 cm, the MSE unchanged",
+    "grasp_stiffness_failed_n_m": "failed 3.07 N^2: a fingertip hold is softer than a palm "
+                                  "grasp; in series with the stem it bends the force's "
+                                  "rise away from the model's. 200-450 / 200-500 / 250-550 "
+                                  "N/m gave failed MSE 3.5 / 3.3 / 3.1 N^2",
+    "slip_threshold_failed_n": "the paper: failed grasps reached 5 N before they failed, so "
+                               "they slip only above it: 6-12 N. The reference dataset's "
+                               "1-3 N slip inside the window gave 7.3 N^2 and 11.8 cm",
 }
 
 

@@ -105,6 +105,9 @@ class PickDraw:
         Slide per plateau (m) and load gained per re-stick (N) (0: no stick-slip).
     grasp_offset_s : ndarray, shape (3,)
         The dataset's systematic fruit-centre offset in {S}, m.
+    seat_offset : float
+        A failed grasp's fruit held out at the fingertips: its centre this far beyond the
+        seated one along z_S, m (0: seated against the palm; always 0 for held grasps).
     """
 
     outcome: Outcome
@@ -163,6 +166,7 @@ class PickDraw:
     stick_slip_slide: float = 0.0
     stick_slip_step: float = 0.0
     grasp_offset_s: Array = field(default_factory=lambda: np.zeros(3))
+    seat_offset: float = 0.0
 
     @property
     def exit_offset(self) -> bool:
@@ -182,8 +186,10 @@ class PickDraw:
     @property
     def fruit_in_sensor_true(self) -> Array:
         """Where the fruit centre sits in {S} with the grasp unloaded (the grasp anchor), m."""
-        return np.asarray(self.fruit_in_sensor_nominal + self.fruit_offset_s
-                          + self.grasp_offset_s)
+        centre = self.fruit_in_sensor_nominal + self.fruit_offset_s + self.grasp_offset_s
+        if self.seat_offset != 0.0:
+            centre = centre + np.array([0.0, 0.0, self.seat_offset])
+        return np.asarray(centre)
 
     @property
     def fruit0_w(self) -> Array:
@@ -406,10 +412,11 @@ def draw_pick(
     slide = _uniform(rng_t, p.stick_slip_slide_m)
     step = _uniform(rng_t, p.stick_slip_step_n)
     true_k = _uniform(rng_t, p.stem_stiffness_n_m)
+    seat = _uniform(rng_t, p.failed_seat_offset_m)
     if true_k > 0:
         stiffness = true_k
     if outcome == "success":
-        slide = step = 0.0
+        slide = step = seat = 0.0
     if stem_length > 0:
         # l follows from the radius, the exit angle and the stem's length
         if p.stem_at_surface:
@@ -452,4 +459,5 @@ def draw_pick(
         pivot_stick=p.pivot_stick_stiffness_nm_rad, branch_across=across, branch_along=along,
         branch_dir_w=branch_dir, stick_slip_slide=slide, stick_slip_step=step,
         grasp_offset_s=(np.zeros(3) if dataset is None else dataset.grasp_offset_s),
+        seat_offset=seat,
     )
