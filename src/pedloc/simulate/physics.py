@@ -432,6 +432,9 @@ def _staircase(alpha: Array, slide: Array, step: Array) -> tuple[Array, Array]:
     each period, then a C¹ rise by one (the grasp re-sticks). ``slide = 0``: zero.
     """
     on = slide > 0
+    if not on.any():
+        zero = np.zeros(np.broadcast(alpha, slide).shape)
+        return zero, zero.copy()
     sl = np.where(on, slide, 1.0)
     x = alpha / sl
     k = np.floor(x)
@@ -441,17 +444,24 @@ def _staircase(alpha: Array, slide: Array, step: Array) -> tuple[Array, Array]:
     return y, dy
 
 
+def _yield0(grasp: _Grasp | _TreeConsts, alpha: Array, slide: Array, step: Array) -> Array:
+    """The grasp's yield at the start of a step, ``f_y + H α + Δf S(α/δ)``, N, (P,)."""
+    stair0, _ = _staircase(alpha, slide, step)
+    return np.asarray(grasp.fy + grasp.h * alpha + stair0)
+
+
 def _return_map(
     w: Array, slip: Array, alpha: Array, grasp: _Grasp | _TreeConsts, slide: Array,
-    step: Array,
+    step: Array, yield0: Array | None = None,
 ) -> tuple[Array, Array, Array, Array]:
     """The grasp's radial return with yield ``f_y + H α + Δf S(α/δ)``: σ, its consistent
-    tangent dσ/dw (P, 3, 3), the slip increment Δγ and its direction (P, 3)."""
+    tangent dσ/dw (P, 3, 3), the slip increment Δγ and its direction (P, 3).
+
+    ``yield0``: that yield, when already computed for this step (:func:`_yield0`)."""
     sig_tr = grasp.kt[:, None] * (w - slip)
     s_tr = sig_tr - grasp.sigma0
     s_norm = np.sqrt(np.einsum("ij,ij->i", s_tr, s_tr))
-    stair0, _ = _staircase(alpha, slide, step)
-    yield_ = grasp.fy + grasp.h * alpha + stair0
+    yield_ = _yield0(grasp, alpha, slide, step) if yield0 is None else yield0
     plastic = (s_norm > yield_) & ~grasp.rigid_t
     excess = np.where(plastic, s_norm - yield_, 0.0)
     dgamma = excess / (grasp.kt + grasp.h)
@@ -497,6 +507,14 @@ def _axial(
     taut = dn > rest
     dn_safe = np.where(dn > 0, dn, 1.0)
     ext = dn - rest
+    if not (fc > 0).any():
+        # no friction along the stem (the common case): the tension-only spring alone
+        tension = np.where(taut, np.maximum(k * ext, 0.0), 0.0)
+        t_coef = tension / dn_safe
+        radial = (np.where(tension > 0, k, 0.0) - t_coef) / dn_safe**2
+        ks = (t_coef[:, None, None] * _EYE3
+              + radial[:, None, None] * (d[:, :, None] * d[:, None, :]))
+        return t_coef[:, None] * d, ks, slider, dn
     kf_safe = np.where(kf > 0, kf, 1.0)
     f_tr = kf * (ext - slider)
     rub = taut & (fc > 0)
@@ -576,6 +594,7 @@ class _TreeConsts:
     rigid_t: NDArray[np.bool_]
     rigid_r: NDArray[np.bool_]
     fruit_mass: Array
+    b0_e0: Array         # (P, 2, 3): b0 and e0, rotated together
 
     @classmethod
     def of(cls, plant: PlantBatch, grasp: _Grasp) -> _TreeConsts:
@@ -591,7 +610,8 @@ class _TreeConsts:
             pivot_kst=np.stack([t.pivot_stick, t.pivot_stick], axis=1),
             slide=t.stick_slip_slide, step=t.stick_slip_step, kt=grasp.kt, kr=grasp.kr,
             fy=grasp.fy, h=grasp.h, sigma0=grasp.sigma0, rigid_t=grasp.rigid_t,
-            rigid_r=grasp.rigid_r, fruit_mass=plant.fruit_mass_kg)
+            rigid_r=grasp.rigid_r, fruit_mass=plant.fruit_mass_kg,
+            b0_e0=np.stack([plant.attach_offset_w, t.stem_dir0_w], axis=1))
 
     def take(self, rows: NDArray[np.intp]) -> _TreeConsts:
         """These constants for `rows` only."""
@@ -623,9 +643,10 @@ def _residual_tree(
 
 def _tree_eval(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    c: _TreeConsts, state: _TreeState,
+    c: _TreeConsts, state: _TreeState, yield0: Array | None = None,
 ) -> tuple[Array, Array, dict[str, Array]]:
-    """:func:`_residual_tree` on constants prepared once (:class:`_TreeConsts`)."""
+    """:func:`_residual_tree` on constants prepared once (:class:`_TreeConsts`); ``yield0``
+    the grasp's yield at the step's start when already known (:func:`_yield0`)."""
     n = w.shape[0]
     # exp([θ]x) of b0 and e0 with one set of coefficients, and J_l(θ)
     phi2 = np.einsum("ij,ij->i", th, th)
@@ -636,7 +657,7 @@ def _tree_eval(
     ca = np.where(small, 1 - phi2 / 6 + phi2 * phi2 / 120, sin_ps / ps)
     cb = np.where(small, 0.5 - phi2 / 24 + phi2 * phi2 / 720, (1 - cos_ps) / p2)
     cc = np.where(small, 1 / 6 - phi2 / 120 + phi2 * phi2 / 5040, (ps - sin_ps) / (p2 * ps))
-    v2 = np.stack([c.b0, c.e0], axis=1)                       # (n, 2, 3)
+    v2 = c.b0_e0                                              # (n, 2, 3)
     th2 = th[:, None, :]
     txv = _cross(th2, v2)
     both = v2 + ca[:, None, None] * txv + cb[:, None, None] * _cross(th2, txv)
@@ -689,7 +710,7 @@ def _tree_eval(
     raw_proj = raw_c - np.einsum("ij,ij->i", e, raw_c)[:, None] * e
     dmd = dmd + (raw_proj * dfade[:, None])[:, :, None] * e[:, None, :]
     dma = -proj @ ac_se
-    sigma, tangent, dgamma, nhat = _return_map(w, slip, alpha, c, c.slide, c.step)
+    sigma, tangent, dgamma, nhat = _return_map(w, slip, alpha, c, c.slide, c.step, yield0)
     db = -sb @ jl
     da = -sa @ jl
     df_dth = -g @ db + ga @ da
@@ -790,6 +811,7 @@ def _solve_tree_step(
     st = _TreeState(slider=state.slider[sel], node_slip=state.node_slip[sel],
                     cavity_slip=state.cavity_slip[sel])
     an, ac, sl, al = anchor[sel], acc[sel], slip[sel], alpha[sel]
+    y0 = _yield0(c, al, c.slide, c.step)     # the slip history is fixed within a step
     xs = x[sel]
     best_merit = np.full(x.shape[0], np.inf)
     best_x = x.copy()
@@ -797,7 +819,8 @@ def _solve_tree_step(
     prev_merit = np.full(x.shape[0], np.inf)
     it = 0
     while True:
-        r, jac, pieces = _tree_eval(xs[:, :3], xs[:, 3:6], xs[:, 6:], an, ac, sl, al, c, st)
+        r, jac, pieces = _tree_eval(xs[:, :3], xs[:, 3:6], xs[:, 6:], an, ac, sl, al, c, st,
+                                    y0)
         for key, value in pieces.items():
             last[key][sel] = value
         res_f = np.maximum(np.abs(r[:, :3]).max(axis=1), np.abs(r[:, 6:]).max(axis=1))
@@ -810,7 +833,8 @@ def _solve_tree_step(
         better = merit < best_merit[sel]
         best_merit[sel[better]] = merit[better]
         best_x[sel[better]] = xs[better]
-        best_res[sel[better]] = np.stack([res_f, res_m], axis=1)[better]
+        best_res[sel[better], 0] = res_f[better]
+        best_res[sel[better], 1] = res_m[better]
         if not todo.any() or it >= _MAX_NEWTON:
             break
         delta = -np.linalg.solve(jac[todo], r[todo][:, :, None])[:, :, 0]
@@ -834,6 +858,7 @@ def _solve_tree_step(
             st = _TreeState(slider=st.slider[keep], node_slip=st.node_slip[keep],
                             cavity_slip=st.cavity_slip[keep])
             an, ac, sl, al, xs = an[keep], ac[keep], sl[keep], al[keep], xs[keep]
+            y0 = y0[keep]
         xs = xs + scale[:, None] * delta
         it += 1
     if todo.any():
