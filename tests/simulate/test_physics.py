@@ -9,12 +9,12 @@ from hypothesis import strategies as st
 
 from pedloc.frames import quat_to_matrix, wrench_sensor_from_world
 from pedloc.simulate import SimParams, SimResult, simulate_picks
+from pedloc.simulate.equilibrium import _residual
+from pedloc.simulate.grasp import _Grasp
 from pedloc.simulate.physics import (
     GRAVITY_W,
     PlantBatch,
     PullProfile,
-    _Grasp,
-    _residual,
     _rotate,
     nominal_pull_to_threshold,
 )
@@ -292,7 +292,7 @@ def _tree_plant(rng: np.random.Generator, n: int, *, staircase: bool = True,
 
 
 def _assert_tree_jacobian(x: np.ndarray, args: tuple, h: float) -> None:
-    from pedloc.simulate.physics import _residual_tree
+    from pedloc.simulate.tree import _residual_tree
 
     def res(v: np.ndarray) -> np.ndarray:
         return _residual_tree(v[:, :3], v[:, 3:6], v[:, 6:], *args)[0]
@@ -312,7 +312,7 @@ def test_tree_jacobian_matches_finite_differences(stage: str) -> None:
     holding the node and a stick-slip grasp (on a plateau or re-sticking), Newton's 9x9
     Jacobian is the exact derivative of the residual; also with the stem slack, where the
     moments fade as the fruit nears the node."""
-    from pedloc.simulate.physics import _TreeState
+    from pedloc.simulate.tree import _TreeState
 
     rng = np.random.default_rng(7)
     n = 8
@@ -339,7 +339,7 @@ def test_tree_jacobian_matches_finite_differences(stage: str) -> None:
     gap = (3.0 if stage == "sliding" else 0.2) * 0.005 / 5.0
     state = _TreeState(slider=np.zeros(n), node_slip=phi_n - gap, cavity_slip=phi_c + gap)
     args = (anchor, acc, slip, alpha, plant, grasp, state)
-    from pedloc.simulate.physics import _residual_tree
+    from pedloc.simulate.tree import _residual_tree
     _, _, pieces = _residual_tree(w, th, q, *args)
     moved = np.abs(pieces["node_slip"] - state.node_slip).max(axis=1) > 0
     assert moved.all() if stage == "sliding" else not moved.any()
@@ -353,7 +353,8 @@ def test_tree_terms_off_reproduce_the_series_spring() -> None:
     the stem and branch in series: same force as the 6-unknown residual at the solved node."""
     from dataclasses import replace
 
-    from pedloc.simulate.physics import TreeTerms, _residual_tree, _TreeState
+    from pedloc.simulate.physics import TreeTerms
+    from pedloc.simulate.tree import _residual_tree, _TreeState
 
     rng = np.random.default_rng(2)
     n = 5

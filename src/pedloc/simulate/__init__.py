@@ -11,8 +11,10 @@ Modules:
   ``pedloc simulate`` option) and ``DEFAULTS``, the documented reference values;
 * ``stem_angles`` — the measured stem angles of real apples the stems are drawn from;
 * ``sampling`` — one pick's draw from its own random streams;
-* ``physics`` — the per-sample quasi-static equilibrium (Newton, vectorised across picks)
-  and the sensor wrench;
+* ``physics`` — the mechanics of a batch of picks (pull profile, plant, trace) and the
+  sensor wrench; ``grasp`` — the grasp's elastoplastic law; ``tree`` — the real-tree terms
+  (end moments, stem friction, the branch holding the node); ``equilibrium`` — the
+  per-sample quasi-static equilibrium (Newton, vectorised across picks);
 * ``generate`` — :func:`simulate_picks` (in memory) and :func:`simulate_dataset`;
 * ``result`` — what a writer needs (:class:`SimResult`, :class:`SimPick`,
   :class:`PickTruth`);

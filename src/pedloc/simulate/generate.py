@@ -24,8 +24,9 @@ from tqdm import tqdm
 from .._typing import Array
 from ..errors import ConfigError
 from ..frames import matrix_to_quat, quat_to_matrix, skew
+from .equilibrium import simulate_batch
 from .params import SimParams
-from .physics import PlantBatch, PullProfile, Trace, TreeTerms, sensor_wrench, simulate_batch
+from .physics import PlantBatch, PullProfile, Trace, TreeTerms, sensor_wrench
 from .result import NominalModel, Outcome, PickState, PickTruth, SimPick, SimResult
 from .sampling import DatasetDraw, PickDraw, draw_dataset, draw_pick
 
