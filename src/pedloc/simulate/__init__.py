@@ -9,6 +9,8 @@ Modules:
 
 * ``params`` — :class:`SimParams` (one field per physical or protocol parameter, each a
   ``pedloc simulate`` option) and ``DEFAULTS``, the documented reference values;
+  ``validate`` — the checks they pass on construction; ``presets`` — ``--preset orchard``
+  and ``--preset paper_proxy``, each value with its source;
 * ``stem_angles`` — the measured stem angles of real apples the stems are drawn from;
 * ``sampling`` — one pick's draw from its own random streams;
 * ``physics`` — the mechanics of a batch of picks (pull profile, plant, trace) and the

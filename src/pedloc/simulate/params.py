@@ -156,67 +156,9 @@ sensor_crosstalk                    0                   σ of the entries of the
                                                         units; ``simulation.toml`` [drawn])
 ==================================  ==================  =====================================
 
-Presets (``--preset NAME``; options given beside it override it): see :data:`PRESETS`.
-
-``--preset orchard``: every real-tree effect on at the magnitudes of PHYSICS.md (the
-project's notes on real trees, with sources; F: stated by a source, D: derived from
-public data, E: an estimate). Where it gives a range the preset draws over it (its
-interquartile range where one is given); a range spanning more than a decade is drawn
-over its middle third on a log scale (mid-range). Nothing here is tuned to any method's
-result.
-
-====================================  ================  ===================================
-option                                orchard           source (PHYSICS.md section)
-====================================  ================  ===================================
-cavity_angle_deg                      15 – 47           2: fruit-axis tilt on real trees,
-                                                        IQR 15–47° (D); stems "direct or
-                                                        inclined"
-stem_length_m                         0.015 – 0.04      2: 15–40 mm (E)
-fruit_radius_m                        0.035 – 0.04      2: diameter 74.9 ± 4.8 mm (D), ±1σ
-nominal_rest_length_m                 0.065             the mid radius + mid stem length
-                                                        (what dataset.toml would say)
-stem_stiffness_n_m                    5e4 – 2e5         1: EA/L ≈ 1e5 N/m (E)
-nominal_stiffness_n_m                 340               1: chain secant stiffness, median
-                                                        340 N/m (D): dataset.toml's k
-branch_stiffness_across_n_m           243 – 423         1: the chain's IQR 243–423 N/m (D),
-                                                        mostly the branch bending (3EI/L³
-                                                        100–400 N/m, E)
-branch_stiffness_along_n_m            1e4 – 1e5         1: "hardly along it" (E: ≥ 30× across)
-node_bending_nm_rad,                  0.056 – 0.2       3: 0.016–0.7 N m/rad (E), middle
-cavity_bending_nm_rad                                   third on a log scale
-node_friction_nm, cavity_friction_nm  0 – 0.02          3: pivot hysteresis (E: up to 40 %
-                                                        of the joint's 0.05 N m strength, F)
-stick_slip_slide_m                    0.01 – 0.03       4: plateaus of ~0.5 s (E: at the
-                                                        pulls' 2–6 cm/s)
-stick_slip_step_n                     0.5 – 1.5         4 and examples/proxy_picks' failed
-                                                        picks (E)
-grasp_offset_m                        0.003             4: "a few mm", the same on every
-                                                        pick (E)
-sensor_crosstalk                      0.01              4: ~1 % of reading (vendors' data
-                                                        sheets)
-====================================  ================  ===================================
-
-Pose noise is not part of the preset.
-
-``--preset paper_proxy``: the paper's own rig: the 632 N/m spring mechanism (the
-reference dataset's nominal), its passively compliant hand, 70 held + 35 failed grasps;
-the parameters the paper does not give are set so that the paper's method on it lands
-near its Table I (held 3.8 cm / 16.8° / 0.63 N², failed 9.8 cm / 3.07 N²). This is the
-one preset fitted to a method's published numbers, because it stands for that rig; how
-each value was set is in :data:`PAPER_PROXY_FIT`.
-
-====================================  ================  ===================================
-option                                paper_proxy       fitted to (paper's Table I)
-====================================  ================  ===================================
-fruit_offset_sigma_m                  0.017             held 3.8 cm, 16.8°
-rest_length_sigma_m                   0.03              held 16.8° at 3.8 cm
-failed_seat_offset_m                  0.05 – 0.07       failed 9.8 cm
-grasp_stiffness_failed_n_m            250 – 550         failed 3.07 N²
-slip_threshold_failed_n               6 – 12            failed grasps reach 5 N first
-====================================  ================  ===================================
-
-Seed 0, ``pedloc evaluate --method paper``: held 3.57 cm / 18.8° / 0.65 N², failed 9.10 cm /
-3.05 N² (paper 3.8 / 16.8 / 0.63, 9.8 / 3.07).
+Presets (``--preset NAME``; options given beside it override it): see
+:mod:`pedloc.simulate.presets` (its tables say where each value comes from) and
+:func:`preset_params`.
 
 ``ideal=True`` (``--ideal``) replaces the violations by :meth:`SimParams.idealised`:
 rigid grasp at exactly the nominal ``fruit_in_sensor``, stem at the fruit centre, rigid
@@ -231,9 +173,11 @@ from dataclasses import MISSING, dataclass, field, fields, replace
 from typing import Any, Final
 
 from ..errors import ConfigError
+from .presets import PAPER_PROXY_FIT, PRESETS
+from .validate import check_params, option_name
 
 __all__ = ["DEFAULTS", "PAPER", "PAPER_PROXY_FIT", "PRESETS", "ParamDoc", "Range", "SimParams",
-           "preset_params"]
+           "option_name", "preset_params"]
 
 #: A ``(low, high)`` range, drawn uniformly per pick (``low == high``: that value).
 Range = tuple[float, float]
@@ -473,110 +417,7 @@ class SimParams:
                        "PHYSICS.md 4: ~1 % (vendors' data sheets)"))
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool):
-                continue
-            if isinstance(value, tuple):
-                if any(not isinstance(v, int | float) or math.isnan(v) for v in value):
-                    raise ConfigError(f"--{option_name(f.name)}: expected numbers, "
-                                      f"found {value!r}")
-                if f.name != "nominal_fruit_in_sensor_m":
-                    lo, hi = value
-                    if lo > hi:
-                        raise ConfigError(f"--{option_name(f.name)}: low {lo:g} is above "
-                                          f"high {hi:g}")
-                continue
-            if not isinstance(value, int | float) or math.isnan(value):
-                raise ConfigError(f"--{option_name(f.name)}: expected a number, found {value!r}")
-        positive = ("sample_rate_hz", "time_to_threshold_median_s", "max_acceleration_m_s2",
-                    "max_pull_speed_m_s", "pull_distance_m", "tension_threshold_n",
-                    "nominal_stiffness_n_m", "nominal_rest_length_m",
-                    "stem_friction_stiffness_n_m", "pivot_stick_stiffness_nm_rad")
-        for name in positive:
-            v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise ConfigError(f"--{option_name(name)}: expected a positive number, found {v!r}")
-        nonneg_ranges = ("still_duration_s", "ramp_time_s", "post_threshold_s", "fruit_mass_kg",
-                         "gripper_mass_kg", "force_noise_n", "torque_noise_nm",
-                         "stem_friction_n", "cavity_angle_deg", "stem_length_m",
-                         "stem_stiffness_n_m",
-                         "node_bending_nm_rad", "node_friction_nm", "cavity_bending_nm_rad",
-                         "cavity_friction_nm", "branch_stiffness_across_n_m",
-                         "branch_stiffness_along_n_m", "stick_slip_slide_m",
-                         "stick_slip_step_n", "failed_seat_offset_m")
-        for name in nonneg_ranges:
-            lo, _ = getattr(self, name)
-            if lo < 0:
-                raise ConfigError(f"--{option_name(name)}: expected non-negative values, "
-                                  f"found low {lo:g}")
-        positive_ranges = ("branch_stiffness_n_m", "fruit_radius_m",
-                           "grasp_stiffness_success_n_m", "grasp_stiffness_failed_n_m",
-                           "grasp_rot_stiffness_success_nm_rad",
-                           "grasp_rot_stiffness_failed_nm_rad", "slip_threshold_success_n",
-                           "slip_threshold_failed_n")
-        for name in positive_ranges:
-            lo, _ = getattr(self, name)
-            if not lo > 0:
-                raise ConfigError(f"--{option_name(name)}: expected positive values, "
-                                  f"found low {lo:g}")
-        lo, _ = self.slip_hardening_n_m
-        if lo < 0:
-            raise ConfigError(f"--slip-hardening-n-m: expected non-negative values, "
-                              f"found low {lo:g}")
-        sigmas = ("time_to_threshold_log_sigma", "stiffness_log_sigma", "rest_length_sigma_m",
-                  "stem_angle_jitter_deg", "fruit_offset_sigma_m", "gripper_com_xy_sigma_m",
-                  "force_bias_sigma_n", "torque_bias_sigma_nm", "force_drift_sigma_n_s",
-                  "torque_drift_sigma_nm_s", "stamp_jitter_sigma_s", "probe_noise_sigma_m",
-                  "pose_noise_m", "orientation_noise_rad", "grasp_offset_m",
-                  "sensor_crosstalk")
-        for name in sigmas:
-            v = getattr(self, name)
-            if not (v >= 0 and math.isfinite(v)):
-                raise ConfigError(f"--{option_name(name)}: expected a non-negative number, "
-                                  f"found {v!r}")
-        if not -1.0 <= self.min_pull_stem_cosine < 1.0:
-            raise ConfigError(f"--min-pull-stem-cosine: expected a value in [-1, 1), found "
-                              f"{self.min_pull_stem_cosine!r}")
-        if self.stamp_jitter_sigma_s * 4 >= 0.5 / self.sample_rate_hz:
-            raise ConfigError(f"--stamp-jitter-sigma-s: {self.stamp_jitter_sigma_s:g} s is too "
-                              f"large for {self.sample_rate_hz:g} Hz (stamps must increase)")
-        lo_t, hi_t = self.time_to_threshold_range_s
-        if not lo_t > 0:
-            raise ConfigError(f"--time-to-threshold-range-s: expected positive values, "
-                              f"found low {lo_t:g}")
-        if not hi_t > self.ramp_time_s[1] / 2:
-            raise ConfigError("--time-to-threshold-range-s: the high end must exceed half the "
-                              "longest ramp time")
-        for name, limit in (("cavity_angle_deg", 90.0), ("branch_elevation_deg", 90.0)):
-            lo, hi = getattr(self, name)
-            if lo < -limit or hi > limit:
-                raise ConfigError(f"--{option_name(name)}: expected values in [-{limit:g}, "
-                                  f"{limit:g}], found {(lo, hi)!r}")
-        for name in ("stem_length_m", "stem_stiffness_n_m", "branch_stiffness_across_n_m",
-                     "branch_stiffness_along_n_m", "stick_slip_slide_m", "stick_slip_step_n"):
-            lo, hi = getattr(self, name)
-            if lo == 0 < hi:
-                raise ConfigError(f"--{option_name(name)}: 0 means off; a range must be "
-                                  f"positive at both ends, found {(lo, hi)!r}")
-        if (self.branch_stiffness_across_n_m[0] > 0) != (self.branch_stiffness_along_n_m[0] > 0):
-            raise ConfigError("--branch-stiffness-across-n-m, --branch-stiffness-along-n-m: "
-                              "give both (an anisotropic branch) or neither")
-        if (self.stick_slip_slide_m[0] > 0) != (self.stick_slip_step_n[0] > 0):
-            raise ConfigError("--stick-slip-slide-m, --stick-slip-step-n: give both or neither")
-        if 0 < self.stem_length_m[0] < 0.005:
-            raise ConfigError(f"--stem-length-m: expected at least 0.005 m, found "
-                              f"{self.stem_length_m[0]:g}")
-        if self.cavity_angle_deg[1] > 0 and not self.stem_at_surface:
-            raise ConfigError("--cavity-angle-deg: needs the stem at the fruit's surface "
-                              "(--stem-at-surface)")
-        el_lo, el_hi = self.palm_elevation_deg
-        if el_lo < -90 or el_hi > 90:
-            raise ConfigError(f"--palm-elevation-deg: expected values in [-90, 90], found "
-                              f"{self.palm_elevation_deg!r}")
-        if self.nominal_rest_length_m <= self.fruit_radius_m[1] and self.stem_at_surface:
-            raise ConfigError("--nominal-rest-length-m: must exceed the fruit radius when the "
-                              "stem attaches at the surface")
+        check_params(self)
 
     def idealised(self) -> SimParams:
         """These parameters with every violation of the paper's model turned off.
@@ -638,11 +479,6 @@ class SimParams:
                 for f in fields(self)}
 
 
-def option_name(field_name: str) -> str:
-    """The command-line option (without ``--``) for a :class:`SimParams` field."""
-    return field_name.replace("_", "-")
-
-
 @dataclass(frozen=True)
 class ParamDoc:
     """One documented parameter: its default, unit, meaning and source.
@@ -679,71 +515,6 @@ def _defaults() -> dict[str, ParamDoc]:
 
 #: The reference dataset's parameters, field by field (see the module docstring's table).
 DEFAULTS: Final[dict[str, ParamDoc]] = _defaults()
-
-
-#: ``--preset``: option name (a :class:`SimParams` field) -> value, applied over the
-#: defaults. ``orchard`` follows PHYSICS.md (module docstring's table); ``paper_proxy``
-#: stands for the paper's rig (:data:`PAPER_PROXY_FIT`).
-PRESETS: Final[dict[str, dict[str, Any]]] = {
-    "orchard": {
-        "cavity_angle_deg": (15.0, 47.0),
-        "stem_length_m": (0.015, 0.04),
-        "fruit_radius_m": (0.035, 0.04),
-        "nominal_rest_length_m": 0.065,
-        "stem_stiffness_n_m": (5e4, 2e5),
-        "nominal_stiffness_n_m": 340.0,
-        "branch_stiffness_across_n_m": (243.0, 423.0),
-        "branch_stiffness_along_n_m": (1e4, 1e5),
-        "node_bending_nm_rad": (0.056, 0.2),
-        "cavity_bending_nm_rad": (0.056, 0.2),
-        "node_friction_nm": (0.0, 0.02),
-        "cavity_friction_nm": (0.0, 0.02),
-        "stick_slip_slide_m": (0.01, 0.03),
-        "stick_slip_step_n": (0.5, 1.5),
-        "grasp_offset_m": 0.003,
-        "sensor_crosstalk": 0.01,
-    },
-    "paper_proxy": {
-        "fruit_offset_sigma_m": 0.017,
-        "rest_length_sigma_m": 0.03,
-        "failed_seat_offset_m": (0.05, 0.07),
-        "grasp_stiffness_failed_n_m": (250.0, 550.0),
-        "slip_threshold_failed_n": (6.0, 12.0),
-    },
-}
-
-#: How each ``paper_proxy`` value was set: option -> the published number it was fitted
-#: to (seed 0, 70 + 35 picks, ``pedloc evaluate --method paper``; a handful of runs, each
-#: value tried at two or three settings). Everything else is the reference dataset, which
-#: already is the paper's rig: the 632 N/m mechanism, a compliant hand (held 1-4 kN/m),
-#: 70 + 35 picks, its noise (which alone gives the held MSE: 0.61 N^2, paper 0.63).
-PAPER_PROXY_FIT: Final[dict[str, str]] = {
-    "fruit_offset_sigma_m": "held 3.8 cm and 16.8 deg, with rest_length_sigma_m: where the "
-                            "passively compliant hand holds the fruit scatters across as well "
-                            "as along the stem. 0.014 / 0.015 / 0.017 m (with l's sigma "
-                            "0.03 / 0.04 / 0.03 m) gave held medians 3.16 cm 16.7 deg / "
-                            "3.56 cm 16.9 deg / 3.57 cm 18.8 deg",
-    "rest_length_sigma_m": "held 16.8 deg at 3.8 cm: the paper's errors are more along the "
-                           "stem than an isotropic scatter gives (3.05 cm with 20.1 deg at "
-                           "0.005 m); the model is given one l while the mechanism's rest "
-                           "state, with friction in it, varies pick to pick. 0.015 / 0.02 / "
-                           "0.03 m (fruit sigma 0.014 / 0.012 / 0.017 m) gave 2.86 cm 17.1 deg "
-                           "/ 2.79 cm 15.0 deg / 3.57 cm 18.8 deg",
-    "failed_seat_offset_m": "failed 9.8 cm: a failed grasp holds the fruit out at the "
-                            "fingertips (the paper's first assumption, a power grasp with "
-                            "the fruit against the palm, is what it says failed grasps "
-                            "violate), a displacement that stays put over the window, so "
-                            "the spring model still fits it (F depends on r_O - r_a only) "
-                            "with r_O moved by it. 0 / 0.04-0.06 / 0.05-0.07 m gave failed "
-                            "medians 3.9 / 8.5 / 9.1 cm, the MSE unchanged",
-    "grasp_stiffness_failed_n_m": "failed 3.07 N^2: a fingertip hold is softer than a palm "
-                                  "grasp; in series with the stem it bends the force's "
-                                  "rise away from the model's. 200-450 / 200-500 / 250-550 "
-                                  "N/m gave failed MSE 3.5 / 3.3 / 3.1 N^2",
-    "slip_threshold_failed_n": "the paper: failed grasps reached 5 N before they failed, so "
-                               "they slip only above it: 6-12 N. The reference dataset's "
-                               "1-3 N slip inside the window gave 7.3 N^2 and 11.8 cm",
-}
 
 
 def preset_params(name: str, **overrides: Any) -> SimParams:
