@@ -2,8 +2,10 @@
 
 Simulates 70 + 35 picks in memory (no files) with the reference defaults and with each
 preset, seed 0, and prints the process CPU time of each (the best of ``--repeats`` runs,
-the machine being shared) and its ratio to the reference dataset's. The target: each
-preset at most 3x the reference dataset.
+the machine being shared) and its ratio to the reference dataset's. The runs are
+interleaved (reference, each preset, reference, ...), so that a busy spell of the machine
+slows every dataset alike rather than one of them. The target: each preset at most 3x the
+reference dataset.
 
 Run::
 
@@ -19,13 +21,10 @@ from pedloc.simulate import simulate_picks
 from pedloc.simulate.params import SimParams, preset_params
 
 
-def _cpu_s(params: SimParams, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.process_time()
-        simulate_picks(seed=0, params=params, progress=False)
-        best = min(best, time.process_time() - start)
-    return best
+def _cpu_s(params: SimParams) -> float:
+    start = time.process_time()
+    simulate_picks(seed=0, params=params, progress=False)
+    return time.process_time() - start
 
 
 def main() -> None:
@@ -33,11 +32,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--presets", default="orchard,paper_proxy")
     args = parser.parse_args()
-    ref = _cpu_s(SimParams(), args.repeats)
+    datasets = {"reference": SimParams()}
+    datasets.update({name: preset_params(name) for name in args.presets.split(",")})
+    best = dict.fromkeys(datasets, float("inf"))
+    for _ in range(args.repeats):
+        for name, params in datasets.items():
+            best[name] = min(best[name], _cpu_s(params))
+    ref = best["reference"]
     print(f"{'dataset':<14} {'CPU s':>7} {'x reference':>12}")
-    print(f"{'reference':<14} {ref:7.2f} {1.0:12.2f}")
-    for name in args.presets.split(","):
-        t = _cpu_s(preset_params(name), args.repeats)
+    for name, t in best.items():
         print(f"{name:<14} {t:7.2f} {t / ref:12.2f}")
 
 
