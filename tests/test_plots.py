@@ -83,3 +83,42 @@ def test_figures_with_nothing_localised(example_evaluation, tmp_path):
     assert set(written) == PAPER_FIGURES - {"optimization_path.png"}
     for name in written:
         assert (tmp_path / name).read_bytes().startswith(PNG)
+
+
+def _curve(fold_mean: float, overall: float) -> dict:
+    """A learning curve as ``evaluate --cv`` records it; the failed fold medians missing."""
+    points = [{"labelled_picks": n, "all_but_fold": n == 12.0,
+               "success_median_loc_err_cm_mean": m, "success_median_loc_err_cm_std": 0.2,
+               "failed_median_loc_err_cm_mean": None, "failed_median_loc_err_cm_std": None}
+              for n, m in ((5.0, 2.0), (12.0, 1.5))]
+    return {"points": points, "sizes": [5, 10, 20, 40],
+            "uncalibrated": {"success_median_loc_err_cm": overall,
+                             "success_median_loc_err_cm_fold_mean": fold_mean,
+                             "success_median_loc_err_cm_fold_std": 0.5,
+                             "failed_median_loc_err_cm": None,
+                             "failed_median_loc_err_cm_fold_mean": None,
+                             "failed_median_loc_err_cm_fold_std": None}}
+
+
+def test_learning_curve_baseline_is_the_folds_uncalibrated_median():
+    from matplotlib.figure import Figure
+
+    ax = Figure().add_subplot()
+    plots.draw_learning_curve(ax, _curve(fold_mean=3.2, overall=2.7), k=3)
+    dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
+    assert len(dashed) == 1                          # the failed grasps have no baseline
+    assert np.asarray(dashed[0].get_ydata()).tolist() == [3.2, 3.2]  # the folds' mean, not 2.7
+    assert "3-fold" in ax.get_title()
+    assert ax.get_xlabel().endswith("[picks]")
+    assert ax.get_ylabel().endswith("[cm]")
+    labels = set(ax.get_legend_handles_labels()[1])
+    assert labels == {"held, uncalibrated", "held, calibrated", "failed, calibrated"}
+
+
+def test_learning_curve_figure(example_evaluation, tmp_path):
+    assert plots.plot_learning_curve(example_evaluation, tmp_path / "lc.png") is None
+    cv = {"k": 2, "learning_curve": _curve(fold_mean=3.2, overall=2.7)}
+    with_cv = dataclasses.replace(example_evaluation, cv=cv)
+    out = plots.plot_learning_curve(with_cv, tmp_path / "lc.png")
+    assert out == tmp_path / "lc.png"
+    assert _is_png(out)

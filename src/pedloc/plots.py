@@ -10,14 +10,16 @@ nothing here touches pyplot's global state or needs a display.
 - ``error_vs_mse.png`` (Fig. 7): localization error against final MSE, and both by outcome;
 - ``runtimes.png`` (Fig. 9): the solver's runtime per pick, by outcome;
 - ``quality_vs_error.png``: the method's quality rating against the true localization
-  error, when the method rates its estimates.
+  error, when the method rates its estimates;
+- ``learning_curve.png``: with ``--cv``, the held and failed median errors against the
+  labelled picks calibrated on, beside each fold's uncalibrated medians.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +37,7 @@ if TYPE_CHECKING:
 __all__ = [
     "FIGURES",
     "choose_example",
+    "draw_learning_curve",
     "plot_attachment_points",
     "plot_error_vs_mse",
     "plot_learning_curve",
@@ -467,34 +470,55 @@ def write_figures(evaluation: Evaluation, out_dir: str | Path, *,
 
 
 def plot_learning_curve(evaluation: Evaluation, path: str | Path) -> Path | None:
-    """``learning_curve.png``: held and failed median errors against labelled picks."""
+    """``learning_curve.png``: held and failed median errors against labelled picks.
+
+    Returns None, drawing nothing, when the evaluation has no learning curve (``--cv``
+    computes one).
+    """
     if evaluation.cv is None or "learning_curve" not in evaluation.cv:
         return None
-    lc = evaluation.cv["learning_curve"]
     fig = _figure(6.0, 4.0)
-    ax = fig.add_subplot()
-    n = [p["labelled_picks"] for p in lc["points"]]
-    for outcome, label, colour in (("success", "held", "tab:blue"),
-                                   ("failed", "failed", "tab:red")):
-        mean = [np.nan if p[f"{outcome}_median_loc_err_cm_mean"] is None
-                else p[f"{outcome}_median_loc_err_cm_mean"] for p in lc["points"]]
-        std = [p[f"{outcome}_median_loc_err_cm_std"] for p in lc["points"]]
-        ax.errorbar(n, mean, yerr=[0.0 if s is None or not np.isfinite(s) else s for s in std],
-                    marker="o", capsize=3, color=colour, label=f"{label}, calibrated")
-        base = lc["uncalibrated"][f"{outcome}_median_loc_err_cm"]
-        if base is not None and np.isfinite(base):
-            ax.axhline(base, color=colour, linestyle="--", linewidth=1,
-                       label=f"{label}, uncalibrated")
-    ax.set_xscale("log")
-    ax.set_xticks(n, [f"{v:.0f}" for v in n])
-    ax.minorticks_off()
-    ax.set_xlabel("labelled (probed) picks calibrated on")
-    ax.set_ylabel("median localization error [cm]")
-    ax.set_title(f"Learning curve, {evaluation.cv['k']}-fold cross-validated "
-                 f"(mean ± std over folds)")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
+    draw_learning_curve(fig.add_subplot(), evaluation.cv["learning_curve"],
+                        k=int(evaluation.cv["k"]))
     out = Path(path)
     _save(fig, out)
     return out
 
+
+def draw_learning_curve(ax: Axes, curve: Mapping[str, Any], *, k: int) -> None:
+    """Draw a cross-validated learning curve (``cv["learning_curve"]``) on `ax`.
+
+    Per outcome, the fold medians' mean ± std at each number of labelled picks, and dashed
+    the same folds' uncalibrated medians (their mean, the band their std): like for like
+    with the points, since a mean of fold medians is not the median of all picks.
+    """
+    points = curve["points"]
+    n = [p["labelled_picks"] for p in points]
+    base = curve["uncalibrated"]
+    for outcome, label, colour in (("success", "held", _COLOURS["success"]),
+                                   ("failed", "failed", _COLOURS["failed"])):
+        mean = [_finite(p[f"{outcome}_median_loc_err_cm_mean"]) for p in points]
+        std = [_finite(p[f"{outcome}_median_loc_err_cm_std"], 0.0) for p in points]
+        ax.errorbar(n, mean, yerr=std, marker="o", capsize=3, color=colour,
+                    label=f"{label}, calibrated")
+        fold_mean = _finite(base[f"{outcome}_median_loc_err_cm_fold_mean"])
+        if np.isfinite(fold_mean):
+            fold_std = _finite(base[f"{outcome}_median_loc_err_cm_fold_std"], 0.0)
+            ax.axhline(fold_mean, color=colour, linestyle="--", linewidth=1,
+                       label=f"{label}, uncalibrated")
+            if fold_std > 0.0:
+                ax.axhspan(fold_mean - fold_std, fold_mean + fold_std, color=colour,
+                           alpha=0.1, linewidth=0)
+    ax.set_xscale("log")
+    ax.set_xticks(n, [f"{v:.0f}" for v in n])
+    ax.minorticks_off()
+    ax.set_xlabel("labelled (probed) picks calibrated on [picks]")
+    ax.set_ylabel("median localization error per fold [cm]")
+    ax.set_title(f"Learning curve, {k}-fold cross-validated (mean ± std over folds)")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+
+
+def _finite(value: float | None, missing: float = float("nan")) -> float:
+    """`value` as a float, `missing` where it is None or not finite (JSON's null)."""
+    return missing if value is None or not np.isfinite(value) else float(value)
