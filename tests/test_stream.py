@@ -15,7 +15,7 @@ from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
 from pedloc.simulate import SimParams, simulate_dataset
 from pedloc.stream import STOP_CONSECUTIVE, StreamEvent, StreamingLocalizer, push_pick
-from pedloc.stream.pull import SampleBuffers, WorldRows
+from pedloc.stream.pull import SampleBuffers, WorldRows, rotation_row
 
 
 @pytest.fixture(scope="module")
@@ -96,12 +96,16 @@ def _radius(estimate: pedloc.Estimate) -> float:
     return estimate.radius95_cm
 
 
-def _same_as_batch(pick: pedloc.Pick, config: pedloc.Config, **kw: object) -> pedloc.Estimate:
-    """Stream `pick` and check the final against the batch fit: same window, ≤ 0.1 mm."""
+def _same_as_batch(pick: pedloc.Pick | Path, config: pedloc.Config,
+                   loc: StreamingLocalizer | None = None) -> pedloc.Estimate:
+    """Stream `pick` (unless `loc` has already streamed it to its threshold) and check the
+    final against the batch fit: the same window, r_O within 0.1 mm."""
     batch = pedloc.localize(pick, config)
-    loc = StreamingLocalizer(config, **kw)  # type: ignore[arg-type]
-    kinds = [e.kind for e in push_pick(loc, pick)]
-    assert kinds[-1] == "threshold", loc.message
+    if loc is None:
+        assert not isinstance(pick, Path)
+        loc = StreamingLocalizer(config)
+        kinds = [e.kind for e in push_pick(loc, pick)]
+        assert kinds[-1] == "threshold", loc.message
     assert loc.final is not None, "a threshold event leaves the final estimate"
     w, got = batch.window, loc.final.window
     assert (got.start_index, got.end_index) == (w.start_index, w.end_index)
@@ -133,25 +137,17 @@ def test_the_window_built_ahead_is_the_batch_window(sim: pedloc.Dataset, capacit
     monkeypatch.setattr(localizer, "SampleBuffers", lambda _: SampleBuffers(capacity))
     pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
     batch = _same_as_batch(pick, sim.config)
-    loc = StreamingLocalizer(sim.config)
-    push_pick(loc, pick)
-    assert loc._ahead is not None
-    assert loc.final is not None, "the pick crosses the threshold"
-    assert loc._ahead[0] == batch.window.end_index
-    assert loc.final.window is loc._ahead[1]
+    assert batch.window.saturated_index == ()        # the clean window, the one built ahead
     # joint pushes: the rows come in one chunk at the threshold, into the same room
     jpath, data = _csv(sim, 1)
     jloc = StreamingLocalizer(sim.config)
+    kinds = []
     for row in data:
-        jloc.push_joints(row[0], row[1:4], row[4:7], row[7:13])
+        kinds += [e.kind for e in jloc.push_joints(row[0], row[1:4], row[4:7], row[7:13])]
         if jloc.state == "done":
             break
-    jbatch = pedloc.localize(jpath, sim.config)
-    assert jloc.final is not None, "the joint pick crosses the threshold"
-    assert jloc._ahead is not None
-    assert jloc.final.window is jloc._ahead[1]
-    np.testing.assert_allclose(jloc.final.window.force_w, jbatch.window.force_w, atol=1e-9)
-    assert np.linalg.norm(jloc.final.position_w - jbatch.position_w) <= 1e-4
+    assert kinds[-1] == "threshold", jloc.message
+    _same_as_batch(jpath, sim.config, jloc)
 
 
 def test_a_saturated_spike_neither_ends_the_window_nor_enters_the_fit(sim: pedloc.Dataset) -> None:
@@ -185,18 +181,17 @@ def test_a_long_still_hand_changes_nothing(sim: pedloc.Dataset) -> None:
     assert _same_as_batch(longer, sim.config).window.start_index > k
 
 
-def test_each_pull_sample_is_moved_to_the_world_frame_as_it_comes(sim: pedloc.Dataset) -> None:
+def test_each_pull_sample_is_moved_to_the_world_frame_as_it_comes() -> None:
     """Hand-computed: {S} turned 90° about z and at p = (1, 2, 3) m; F_S = (1, 0, 0) N (tared)
     gives F_W = (0, 1, 0) N and τ_W = p × F_W = (-3, 0, 1) N m; the fruit at (0, 0, 0.12) in
     {S} lies at (1, 2, 3.12) m."""
-    loc = StreamingLocalizer(sim.config)
     h = np.sqrt(0.5)
     rows = WorldRows(0, np.array([0.0, 0.0, 1.0]), np.zeros(3), np.array([0, 0, 0.12]), 10)
-    loc._rows, loc.pull_start_index = rows, 0
-    loc._world_row(0, (1.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 2 * h, 2 * h, 0, 0),
-                   (1.0, 2.0, 3.0), None)           # an unnormalised quaternion (norm 2)
+    # a pose push's quaternion (x, y, z, w), unnormalised (norm 2), to its rotation's row
+    r = rotation_row((0.0, 0.0, 2 * h, 2 * h))
     rot = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
-    np.testing.assert_allclose(loc._buf.rot[0], rot, atol=1e-15)
+    np.testing.assert_allclose(np.reshape(r, (3, 3)), rot, atol=1e-15)
+    rows.append(r, (1.0, 2.0, 3.0), (1.0, 0.0, 1.0), (0.0, 0.0, 0.0))  # untared F_S
     # the same row, and a second, through the vectorised chunk
     rows.fill(np.array([rot, rot], dtype=float), np.array([[1.0, 2, 3]] * 2),
               np.array([[1.0, 0, 1]] * 2), np.zeros((2, 3)))
