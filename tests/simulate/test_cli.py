@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import re
 import tomllib
 from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -26,10 +28,11 @@ def _parser() -> argparse.ArgumentParser:
 def test_every_parameter_is_an_option_and_documented() -> None:
     """One option per SimParams field, each in the module docstring's table of defaults."""
     parser = _parser()
-    flags = {a for action in parser._actions for a in action.option_strings}
+    usage = parser.format_usage()                 # every option, none abbreviated
     doc = params_mod.__doc__ or ""
     for f in fields(SimParams):
-        assert f"--{option_name(f.name)}" in flags
+        flag = f"--{option_name(f.name)}"
+        assert re.search(rf"{flag}(?![\w-])", usage), f"{flag} is not an option"
         assert f.name in doc, f"{f.name} missing from the defaults table"
         assert DEFAULTS[f.name].default == f.default
     args = parser.parse_args(["--out", "x"])
@@ -110,8 +113,8 @@ def test_demo_with_the_paper_proxy_preset(tmp_path: Path, capsys: pytest.Capture
 
     real = pedloc.demo.run_demo
 
-    def small(out_dir: str, **kw: object) -> object:
-        return real(out_dir, n_success=3, n_failed=2, figures=False, **kw)  # type: ignore[arg-type]
+    def small(out_dir: str, **kw: Any) -> object:
+        return real(out_dir, n_success=3, n_failed=2, figures=False, **kw)
 
     monkeypatch.setattr(pedloc.demo, "run_demo", small)
     out = tmp_path / "demo"

@@ -9,20 +9,20 @@ from hypothesis import strategies as st
 
 from pedloc.frames import quat_to_matrix, wrench_sensor_from_world
 from pedloc.simulate import SimParams, SimResult, simulate_picks
-from pedloc.simulate.equilibrium import _residual
-from pedloc.simulate.grasp import _Grasp
+from pedloc.simulate.equilibrium import residual
+from pedloc.simulate.grasp import Grasp
 from pedloc.simulate.physics import (
     GRAVITY_W,
     PlantBatch,
     PullProfile,
-    _rotate,
     nominal_pull_to_threshold,
+    rotate,
 )
 
 unit3 = st.tuples(*[st.floats(-1, 1)] * 3).map(np.array).filter(lambda v: np.linalg.norm(v) > 0.1)
 
 
-def _plant(rng: np.random.Generator, n: int) -> tuple[PlantBatch, _Grasp]:
+def _plant(rng: np.random.Generator, n: int) -> tuple[PlantBatch, Grasp]:
     plant = PlantBatch(
         tree_w=rng.normal(size=(n, 3)) * 0.05 + [0.6, 0.0, 0.5],
         stem_stiffness=rng.uniform(400, 800, n), branch_stiffness=rng.uniform(1500, 4000, n),
@@ -33,9 +33,9 @@ def _plant(rng: np.random.Generator, n: int) -> tuple[PlantBatch, _Grasp]:
         stem_friction=np.zeros(n), stem_friction_stiffness=np.full(n, 20000.0),
         anchor0_w=rng.normal(size=(n, 3)) * 0.01 + [0.6, 0.0, 0.42],
     )
-    grasp = _Grasp(kt=plant.grasp_stiffness, kr=plant.grasp_rot_stiffness,
-                   fy=plant.slip_threshold, h=plant.slip_hardening, sigma0=plant.settled_load_w,
-                   rigid_t=np.zeros(n, bool), rigid_r=np.zeros(n, bool))
+    grasp = Grasp(kt=plant.grasp_stiffness, kr=plant.grasp_rot_stiffness,
+                  fy=plant.slip_threshold, h=plant.slip_hardening, sigma0=plant.settled_load_w,
+                  rigid_t=np.zeros(n, bool), rigid_r=np.zeros(n, bool))
     return plant, grasp
 
 
@@ -47,8 +47,8 @@ def _assert_jacobian(jac: np.ndarray, w: np.ndarray, th: np.ndarray, args: tuple
         xp, xm = x0.copy(), x0.copy()
         xp[:, j] += h
         xm[:, j] -= h
-        rp = _residual(xp[:, :3], xp[:, 3:], *args)[0]
-        rm = _residual(xm[:, :3], xm[:, 3:], *args)[0]
+        rp = residual(xp[:, :3], xp[:, 3:], *args)[0]
+        rm = residual(xm[:, :3], xm[:, 3:], *args)[0]
         np.testing.assert_allclose(jac[:, :, j], (rp - rm) / (2 * h), rtol=1e-5, atol=1e-4)
 
 
@@ -64,7 +64,7 @@ def test_jacobian_matches_finite_differences() -> None:
     slip = rng.normal(size=(n, 3)) * 0.005
     alpha = np.full(n, 0.01)
     args = (anchor, acc, slip, alpha, plant, grasp, plant.series_stiffness)
-    r0, jac, *_ = _residual(w, th, *args)
+    r0, jac, *_ = residual(w, th, *args)
     assert np.all(np.linalg.norm(plant.tree_w - anchor - w, axis=1) > plant.stem_rest_m)
     _assert_jacobian(jac, w, th, args, h=1e-7)
     assert np.isfinite(r0).all()
@@ -84,13 +84,13 @@ def test_jacobian_matches_finite_differences_with_stem_friction() -> None:
     th = rng.normal(size=(n, 3)) * 0.2
     slip = np.zeros((n, 3))
     alpha = np.zeros(n)
-    ext = np.linalg.norm(plant.tree_w - anchor - w - _rotate(th, plant.attach_offset_w)[0],
+    ext = np.linalg.norm(plant.tree_w - anchor - w - rotate(th, plant.attach_offset_w)[0],
                          axis=1) - plant.stem_rest_m
     assert np.all(ext > 0)
     # half the picks stick (|k_f (e - e_s)| < F_c), half slide
     slider = ext - np.where(np.arange(n) % 2 == 0, 0.2, 3.0) * 0.8 / 20000.0
     args = (anchor, acc, slip, alpha, plant, grasp, plant.series_stiffness, slider)
-    _, jac, *_, slider_new = _residual(w, th, *args)
+    _, jac, *_, slider_new = residual(w, th, *args)
     np.testing.assert_array_equal(slider_new[::2], slider[::2])          # stuck: unmoved
     np.testing.assert_allclose(20000.0 * (ext - slider_new)[1::2], 0.8)  # slid: at F_c
     _assert_jacobian(jac, w, th, args, h=1e-8)
@@ -128,7 +128,7 @@ def test_rotation_matches_rodrigues(theta: np.ndarray, v: np.ndarray) -> None:
     from scipy.spatial.transform import Rotation
 
     for th in (theta, theta * 1e-5):
-        rotated, _ = _rotate(th[None], v[None])
+        rotated, _ = rotate(th[None], v[None])
         np.testing.assert_allclose(rotated[0], Rotation.from_rotvec(th).apply(v), atol=1e-13)
 
 
@@ -266,7 +266,7 @@ def test_ideal_force_is_the_papers_model() -> None:
 
 
 def _tree_plant(rng: np.random.Generator, n: int, *, staircase: bool = True,
-                frictions: bool = True) -> tuple[PlantBatch, _Grasp]:
+                frictions: bool = True) -> tuple[PlantBatch, Grasp]:
     """A batch with every real-tree term on: end moments, anisotropic branch, stick-slip."""
     from dataclasses import replace
 
@@ -292,12 +292,12 @@ def _tree_plant(rng: np.random.Generator, n: int, *, staircase: bool = True,
 
 
 def _assert_tree_jacobian(x: np.ndarray, args: tuple, h: float) -> None:
-    from pedloc.simulate.tree import _residual_tree
+    from pedloc.simulate.tree import residual_tree
 
     def res(v: np.ndarray) -> np.ndarray:
-        return _residual_tree(v[:, :3], v[:, 3:6], v[:, 6:], *args)[0]
+        return residual_tree(v[:, :3], v[:, 3:6], v[:, 6:], *args)[0]
 
-    jac = _residual_tree(x[:, :3], x[:, 3:6], x[:, 6:], *args)[1]
+    jac = residual_tree(x[:, :3], x[:, 3:6], x[:, 6:], *args)[1]
     for j in range(9):
         xp, xm = x.copy(), x.copy()
         xp[:, j] += h
@@ -312,7 +312,7 @@ def test_tree_jacobian_matches_finite_differences(stage: str) -> None:
     holding the node and a stick-slip grasp (on a plateau or re-sticking), Newton's 9x9
     Jacobian is the exact derivative of the residual; also with the stem slack, where the
     moments fade as the fruit nears the node."""
-    from pedloc.simulate.tree import _TreeState
+    from pedloc.simulate.tree import TreeState
 
     rng = np.random.default_rng(7)
     n = 8
@@ -324,23 +324,23 @@ def test_tree_jacobian_matches_finite_differences(stage: str) -> None:
     q = plant.tree_w + rng.normal(size=(n, 3)) * 0.005
     slip = rng.normal(size=(n, 3)) * 0.005
     if stage == "slack":
-        p0 = anchor + w + _rotate(th, plant.attach_offset_w)[0]
+        p0 = anchor + w + rotate(th, plant.attach_offset_w)[0]
         d0 = q - p0
         q = p0 + d0 / np.linalg.norm(d0, axis=1, keepdims=True) * (
             plant.stem_rest_m * np.linspace(0.6, 0.95, n))[:, None]
     # accumulated slip mid-plateau on some picks, mid-rise on others
     alpha = np.where(np.arange(n) % 2 == 0, 0.013, 0.0185)
     assert plant.tree is not None
-    d = q - anchor - w - _rotate(th, plant.attach_offset_w)[0]
+    d = q - anchor - w - rotate(th, plant.attach_offset_w)[0]
     e = d / np.linalg.norm(d, axis=1, keepdims=True)
     phi_n = np.cross(plant.tree.stem_dir0_w, e)
-    phi_c = np.cross(_rotate(th, plant.tree.stem_dir0_w)[0], e)
+    phi_c = np.cross(rotate(th, plant.tree.stem_dir0_w)[0], e)
     # sticking: the friction's spring stretched by a fifth of its strength; sliding: by 3x
     gap = (3.0 if stage == "sliding" else 0.2) * 0.005 / 5.0
-    state = _TreeState(slider=np.zeros(n), node_slip=phi_n - gap, cavity_slip=phi_c + gap)
+    state = TreeState(slider=np.zeros(n), node_slip=phi_n - gap, cavity_slip=phi_c + gap)
     args = (anchor, acc, slip, alpha, plant, grasp, state)
-    from pedloc.simulate.tree import _residual_tree
-    _, _, pieces = _residual_tree(w, th, q, *args)
+    from pedloc.simulate.tree import residual_tree
+    _, _, pieces = residual_tree(w, th, q, *args)
     moved = np.abs(pieces["node_slip"] - state.node_slip).max(axis=1) > 0
     assert moved.all() if stage == "sliding" else not moved.any()
     assert (pieces["dgamma"] > 0).sum() >= n // 2          # the grasp slips on most picks
@@ -354,7 +354,7 @@ def test_tree_terms_off_reproduce_the_series_spring() -> None:
     from dataclasses import replace
 
     from pedloc.simulate.physics import TreeTerms
-    from pedloc.simulate.tree import _residual_tree, _TreeState
+    from pedloc.simulate.tree import TreeState, residual_tree
 
     rng = np.random.default_rng(2)
     n = 5
@@ -370,10 +370,10 @@ def test_tree_terms_off_reproduce_the_series_spring() -> None:
     w = rng.normal(size=(n, 3)) * 0.01
     th = rng.normal(size=(n, 3)) * 0.1
     slip, alpha, acc = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3))
-    r6, _, force6, *_ = _residual(w, th, anchor, acc, slip, alpha, plant, grasp,
-                                  plant.series_stiffness)
+    r6, _, force6, *_ = residual(w, th, anchor, acc, slip, alpha, plant, grasp,
+                                 plant.series_stiffness)
     q = plant.tree_w - force6 / plant.branch_stiffness[:, None]    # the series node
-    state = _TreeState(slider=z, node_slip=np.zeros((n, 3)), cavity_slip=np.zeros((n, 3)))
-    r9, *_ = _residual_tree(w, th, q, anchor, acc, slip, alpha, gen, grasp, state)
+    state = TreeState(slider=z, node_slip=np.zeros((n, 3)), cavity_slip=np.zeros((n, 3)))
+    r9, *_ = residual_tree(w, th, q, anchor, acc, slip, alpha, gen, grasp, state)
     np.testing.assert_allclose(r9[:, :6], r6, atol=1e-10)
     np.testing.assert_allclose(r9[:, 6:], 0.0, atol=1e-10)

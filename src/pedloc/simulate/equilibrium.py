@@ -3,7 +3,7 @@ vectorised across picks, warm-started from the previous sample.
 
 :func:`simulate_batch` steps a batch of picks through their pulls. Without the real-tree
 terms the unknowns are the grasp's deflection and the fruit's rotation (six per pick,
-:func:`_residual`: the stem and branch in series, the grasp's return map inline); with
+:func:`residual`: the stem and branch in series, the grasp's return map inline); with
 them, the node too (nine per pick, :func:`~pedloc.simulate.tree._tree_eval`). The
 mechanics are described in :mod:`~pedloc.simulate.physics`.
 """
@@ -17,19 +17,19 @@ from numpy.typing import NDArray
 
 from .._typing import Array
 from ..frames import skew
-from .grasp import _Grasp, _yield0
+from .grasp import Grasp, _yield0
 from .physics import (
     _EYE3,
     PlantBatch,
     PullProfile,
     Trace,
     _cross,
-    _rotate,
     grasp_mass_load,
+    rotate,
 )
-from .tree import _tree_eval, _TreeConsts, _TreeState
+from .tree import TreeState, _tree_eval, _TreeConsts
 
-__all__ = ["simulate_batch"]
+__all__ = ["residual", "simulate_batch"]
 
 #: Newton's tolerances on the force (N) and moment (N m) residuals.
 _TOL_FORCE = 1e-9
@@ -44,14 +44,14 @@ _MAX_STEP_W = 0.01
 _MAX_STEP_TH = 0.2
 
 
-def _residual(
+def residual(
     w: Array, th: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    plant: PlantBatch, grasp: _Grasp, k_eff: Array, slider: Array | None = None,
+    plant: PlantBatch, grasp: Grasp, k_eff: Array, slider: Array | None = None,
 ) -> tuple[Array, Array, Array, Array, Array, Array, Array, Array]:
     """Equilibrium residual (P, 6), Jacobian (P, 6, 6) and the pieces for the commit
     (the last: the friction slider's position e_s after this state, (P,))."""
     n = w.shape[0]
-    b, jl = _rotate(th, plant.attach_offset_w)
+    b, jl = rotate(th, plant.attach_offset_w)
     p = anchor + w + b
     d = plant.tree_w - p
     dn = np.sqrt(np.einsum("ij,ij->i", d, d))
@@ -121,7 +121,7 @@ def _residual(
 
 def _solve_step(
     w: Array, th: Array, active: NDArray[np.bool_], anchor: Array, acc: Array, slip: Array,
-    alpha: Array, plant: PlantBatch, grasp: _Grasp, k_eff: Array, slider: Array,
+    alpha: Array, plant: PlantBatch, grasp: Grasp, k_eff: Array, slider: Array,
 ) -> tuple[int, Array, Array, Array, Array, Array, Array, Array]:
     """Newton on the 6-unknown equilibrium of one step, `w` and `th` updated in place (all
     picks evaluated, the unconverged active ones updated): iterations, then the pieces of
@@ -129,7 +129,7 @@ def _solve_step(
     todo = active.copy()
     it = 0
     while True:
-        r, jac, force, p, dgamma, nhat, _, slider_new = _residual(
+        r, jac, force, p, dgamma, nhat, _, slider_new = residual(
             w, th, anchor, acc, slip, alpha, plant, grasp, k_eff, slider)
         res_f = np.abs(r[:, :3]).max(axis=1)
         res_m = np.abs(r[:, 3:6]).max(axis=1)
@@ -150,7 +150,7 @@ def _solve_step(
 
 def _solve_tree_step(
     x: Array, rows: NDArray[np.intp], anchor: Array, acc: Array, slip: Array, alpha: Array,
-    consts: _TreeConsts, state: _TreeState, last: dict[str, Array],
+    consts: _TreeConsts, state: TreeState, last: dict[str, Array],
 ) -> tuple[int, Array, Array]:
     """Newton on the 9-unknown equilibrium of one step for the picks `rows`.
 
@@ -172,8 +172,8 @@ def _solve_tree_step(
     """
     sel = rows
     c = consts
-    st = _TreeState(slider=state.slider[sel], node_slip=state.node_slip[sel],
-                    cavity_slip=state.cavity_slip[sel])
+    st = TreeState(slider=state.slider[sel], node_slip=state.node_slip[sel],
+                   cavity_slip=state.cavity_slip[sel])
     an, ac, sl, al = anchor[sel], acc[sel], slip[sel], alpha[sel]
     y0 = _yield0(c, al, c.slide, c.step)     # the slip history is fixed within a step
     xs = x[sel]
@@ -219,8 +219,8 @@ def _solve_tree_step(
             keep = np.flatnonzero(todo)
             sel = sel[keep]
             c = c.take(keep)
-            st = _TreeState(slider=st.slider[keep], node_slip=st.node_slip[keep],
-                            cavity_slip=st.cavity_slip[keep])
+            st = TreeState(slider=st.slider[keep], node_slip=st.node_slip[keep],
+                           cavity_slip=st.cavity_slip[keep])
             an, ac, sl, al, xs = an[keep], ac[keep], sl[keep], al[keep], xs[keep]
             y0 = y0[keep]
         xs = xs + scale[:, None] * delta
@@ -235,8 +235,8 @@ def _solve_tree_step(
             _, _, pieces = _tree_eval(
                 x[back, :3], x[back, 3:6], x[back, 6:], anchor[back], acc[back], slip[back],
                 alpha[back], consts.take(np.flatnonzero(np.isin(rows, back))),
-                _TreeState(slider=state.slider[back], node_slip=state.node_slip[back],
-                           cavity_slip=state.cavity_slip[back]))
+                TreeState(slider=state.slider[back], node_slip=state.node_slip[back],
+                          cavity_slip=state.cavity_slip[back]))
             for key, value in pieces.items():
                 last[key][back] = value
             last["res_f"][back] = best_res[back, 0]
@@ -289,7 +289,7 @@ def simulate_batch(
     n = plant.n
     rigid_t = np.isinf(plant.grasp_stiffness)
     rigid_r = np.isinf(plant.grasp_rot_stiffness)
-    grasp = _Grasp(
+    grasp = Grasp(
         kt=np.where(rigid_t, 1.0, plant.grasp_stiffness),
         kr=np.where(rigid_r, 1.0, plant.grasp_rot_stiffness),
         fy=np.where(rigid_t, np.inf, plant.slip_threshold),
@@ -307,8 +307,8 @@ def simulate_batch(
     alpha = np.zeros(n)
     slider = np.zeros(n)
     general = plant.general
-    tree_state = _TreeState(slider=slider, node_slip=np.zeros((n, 3)),
-                            cavity_slip=np.zeros((n, 3)))
+    tree_state = TreeState(slider=slider, node_slip=np.zeros((n, 3)),
+                           cavity_slip=np.zeros((n, 3)))
     q = plant.tree_w.copy()
     q_prev = rec_q = q.copy()
     if general:
@@ -366,7 +366,7 @@ def simulate_batch(
         slider = np.where(active, slider_new, slider)
         if general:
             q_prev, rec_q = rec_q, q.copy()
-            tree_state = _TreeState(
+            tree_state = TreeState(
                 slider=slider,
                 node_slip=np.where(active[:, None], pieces["node_slip"], tree_state.node_slip),
                 cavity_slip=np.where(active[:, None], pieces["cavity_slip"],

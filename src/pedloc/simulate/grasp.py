@@ -21,11 +21,11 @@ from numpy.typing import NDArray
 from .._typing import Array
 from .physics import _EYE3
 
-__all__: list[str] = []
+__all__ = ["Grasp"]
 
 
 class _GraspConstants(Protocol):
-    """What the return map reads: :class:`_Grasp`, or the real-tree constants that carry
+    """What the return map reads: a :class:`Grasp`, or the real-tree constants that carry
     the same fields (internal)."""
 
     @property
@@ -41,8 +41,11 @@ class _GraspConstants(Protocol):
 
 
 @dataclass
-class _Grasp:
-    """Per-pick grasp constants for the return map (internal)."""
+class Grasp:
+    """Per-pick grasp constants for the return map, one row per pick: the stiffnesses
+    (N/m, N m/rad; rows of a rigid element replaced by 1 and flagged in `rigid_t`,
+    `rigid_r`), the yield force ``f_y`` (N), the hardening ``H`` (N/m) and the settled
+    load ``sigma0`` (N, (P, 3))."""
 
     kt: Array  # K_t with rigid rows replaced by 1
     kr: Array  # K_r with rigid rows replaced by 1

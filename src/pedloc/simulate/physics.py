@@ -70,6 +70,7 @@ __all__ = [
     "TreeTerms",
     "grasp_mass_load",
     "nominal_pull_to_threshold",
+    "rotate",
     "sensor_wrench",
 ]
 
@@ -308,7 +309,7 @@ _NEXT = np.array([1, 2, 0])
 _PREV = np.array([2, 0, 1])
 
 
-def _rotate(theta: Array, v: Array) -> tuple[Array, Array]:
+def rotate(theta: Array, v: Array) -> tuple[Array, Array]:
     r"""``exp([θ]x) v`` and the left Jacobian ``J_l(θ)`` of SO(3), rows (P, 3), (P, 3, 3).
 
     ``d(exp([θ]x) v)/dθ = -[exp([θ]x) v]x J_l(θ)``.

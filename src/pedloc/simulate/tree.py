@@ -6,7 +6,7 @@ pick with the fruit's deflection and rotation): the branch holds it with a stiff
 matrix :math:`K_b` (rigid rows: q = r_O), the stem is the tension-only spring from the
 fruit-side end p to q, with a Coulomb friction along itself, and bending springs with
 Coulomb frictions at the node and at the cavity load the stem's ends
-(:func:`_residual_tree` gives the equations). :func:`_tree_eval` evaluates the residual
+(:func:`residual_tree` gives the equations). :func:`_tree_eval` evaluates the residual
 and its exact Jacobian on constants prepared once per batch (:class:`_TreeConsts`); the
 grasp's law is :mod:`~pedloc.simulate.grasp`'s.
 """
@@ -19,10 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from .grasp import _Grasp, _return_map
+from .grasp import Grasp, _return_map
 from .physics import _EYE3, GRAVITY_W, PlantBatch, _cross, _skew
 
-__all__: list[str] = []
+__all__ = ["TreeState", "residual_tree"]
 
 
 def _axial(
@@ -77,8 +77,9 @@ def _pivot(phi: Array, kb: Array, mf: Array, kst: Array, s: Array) -> tuple[Arra
 
 
 @dataclass
-class _TreeState:
-    """What the real-tree terms carry from step to step: the sliders (internal)."""
+class TreeState:
+    """What the real-tree terms carry from step to step: the sliders of the frictions
+    along the stem (m, (P,)), at the node and at the cavity (rad, (P, 3))."""
 
     slider: Array      # friction along the stem, (P,)
     node_slip: Array   # the node friction's slip, (P, 3)
@@ -116,7 +117,7 @@ class _TreeConsts:
     b0_e0: Array         # (P, 2, 3): b0 and e0, rotated together
 
     @classmethod
-    def of(cls, plant: PlantBatch, grasp: _Grasp) -> _TreeConsts:
+    def of(cls, plant: PlantBatch, grasp: Grasp) -> _TreeConsts:
         t = plant.tree
         assert t is not None
         return cls(
@@ -137,14 +138,14 @@ class _TreeConsts:
         return _TreeConsts(**{f: getattr(self, f)[rows] for f in self.__dataclass_fields__})
 
     @property
-    def grasp(self) -> _Grasp:
-        return _Grasp(kt=self.kt, kr=self.kr, fy=self.fy, h=self.h, sigma0=self.sigma0,
-                      rigid_t=self.rigid_t, rigid_r=self.rigid_r)
+    def grasp(self) -> Grasp:
+        return Grasp(kt=self.kt, kr=self.kr, fy=self.fy, h=self.h, sigma0=self.sigma0,
+                     rigid_t=self.rigid_t, rigid_r=self.rigid_r)
 
 
-def _residual_tree(
+def residual_tree(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    plant: PlantBatch, grasp: _Grasp, state: _TreeState,
+    plant: PlantBatch, grasp: Grasp, state: TreeState,
 ) -> tuple[Array, Array, dict[str, Array]]:
     r"""Equilibrium residual (P, 9) and Jacobian (P, 9, 9) in (w, θ, q) with the real-tree
     terms, and the pieces for the commit.
@@ -162,9 +163,9 @@ def _residual_tree(
 
 def _tree_eval(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    c: _TreeConsts, state: _TreeState, yield0: Array | None = None,
+    c: _TreeConsts, state: TreeState, yield0: Array | None = None,
 ) -> tuple[Array, Array, dict[str, Array]]:
-    """:func:`_residual_tree` on constants prepared once (:class:`_TreeConsts`); ``yield0``
+    """:func:`residual_tree` on constants prepared once (:class:`_TreeConsts`); ``yield0``
     the grasp's yield at the step's start when already known (:func:`_yield0`)."""
     n = w.shape[0]
     # exp([θ]x) of b0 and e0 with one set of coefficients, and J_l(θ)
