@@ -22,6 +22,7 @@ from pedloc.evaluate.cv import cv_folds
 from pedloc.io import read_dataset, read_pick
 from pedloc.simulate.generate import simulate_dataset
 from pedloc.simulate.params import SimParams
+from pedloc.solvers.fused.options import FusedOptions
 
 MODEL = {"stiffness": 632.0, "rest_length": 0.08, "fruit_in_sensor": [0.0, 0.0, 0.12]}
 
@@ -182,6 +183,46 @@ def test_cross_talk_is_recovered_within_3_se(known_errors: Path,
     np.testing.assert_array_equal(cal.wrench_correction[:, 3:], np.eye(6)[:, 3:])
 
 
+def test_a_handful_of_clean_picks_keeps_the_config_within_its_prior(
+        tmp_path: Path) -> None:
+    # the reference physics (nothing systematic wrong: no cross-talk, the grasp where
+    # dataset.toml says, the nominal l and k the simulator's) and 6 probed picks: the
+    # calibration moves θ only as far as their evidence outweighs the prior
+    from pedloc.calibrate import CalibrationOptions
+
+    root = tmp_path / "clean"
+    simulate_dataset(root, n_success=4, n_failed=2, seed=3, progress=False)
+    ds = read_dataset(root)
+    opts = CalibrationOptions()
+    cal, _ = calibrate_dataset(ds, options=opts)
+    free, _ = calibrate_dataset(ds, options=dataclasses.replace(
+        opts, rest_length_sigma_m=10.0, stiffness_log_sigma=10.0, spread_prior_picks=0.0))
+    model_cfg = ds.config.model
+    # each value inside its prior's 95 % range about the config (k too, though the
+    # reference chain's effective k is below the config's 632 N/m: the branch's
+    # compliance in series), and its se no wider than the prior
+    assert np.all(np.abs(cal.fruit_in_sensor - np.asarray(model_cfg.fruit_in_sensor))
+                  < 2 * opts.fruit_sigma_m)
+    assert np.all(cal.fruit_in_sensor_se <= opts.fruit_sigma_m)
+    assert abs(cal.rest_length - model_cfg.rest_length) < 2 * opts.rest_length_sigma_m
+    assert cal.rest_length_se <= opts.rest_length_sigma_m
+    assert abs(np.log(cal.stiffness / model_cfg.stiffness)) < 2 * opts.stiffness_log_sigma
+    assert cal.stiffness_se / cal.stiffness <= opts.stiffness_log_sigma
+    assert np.all(np.abs(cal.wrench_correction[3:, :3]) < 2 * opts.correction_sigma)
+    assert np.all(cal.wrench_correction_se[3:, :3] <= opts.correction_sigma)
+    # the prior pulls: the nominal k and l no farther from the config than without it
+    assert (abs(np.log(cal.stiffness / model_cfg.stiffness))
+            <= abs(np.log(free.stiffness / model_cfg.stiffness)) + 1e-9)
+    assert (abs(cal.rest_length - model_cfg.rest_length)
+            <= abs(free.rest_length - model_cfg.rest_length) + 1e-6)
+    # the written spreads are pooled with the config's own (4 picks' worth against 6):
+    # at least sqrt(4/10) of the fused method's 1 cm and 15 %, whatever 6 picks showed
+    fused = FusedOptions()
+    floor = np.sqrt(opts.spread_prior_picks / (opts.spread_prior_picks + 6))
+    assert cal.rest_length_sigma_m >= floor * fused.rest_length_sigma_m
+    assert cal.stiffness_rel_sigma >= floor * fused.stiffness_rel_sigma
+
+
 def test_the_correction_regressors_are_the_correction_applied_to_the_recording(
         known_errors: Path) -> None:
     # a force-to-torque correction B in [calibration] changes each bin's torque in {W} by
@@ -274,11 +315,12 @@ def test_a_probe_typo_is_down_weighted_and_cannot_drag_it(tmp_path: Path,
     typo = dataclasses.replace(ds, trials=(*ds.trials[:2], bad, *ds.trials[3:]))
     cal, _ = calibrate_dataset(typo)
     assert [name for name, _, _ in cal.down_weighted()] == [bad.name]
-    z = (cal.fruit_in_sensor - TRUE_FRUIT_M) / cal.fruit_in_sensor_se
-    assert np.all(np.abs(z) < 3.0), z
-    # and it did not move: taken at face value the typo drags fruit_in_sensor by 3 mm
-    # (and widens its se, so the z above alone would not tell)
+    # and it did not move from the clean calibration (whose own distance from the truth
+    # is the recovery test's): taken at face value the typo drags fruit_in_sensor by
+    # 3 mm (and widens its se, so a z against the truth alone would not tell)
     clean, _ = calibrate_dataset(ds)
+    drag = (cal.fruit_in_sensor - clean.fruit_in_sensor) / clean.fruit_in_sensor_se
+    assert np.all(np.abs(drag) < 1.5), drag
     assert np.abs(cal.fruit_in_sensor - clean.fruit_in_sensor).max() < 0.001
 
 
@@ -294,10 +336,11 @@ def test_a_broken_pick_is_down_weighted_and_cannot_drag_it(known_errors: Path) -
     mixed = dataclasses.replace(ds, trials=(*ds.trials[:4], broken, *ds.trials[5:]))
     cal, _ = calibrate_dataset(mixed)
     assert broken.name in [name for name, _, _ in cal.down_weighted()]
-    z = (cal.fruit_in_sensor - TRUE_FRUIT_M) / cal.fruit_in_sensor_se
-    assert np.all(np.abs(z) < 3.0), z
-    # taken at face value it drags fruit_in_sensor by 10 mm
+    # taken at face value it drags fruit_in_sensor by 10 mm; measured against the clean
+    # calibration, as the probe typo is
     clean, _ = calibrate_dataset(ds)
+    drag = (cal.fruit_in_sensor - clean.fruit_in_sensor) / clean.fruit_in_sensor_se
+    assert np.all(np.abs(drag) < 1.5), drag
     assert np.abs(cal.fruit_in_sensor - clean.fruit_in_sensor).max() < 0.001
 
 

@@ -24,9 +24,20 @@ their centres become the next pass's priors (a robust EM for the hierarchical va
 ``stiffness_rel_sigma``. :math:`c_0` is the picks' median :math:`c_j` between passes
 (:func:`_centre_compliance`), not a Gauss–Newton unknown.
 
-Standard errors: the larger of the model's (:math:`S^{-1}`) and the picks' own scatter
-(the sandwich over picks, :math:`S^{-1}(\sum_j s_js_j^T)S^{-1}\,m/(m-1)` with :math:`s_j`
-pick j's reduced score), since one pick's bins share its model error.
+Priors (a maximum-a-posteriori calibration): every entry of θ has one centred on the
+config's own value, with a σ from PHYSICS.md (:class:`CalibrationOptions`): Δa and B
+about no correction, :math:`l_0` about ``rest_length`` (in the Gauss–Newton system, so
+in S), :math:`\ln c_0` about the config's :math:`-\ln k` (the picks' median shrunk
+towards it, precision-weighted), and the spreads of l and ln c pooled with the config's
+own as ``spread_prior_picks`` picks' worth. A few picks move θ only as far as their
+evidence outweighs the prior; many move it freely.
+
+Standard errors: the larger of the model's (:math:`S^{-1}`, the prior in it) and the
+picks' own scatter (the sandwich over picks, :math:`S^{-1}(\sum_j \tilde s_j\tilde
+s_j^T)S^{-1}\,m/(m-1)` with :math:`\tilde s_j` pick j's reduced score less the picks'
+mean, the prior's pull at the MAP), since one pick's bins share its model error; at most
+the prior's σ. The spreads written are a new pick's about the calibrated centres: the
+picks' spread and the centre's standard error in quadrature.
 """
 
 from __future__ import annotations
@@ -63,9 +74,22 @@ class CalibrationOptions:
     correction_sigma : float
         Prior σ of each entry of the force-to-torque block about no correction, N m per N
         (= m: the shift of the torque lines it makes). PHYSICS.md §4: cross-talk of order
-        1 % from force into torque is 0.05 N m at 5 N, 1 cm; 2 cm leaves room for a few %.
+        1 % from force into torque is 0.05 N m at 5 N, a 1 cm shift.
     fruit_sigma_m : float
-        Prior σ of the correction of ``fruit_in_sensor`` per axis, m.
+        Prior σ of the correction of ``fruit_in_sensor`` per axis about none, m.
+        PHYSICS.md §4: a hand measurement, millimetres off; 5 mm covers a few.
+    rest_length_sigma_m : float
+        Prior σ of the nominal l about the config's ``rest_length``, m. PHYSICS.md §2: the
+        fruit's radius (33–44 mm) and a stem of 15–40 mm put an orchard's typical l within
+        about ±1 cm of a sensible nominal.
+    stiffness_log_sigma : float
+        Prior σ of ln k0 about the config's ``stiffness``. PHYSICS.md §1: the real trees'
+        chain has IQR 243–423 N/m, 0.41 in logs (and the paper's proxy spring, 632 N/m,
+        is 0.62 from their median).
+    spread_prior_picks : float
+        The weight of the config's own spreads of l and k (the fused method's priors) in
+        picks: each spread is the pooled one, (ν0 s0² + m s²) / (ν0 + m). 4 picks: a
+        spread known to about a third (1/√(2ν0)), as PHYSICS.md's ranges are.
     loss_scale : float
         The probe's distance from the fitted r_O, in units of the picks' typical one,
         beyond which the soft-L1 weight falls off.
@@ -76,8 +100,11 @@ class CalibrationOptions:
     """
 
     probe_sigma_m: float = 0.002
-    correction_sigma: float = 0.02
-    fruit_sigma_m: float = 0.01
+    correction_sigma: float = 0.01
+    fruit_sigma_m: float = 0.005
+    rest_length_sigma_m: float = 0.01
+    stiffness_log_sigma: float = 0.4
+    spread_prior_picks: float = 4.0
     loss_scale: float = 2.5
     max_steps: int = 12
     min_picks: int = 3
@@ -175,33 +202,55 @@ _MAX_STEP_M = (0.01, 0.005)
 
 
 def _spread(x: Array, centre: Array | float, var: Array, floor: float,
-            ceiling: float) -> float:
+            ceiling: float, prior: tuple[float, float] | None = None) -> float:
     """The picks' spread about `centre` for the next pass, within [floor, ceiling]: the
-    expectation step of an EM for a hierarchical variance, robust, σ² = (1.4826 MAD of
+    expectation step of an EM for a hierarchical variance, robust, s² = (1.4826 MAD of
     the estimates `x`)² + the median of their own variances `var` (estimates under a
-    prior shrink towards its centre; their variances put back what they lost)."""
+    prior shrink towards its centre; their variances put back what they lost). With a
+    `prior` (s0, ν0), pooled with it as ν0 picks of spread s0: (ν0 s0² + m s²)/(ν0 + m)."""
     raw = 1.4826 * float(np.median(np.abs(x - centre)))
-    return min(max(math.sqrt(raw**2 + float(np.median(var))), floor), ceiling)
+    var_hat = raw**2 + float(np.median(var))
+    if prior is not None:
+        s0, nu0 = prior
+        m = x.shape[0]
+        var_hat = (nu0 * s0 * s0 + m * var_hat) / (nu0 + m)
+    return min(max(math.sqrt(var_hat), floor), ceiling)
 
 
-def _centre_compliance(state: _State) -> float:
-    """c0 for the next pass: the picks' median c_j (in logs), within pedloc's plausible
+def _log_compliance_prior(prob: _Problem, m: int, spread: float) -> tuple[float, float]:
+    """The variance of the picks' median ln c_j as the centre of ln c0 (1.2533 s/√m),
+    and the prior's: (median's, prior's)."""
+    return (1.2533 * spread) ** 2 / m, prob.opts.stiffness_log_sigma ** 2
+
+
+def _centre_compliance(state: _State, prob: _Problem) -> float:
+    """c0 for the next pass: the picks' median c_j (in logs), shrunk towards the
+    config's 1/k by its prior (precision-weighted in logs: the median's variance is
+    1.2533² s²/m, s the robust spread of ln c_j), within pedloc's plausible
     stiffnesses. Not a least-squares centre: c's prior is one-sided (tight on the stiff
     side, weak on the soft), and its weighted centre runs to the stiffest pick's c_j,
     to c = 0 if one pick's is."""
-    c = np.maximum(state.x[:, COMPLIANCE], 1e-12)
+    log_c = np.log(np.maximum(state.x[:, COMPLIANCE], 1e-12))
+    med = float(np.median(log_c))
+    spread = max(1.4826 * float(np.median(np.abs(log_c - med))), _SPREAD_FLOORS[1])
+    v_med, v_prior = _log_compliance_prior(prob, log_c.size, spread)
+    centre = (med / v_med + prob.log_c_config / v_prior) / (1.0 / v_med + 1.0 / v_prior)
     lo, hi = STIFFNESS_N_PER_M
-    return float(min(max(math.exp(float(np.median(np.log(c)))), 1.0 / hi), 1.0 / lo))
+    return float(min(max(math.exp(centre), 1.0 / hi), 1.0 / lo))
 
 
 def _spreads(state: _State, prob: _Problem) -> tuple[float, float, float]:
-    """The spreads of l_j (m), ln c_j and δ_j (m, per axis) about their centres in θ."""
+    """The spreads of l_j (m), ln c_j and δ_j (m, per axis) about their centres in θ,
+    those of l and c pooled with the config's own (the fused priors it sets)."""
     x, theta, var = state.x, state.theta, state.hinv_diag
     c = np.maximum(x[:, COMPLIANCE], 1e-9)
+    nu0 = prob.opts.spread_prior_picks
     return (_spread(x[:, REST_LENGTH], float(theta[Theta.rest_length]), var[:, REST_LENGTH],
-                    _SPREAD_FLOORS[0], _SPREAD_CEILINGS[0]),
+                    _SPREAD_FLOORS[0], _SPREAD_CEILINGS[0],
+                    (prob.fused.rest_length_sigma_m, nu0)),
             _spread(np.log(c), math.log(float(theta[Theta.compliance])),
-                    var[:, COMPLIANCE] / c**2, _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1]),
+                    var[:, COMPLIANCE] / c**2, _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1],
+                    (prob.fused.stiffness_rel_sigma, nu0)),
             # the fused method's own σ of δ at most: its prior also carries the stem's
             # exit off the centre
             _spread(x[:, FRUIT_OFFSET], theta[Theta.fruit][None, :], var[:, FRUIT_OFFSET],
@@ -239,10 +288,16 @@ class _Problem:
         self.start = first.x.copy()
         self.block_weights = self.ctx.block_use[None, :] / first.scales
         self.m = len(windows)
+        # θ's priors: precision and centre (no correction; the config's nominal l; c0
+        # has its own, see _centre_compliance)
         prior_diag = np.zeros(N_THETA)
         prior_diag[Theta.fruit] = opts.fruit_sigma_m ** -2
         prior_diag[Theta.torque_block] = opts.correction_sigma ** -2
+        prior_diag[Theta.rest_length] = opts.rest_length_sigma_m ** -2
         self.theta_prior = prior_diag
+        self.theta_centre = np.zeros(N_THETA)
+        self.theta_centre[Theta.rest_length] = config.model.rest_length
+        self.log_c_config = -math.log(config.model.stiffness)
 
     def prior_pieces(self, theta: Array, spreads: tuple[float, float, float]
                      ) -> tuple[Array, Array, Array]:
@@ -320,9 +375,12 @@ def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, fl
         score_j = g_t - (h_tx @ hinv_g[..., None])[..., 0]     # pick j's reduced gradient
         schur = schur_j.sum(axis=0) + np.diag(prob.theta_prior)
         schur[Theta.compliance, Theta.compliance] = 1.0
-        score = score_j.sum(axis=0) + prob.theta_prior * theta      # (0 on l0 and c0)
+        score = score_j.sum(axis=0) + prob.theta_prior * (theta - prob.theta_centre)
         cov = np.asarray(np.linalg.pinv(schur, hermitian=True))
-        sandwich = cov @ (score_j.T @ score_j) @ cov
+        # the picks' scatter about their mean score (at a MAP the mean is the prior's
+        # pull, not scatter)
+        centred = score_j - score_j.mean(axis=0)
+        sandwich = cov @ (centred.T @ centred) @ cov
         if it == opts.max_steps:
             break
         d_theta = -cov @ score
@@ -381,12 +439,12 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
                         (*_BROAD_SPREADS, prob.fused.fruit_offset_sigma_m), weights)
     # the spreads of the picks' own l_j, c_j and δ_j; then the hierarchical model with
     # those spreads, until they settle
-    state.theta[Theta.compliance] = _centre_compliance(state)
+    state.theta[Theta.compliance] = _centre_compliance(state, prob)
     spreads = _spreads(state, prob)
     steps_taken = state.steps
     for _ in range(_SPREAD_PASSES):
         state = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
-        state.theta[Theta.compliance] = _centre_compliance(state)
+        state.theta[Theta.compliance] = _centre_compliance(state, prob)
         steps_taken += state.steps
         new = _spreads(state, prob)
         settled = all(abs(a - b) <= _SPREAD_RTOL * b for a, b in zip(new, spreads, strict=True))
@@ -396,12 +454,21 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     final = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
     steps_taken += final.steps
     sigma_l, sigma_k, _ = spreads
-    # the median's standard error, 1.2533 sigma / sqrt(m), in logs
+    # c0's standard error: the median's, 1.2533 sigma / sqrt(m) in logs, with its prior
+    v_med, v_prior = _log_compliance_prior(prob, m, sigma_k)
     final.cov[Theta.compliance, Theta.compliance] = (
-        1.2533 * sigma_k * float(final.theta[Theta.compliance])) ** 2 / m
+        float(final.theta[Theta.compliance]) ** 2 / (1.0 / v_med + 1.0 / v_prior))
     final.sandwich[Theta.compliance, Theta.compliance] = 0.0
     var = np.maximum(np.diag(final.cov), np.diag(final.sandwich) * m / max(m - 1, 1))
+    # a posterior is no wider than its prior (the sandwich of a few picks can be)
+    has_prior = prob.theta_prior > 0
+    var[has_prior] = np.minimum(var[has_prior], 1.0 / prob.theta_prior[has_prior])
     se = np.sqrt(np.maximum(var, 0.0))
+    # the spreads written are a new pick's about the calibrated centres: the picks'
+    # spread and the centre's own uncertainty, σ² + se²
+    sigma_l = min(math.hypot(sigma_l, float(se[Theta.rest_length])), _SPREAD_CEILINGS[0])
+    sigma_k = min(math.hypot(sigma_k, float(se[Theta.compliance])
+                             / float(final.theta[Theta.compliance])), _SPREAD_CEILINGS[1])
     theta = final.theta
     increment = np.eye(6)
     increment[3:, :3] = theta[Theta.torque_block].reshape(3, 3)
@@ -410,7 +477,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     c0 = float(theta[Theta.compliance])
     k0 = 1.0 / c0
     rest_length = min(max(float(theta[Theta.rest_length]), REST_LENGTH_M[0]), REST_LENGTH_M[1])
-    spread_se = 1.0 / math.sqrt(2.0 * max(m - 1, 1))
+    spread_se = 1.0 / math.sqrt(2.0 * max(m + opts.spread_prior_picks - 1, 1))
     fruit = np.asarray(config.model.fruit_in_sensor, dtype=float)
     return Calibration(
         fruit_in_sensor=fruit + theta[Theta.fruit], fruit_in_sensor_se=se[Theta.fruit],
