@@ -127,9 +127,10 @@ class Calibration:
     stiffness, stiffness_se : float
         Nominal k and its standard error, N/m.
     rest_length_sigma_m, rest_length_sigma_se : float
-        The spread of l from pick to pick and its standard error, m.
+        A new pick's spread of l about `rest_length` (the picks' spread, pooled with the
+        config's, and `rest_length_se` in quadrature) and its standard error, m.
     stiffness_rel_sigma, stiffness_rel_sigma_se : float
-        The relative spread of k from pick to pick and its standard error.
+        The same of k, relative.
     picks : tuple of str
         The picks it was fitted to.
     weights : ndarray, shape (m,)

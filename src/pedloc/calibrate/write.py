@@ -90,10 +90,12 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
         row = ", ".join(f"{_num(v, 8)!r}" for v in c[i])
         lines.append(f"    {row},  # se [{', '.join(f'{s:.2g}' for s in se[i, :3])}]")
     lines += ["]",
-              f"rest_length_sigma_m = {_num(cal.rest_length_sigma_m)}  # spread of l over the "
-              f"picks, m; se {cal.rest_length_sigma_se * mm:.2g} mm (the fused prior's sigma)",
-              f"stiffness_rel_sigma = {_num(cal.stiffness_rel_sigma)}  # relative spread of k; "
-              f"se {cal.stiffness_rel_sigma_se:.2g} (the fused prior's sigma)", ""]
+              f"rest_length_sigma_m = {_num(cal.rest_length_sigma_m)}  # spread of l for a new "
+              f"pick, m; se {cal.rest_length_sigma_se * mm:.2g} mm (the fused prior's sigma)",
+              f"stiffness_rel_sigma = {_num(cal.stiffness_rel_sigma)}  # relative spread of k "
+              f"for a new pick; se {cal.stiffness_rel_sigma_se:.2g} (the fused prior's sigma)",
+              "# (the picks' spreads pooled with the former ones, the nominal's se in quadrature)",
+              ""]
     return "\n".join(lines)
 
 
