@@ -306,13 +306,10 @@ def _assert_tree_jacobian(x: np.ndarray, args: tuple, h: float) -> None:
                                    rtol=1e-5, atol=1e-4)
 
 
-@pytest.mark.parametrize("stage", ["elastic", "sliding", "slack"])
-def test_tree_jacobian_matches_finite_differences(stage: str) -> None:
-    """With end moments (bending and friction, sticking or sliding), an anisotropic branch
-    holding the node and a stick-slip grasp (on a plateau or re-sticking), Newton's 9x9
-    Jacobian is the exact derivative of the residual; also with the stem slack, where the
-    moments fade as the fruit nears the node."""
-    from pedloc.simulate.tree import _TreeState
+def _tree_case(stage: str) -> tuple[np.ndarray, tuple]:
+    """A real-tree state (w, θ, q) and the residual's other arguments: the pivot frictions
+    sticking ("elastic"), sliding, or the stem slack; the grasp slipping on most picks."""
+    from pedloc.simulate.tree import _residual_tree, _TreeState
 
     rng = np.random.default_rng(7)
     n = 8
@@ -339,13 +336,61 @@ def test_tree_jacobian_matches_finite_differences(stage: str) -> None:
     gap = (3.0 if stage == "sliding" else 0.2) * 0.005 / 5.0
     state = _TreeState(slider=np.zeros(n), node_slip=phi_n - gap, cavity_slip=phi_c + gap)
     args = (anchor, acc, slip, alpha, plant, grasp, state)
-    from pedloc.simulate.tree import _residual_tree
     _, _, pieces = _residual_tree(w, th, q, *args)
     moved = np.abs(pieces["node_slip"] - state.node_slip).max(axis=1) > 0
     assert moved.all() if stage == "sliding" else not moved.any()
     assert (pieces["dgamma"] > 0).sum() >= n // 2          # the grasp slips on most picks
-    x = np.concatenate([w, th, q], axis=1)
+    return np.concatenate([w, th, q], axis=1), args
+
+
+@pytest.mark.parametrize("stage", ["elastic", "sliding", "slack"])
+def test_tree_jacobian_matches_finite_differences(stage: str) -> None:
+    """With end moments (bending and friction, sticking or sliding), an anisotropic branch
+    holding the node and a stick-slip grasp (on a plateau or re-sticking), Newton's 9x9
+    Jacobian is the exact derivative of the residual; also with the stem slack, where the
+    moments fade as the fruit nears the node."""
+    x, args = _tree_case(stage)
     _assert_tree_jacobian(x, args, h=1e-8)
+
+
+@pytest.mark.parametrize("stage", ["elastic", "sliding", "slack"])
+def test_tree_equilibrium_in_plain_floats_is_the_array_form(stage: str) -> None:
+    """The pick-by-pick float evaluation (used for the last few picks of a step) gives the
+    array form's residual, Jacobian and commit pieces, also with the stem's friction
+    sticking or sliding and with rigid grasp and branch rows."""
+    from dataclasses import replace
+
+    from pedloc.simulate.grasp import _Grasp, _yield0
+    from pedloc.simulate.tree import _tree_eval_arrays, _TreeConsts
+    from pedloc.simulate.tree_float import _tree_eval_rows
+
+    x, (anchor, acc, slip, alpha, plant, grasp, state) = _tree_case(stage)
+    n = x.shape[0]
+    # the stem's friction on: sticking on rows 1-3, sliding (and moving its slider) on 4-6
+    plant = replace(plant, stem_friction=np.where((np.arange(n) > 0) & (np.arange(n) < 7),
+                                                  0.05, 0.0))
+    d = x[:, 6:] - anchor - x[:, :3] - _rotate(x[:, 3:6], plant.attach_offset_w)[0]
+    ext = np.linalg.norm(d, axis=1) - plant.stem_rest_m
+    slider = np.where(np.arange(n) < 4, ext - 0.5 * 0.05 / 20000.0, ext - 0.002)
+    state = replace(state, slider=slider)
+    rigid_t, rigid_r = np.arange(n) == 7, np.arange(n) == 6
+    grasp = _Grasp(kt=np.where(rigid_t, 1.0, grasp.kt), kr=np.where(rigid_r, 1.0, grasp.kr),
+                   fy=np.where(rigid_t, np.inf, grasp.fy), h=grasp.h, sigma0=grasp.sigma0,
+                   rigid_t=rigid_t, rigid_r=rigid_r)
+    c = _TreeConsts.of(plant, grasp)
+    y0 = _yield0(c, alpha, c.slide, c.step)
+    w, th, q = x[:, :3], x[:, 3:6], x[:, 6:]
+    r_a, jac_a, pieces_a = _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, c, state, y0)
+    r_f, jac_f, pieces_f = _tree_eval_rows(w, th, q, anchor, acc, slip, alpha, c, state, y0)
+    if stage != "slack":
+        moved = pieces_a["slider"] != slider
+        assert not moved[:4].any()
+        assert moved[4:7].all()
+    np.testing.assert_allclose(r_f, r_a, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(jac_f, jac_a, rtol=1e-10, atol=1e-9)
+    assert pieces_f.keys() == pieces_a.keys()
+    for key, value in pieces_a.items():
+        np.testing.assert_allclose(pieces_f[key], value, rtol=1e-10, atol=1e-15, err_msg=key)
 
 
 def test_tree_terms_off_reproduce_the_series_spring() -> None:

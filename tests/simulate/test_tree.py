@@ -231,7 +231,10 @@ def test_failed_grasps_slip_in_plateaus() -> None:
     res = _run(n_success=1, n_failed=3, seed=2, **changes)
     plain = _run(n_success=1, n_failed=0, seed=2,
                  **{k: v for k, v in changes.items() if not k.startswith("stick")})
-    np.testing.assert_array_equal(res.outcome("success")[0].force_s, plain.picks[0].force_s)
+    # the held pick's equilibrium is the same, to rounding (the last picks of a step are
+    # solved in plain floats, the others in arrays)
+    np.testing.assert_allclose(res.outcome("success")[0].force_s, plain.picks[0].force_s,
+                               rtol=0, atol=1e-12)
     for sim in res.outcome("failed"):
         st = sim.state
         alpha = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(st.slip_w, axis=0),

@@ -42,6 +42,8 @@ _GOOD_PROGRESS = 0.3
 #: Largest Newton step in deflection (m) and rotation (rad).
 _MAX_STEP_W = 0.01
 _MAX_STEP_TH = 0.2
+#: The same for the real-tree unknowns (w, θ, q).
+_STEP_CAPS = np.array([_MAX_STEP_W, _MAX_STEP_TH, _MAX_STEP_W])
 
 
 def _residual(
@@ -185,29 +187,32 @@ def _solve_tree_step(
     while True:
         r, jac, pieces = _tree_eval(xs[:, :3], xs[:, 3:6], xs[:, 6:], an, ac, sl, al, c, st,
                                     y0)
-        for key, value in pieces.items():
-            last[key][sel] = value
         res_f = np.maximum(np.abs(r[:, :3]).max(axis=1), np.abs(r[:, 6:]).max(axis=1))
         res_m = np.abs(r[:, 3:6]).max(axis=1)
-        last["res_f"][sel] = res_f
-        last["res_m"][sel] = res_m
         todo = ~((res_f <= _TOL_FORCE) & (res_m <= _TOL_MOMENT))
-        x[sel] = xs
         merit = np.maximum(res_f / _TOL_FORCE, res_m / _TOL_MOMENT)
         better = merit < best_merit[sel]
-        best_merit[sel[better]] = merit[better]
-        best_x[sel[better]] = xs[better]
-        best_res[sel[better], 0] = res_f[better]
-        best_res[sel[better], 1] = res_m[better]
-        if not todo.any() or it >= _MAX_NEWTON:
+        if better.any():
+            best_merit[sel[better]] = merit[better]
+            best_x[sel[better]] = xs[better]
+            best_res[sel[better], 0] = res_f[better]
+            best_res[sel[better], 1] = res_m[better]
+        stop = not todo.any() or it >= _MAX_NEWTON
+        if stop or not todo.all():
+            # the picks evaluated for the last time: their state and pieces
+            fin = slice(None) if stop else ~todo
+            out = sel[fin]
+            for key, value in pieces.items():
+                last[key][out] = value[fin]
+            last["res_f"][out] = res_f[fin]
+            last["res_m"][out] = res_m[fin]
+            x[out] = xs[fin]
+        if stop:
             break
         delta = -np.linalg.solve(jac[todo], r[todo][:, :, None])[:, :, 0]
-        nw = np.linalg.norm(delta[:, :3], axis=1)
-        nt = np.linalg.norm(delta[:, 3:6], axis=1)
-        nq = np.linalg.norm(delta[:, 6:], axis=1)
-        scale = np.minimum(np.minimum(1.0, np.minimum(_MAX_STEP_W / np.maximum(nw, 1e-300),
-                                                      _MAX_STEP_TH / np.maximum(nt, 1e-300))),
-                           _MAX_STEP_W / np.maximum(nq, 1e-300))
+        d3 = delta.reshape(-1, 3, 3)         # the steps in w, θ and q
+        norms = np.sqrt(np.einsum("ijk,ijk->ij", d3, d3))
+        scale = np.minimum(1.0, (_STEP_CAPS / np.maximum(norms, 1e-300)).min(axis=1))
         if it >= _UNDAMPED:
             # half steps, unless the last one made good progress (then the cycle is
             # broken and the full Newton step converges quadratically again)

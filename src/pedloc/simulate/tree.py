@@ -19,8 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from .grasp import _Grasp, _return_map
+from .grasp import _Grasp, _return_map, _yield0
 from .physics import _EYE3, GRAVITY_W, PlantBatch, _cross, _skew
+from .tree_float import _tree_eval_rows
 
 __all__: list[str] = []
 
@@ -160,12 +161,28 @@ def _residual_tree(
     return _tree_eval(w, th, q, anchor, acc, slip, alpha, _TreeConsts.of(plant, grasp), state)
 
 
+#: Up to this many picks the equilibrium is evaluated pick by pick in plain floats
+#: (:mod:`~pedloc.simulate.tree_float`), where numpy's per-call cost would dominate.
+_FLOAT_ROWS = 4
+
+
 def _tree_eval(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
     c: _TreeConsts, state: _TreeState, yield0: Array | None = None,
 ) -> tuple[Array, Array, dict[str, Array]]:
     """:func:`_residual_tree` on constants prepared once (:class:`_TreeConsts`); ``yield0``
     the grasp's yield at the step's start when already known (:func:`_yield0`)."""
+    if w.shape[0] <= _FLOAT_ROWS:
+        y0 = _yield0(c, alpha, c.slide, c.step) if yield0 is None else yield0
+        return _tree_eval_rows(w, th, q, anchor, acc, slip, alpha, c, state, y0)
+    return _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, c, state, yield0)
+
+
+def _tree_eval_arrays(
+    w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
+    c: _TreeConsts, state: _TreeState, yield0: Array | None = None,
+) -> tuple[Array, Array, dict[str, Array]]:
+    """:func:`_tree_eval` in numpy, vectorised across the picks."""
     n = w.shape[0]
     # exp([θ]x) of b0 and e0 with one set of coefficients, and J_l(θ)
     phi2 = np.einsum("ij,ij->i", th, th)
