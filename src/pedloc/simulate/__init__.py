@@ -15,7 +15,8 @@ Modules:
 * ``sampling`` — one pick's draw from its own random streams;
 * ``physics`` — the mechanics of a batch of picks (pull profile, plant, trace) and the
   sensor wrench; ``grasp`` — the grasp's elastoplastic law; ``tree`` — the real-tree terms
-  (end moments, stem friction, the branch holding the node); ``equilibrium`` — the
+  (end moments, stem friction, the branch holding the node), ``tree_float`` — the same
+  for a few picks in plain floats; ``equilibrium`` — the
   per-sample quasi-static equilibrium (Newton, vectorised across picks);
 * ``generate`` — :func:`simulate_picks` (in memory) and :func:`simulate_dataset`;
 * ``result`` — what a writer needs (:class:`SimResult`, :class:`SimPick`,

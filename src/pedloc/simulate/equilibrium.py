@@ -4,7 +4,7 @@ vectorised across picks, warm-started from the previous sample.
 :func:`simulate_batch` steps a batch of picks through their pulls. Without the real-tree
 terms the unknowns are the grasp's deflection and the fruit's rotation (six per pick,
 :func:`_residual`: the stem and branch in series, the grasp's return map inline); with
-them, the node too (nine per pick, :func:`~pedloc.simulate.tree._tree_eval`). The
+them, the node too (nine per pick, :func:`~pedloc.simulate.tree_float._tree_eval`). The
 mechanics are described in :mod:`~pedloc.simulate.physics`.
 """
 
@@ -27,7 +27,8 @@ from .physics import (
     _rotate,
     grasp_mass_load,
 )
-from .tree import _tree_eval, _TreeConsts, _TreeState
+from .tree import _TreeConsts, _TreeState
+from .tree_float import _tree_eval
 
 __all__ = ["simulate_batch"]
 

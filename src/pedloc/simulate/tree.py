@@ -6,7 +6,7 @@ pick with the fruit's deflection and rotation): the branch holds it with a stiff
 matrix :math:`K_b` (rigid rows: q = r_O), the stem is the tension-only spring from the
 fruit-side end p to q, with a Coulomb friction along itself, and bending springs with
 Coulomb frictions at the node and at the cavity load the stem's ends
-(:func:`_residual_tree` gives the equations). :func:`_tree_eval` evaluates the residual
+(:func:`_residual_tree` gives the equations). :func:`_tree_eval_arrays` evaluates the residual
 and its exact Jacobian on constants prepared once per batch (:class:`_TreeConsts`); the
 grasp's law is :mod:`~pedloc.simulate.grasp`'s.
 """
@@ -19,9 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from .grasp import _Grasp, _return_map, _yield0
+from .grasp import _Grasp, _return_map
 from .physics import _EYE3, GRAVITY_W, PlantBatch, _cross, _skew
-from .tree_float import _tree_eval_rows
 
 __all__: list[str] = []
 
@@ -158,31 +157,18 @@ def _residual_tree(
     :math:`L = \max(|q - p|, l_s)`; the moments fade out as |q - p| falls from l_s to
     l_s/2) and the moment :math:`P m_c`; the branch holds the node, :math:`K_b (r_O - q) = F`.
     """
-    return _tree_eval(w, th, q, anchor, acc, slip, alpha, _TreeConsts.of(plant, grasp), state)
-
-
-#: Up to this many picks the equilibrium is evaluated pick by pick in plain floats
-#: (:mod:`~pedloc.simulate.tree_float`), where numpy's per-call cost would dominate.
-_FLOAT_ROWS = 4
-
-
-def _tree_eval(
-    w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    c: _TreeConsts, state: _TreeState, yield0: Array | None = None,
-) -> tuple[Array, Array, dict[str, Array]]:
-    """:func:`_residual_tree` on constants prepared once (:class:`_TreeConsts`); ``yield0``
-    the grasp's yield at the step's start when already known (:func:`_yield0`)."""
-    if w.shape[0] <= _FLOAT_ROWS:
-        y0 = _yield0(c, alpha, c.slide, c.step) if yield0 is None else yield0
-        return _tree_eval_rows(w, th, q, anchor, acc, slip, alpha, c, state, y0)
-    return _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, c, state, yield0)
+    return _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, _TreeConsts.of(plant, grasp),
+                             state)
 
 
 def _tree_eval_arrays(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
     c: _TreeConsts, state: _TreeState, yield0: Array | None = None,
 ) -> tuple[Array, Array, dict[str, Array]]:
-    """:func:`_tree_eval` in numpy, vectorised across the picks."""
+    """:func:`_residual_tree` on constants prepared once (:class:`_TreeConsts`), vectorised
+    across the picks; ``yield0`` the grasp's yield at the step's start when already known
+    (:func:`_yield0`). :func:`~pedloc.simulate.tree_float._tree_eval` dispatches between
+    this and the plain-float form."""
     n = w.shape[0]
     # exp([θ]x) of b0 and e0 with one set of coefficients, and J_l(θ)
     phi2 = np.einsum("ij,ij->i", th, th)

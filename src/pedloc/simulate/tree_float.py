@@ -1,27 +1,24 @@
 r"""The real-tree equilibrium of :mod:`~pedloc.simulate.tree` for a few picks, in plain
-floats.
+floats, and :func:`_tree_eval`, the evaluation the Newton loop calls.
 
 Half of the real-tree Newton iterations are on one or two picks (the last ones of a step
-still converging); on arrays that small numpy's per-call cost is the whole cost, about a
-hundred times the arithmetic. :func:`_tree_eval_rows` computes the same residual, exact
-Jacobian and commit pieces as :func:`~pedloc.simulate.tree._tree_eval_arrays`, pick by
-pick, with 3-vectors and 3x3 matrices as tuples of Python floats (matrices row-major,
-nine entries). It agrees with the array form to rounding (the tests check both ways).
+still converging); on arrays that small numpy's per-call cost is nearly the whole cost.
+:func:`_tree_eval_rows` computes the same residual, exact Jacobian and commit pieces as
+:func:`~pedloc.simulate.tree._tree_eval_arrays`, pick by pick, with 3-vectors and 3x3
+matrices as tuples of Python floats (matrices row-major, nine entries); the two agree to
+rounding (a test compares them).
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._typing import Array
-from .grasp import _LOCAL_ITERATIONS, _RESTICK
+from .grasp import _LOCAL_ITERATIONS, _RESTICK, _yield0
 from .physics import GRAVITY_W
-
-if TYPE_CHECKING:
-    from .tree import _TreeConsts, _TreeState
+from .tree import _tree_eval_arrays, _TreeConsts, _TreeState
 
 __all__: list[str] = []
 
@@ -345,3 +342,20 @@ def _tree_eval_rows(
             pieces.setdefault(key, []).append(value)
     return (np.array(rs), np.array(jacs),
             {key: np.array(value, dtype=float) for key, value in pieces.items()})
+
+
+#: Up to this many picks the equilibrium is evaluated pick by pick in plain floats, where
+#: numpy's per-call cost would dominate (about 0.3 ms a pick against 1.4 ms an array call).
+_FLOAT_ROWS = 4
+
+
+def _tree_eval(
+    w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
+    c: _TreeConsts, state: _TreeState, yield0: Array | None = None,
+) -> tuple[Array, Array, dict[str, Array]]:
+    """:func:`~pedloc.simulate.tree._tree_eval_arrays`, in plain floats for up to
+    ``_FLOAT_ROWS`` picks."""
+    if w.shape[0] <= _FLOAT_ROWS:
+        y0 = _yield0(c, alpha, c.slide, c.step) if yield0 is None else yield0
+        return _tree_eval_rows(w, th, q, anchor, acc, slip, alpha, c, state, y0)
+    return _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, c, state, yield0)
