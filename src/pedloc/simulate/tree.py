@@ -6,7 +6,7 @@ pick with the fruit's deflection and rotation): the branch holds it with a stiff
 matrix :math:`K_b` (rigid rows: q = r_O), the stem is the tension-only spring from the
 fruit-side end p to q, with a Coulomb friction along itself, and bending springs with
 Coulomb frictions at the node and at the cavity load the stem's ends
-(:func:`residual_tree` gives the equations). :func:`_tree_eval` evaluates the residual
+(:func:`residual_tree` gives the equations). :func:`_tree_eval_arrays` evaluates the residual
 and its exact Jacobian on constants prepared once per batch (:class:`_TreeConsts`); the
 grasp's law is :mod:`~pedloc.simulate.grasp`'s.
 """
@@ -158,15 +158,18 @@ def residual_tree(
     :math:`L = \max(|q - p|, l_s)`; the moments fade out as |q - p| falls from l_s to
     l_s/2) and the moment :math:`P m_c`; the branch holds the node, :math:`K_b (r_O - q) = F`.
     """
-    return _tree_eval(w, th, q, anchor, acc, slip, alpha, _TreeConsts.of(plant, grasp), state)
+    return _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, _TreeConsts.of(plant, grasp),
+                             state)
 
 
-def _tree_eval(
+def _tree_eval_arrays(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
     c: _TreeConsts, state: TreeState, yield0: Array | None = None,
 ) -> tuple[Array, Array, dict[str, Array]]:
-    """:func:`residual_tree` on constants prepared once (:class:`_TreeConsts`); ``yield0``
-    the grasp's yield at the step's start when already known (:func:`_yield0`)."""
+    """:func:`residual_tree` on constants prepared once (:class:`_TreeConsts`), vectorised
+    across the picks; ``yield0`` the grasp's yield at the step's start when already known
+    (:func:`_yield0`). :func:`~pedloc.simulate.tree_float._tree_eval` dispatches between
+    this and the plain-float form."""
     n = w.shape[0]
     # exp([θ]x) of b0 and e0 with one set of coefficients, and J_l(θ)
     phi2 = np.einsum("ij,ij->i", th, th)
