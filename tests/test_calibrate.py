@@ -195,8 +195,11 @@ def test_a_handful_of_clean_picks_keeps_the_config_within_its_prior(
     ds = read_dataset(root)
     opts = CalibrationOptions()
     cal, _ = calibrate_dataset(ds, options=opts)
-    free, _ = calibrate_dataset(ds, options=dataclasses.replace(
-        opts, rest_length_sigma_m=10.0, stiffness_log_sigma=10.0, spread_prior_picks=0.0))
+    # each prior loosened on its own (a MAP is monotone in its own penalty's weight; with
+    # l0 and the fruit's shift along the stems correlated, loosening several at once
+    # need not move each one farther)
+    free_l, _ = calibrate_dataset(ds, options=dataclasses.replace(opts, rest_length_sigma_m=10.0))
+    free_k, _ = calibrate_dataset(ds, options=dataclasses.replace(opts, stiffness_log_sigma=10.0))
     model_cfg = ds.config.model
     # each value inside its prior's 95 % range about the config (k too, though the
     # reference chain's effective k is below the config's 632 N/m: the branch's
@@ -212,9 +215,9 @@ def test_a_handful_of_clean_picks_keeps_the_config_within_its_prior(
     assert np.all(cal.wrench_correction_se[3:, :3] <= opts.correction_sigma)
     # the prior pulls: the nominal k and l no farther from the config than without it
     assert (abs(np.log(cal.stiffness / model_cfg.stiffness))
-            <= abs(np.log(free.stiffness / model_cfg.stiffness)) + 1e-9)
+            <= abs(np.log(free_k.stiffness / model_cfg.stiffness)) + 1e-9)
     assert (abs(cal.rest_length - model_cfg.rest_length)
-            <= abs(free.rest_length - model_cfg.rest_length) + 1e-6)
+            <= abs(free_l.rest_length - model_cfg.rest_length) + 1e-6)
     # the written spreads are pooled with the config's own (4 picks' worth against 6):
     # at least sqrt(4/10) of the fused method's 1 cm and 15 %, whatever 6 picks showed
     fused = FusedOptions()
@@ -440,3 +443,78 @@ def test_cv_needs_two_folds(known_errors: Path, tmp_path: Path,
     assert main(["evaluate", str(known_errors), "--cv", "1", "--out", str(tmp_path / "o"),
                  "--no-figures", "--no-progress"]) == 2
     assert "--cv: expected a number of folds of at least 2, found 1" in capsys.readouterr().err
+
+
+def test_the_rest_block_is_measured_from_the_calibrated_centre() -> None:
+    # the calibration's rest residual |r_O - R0 Δa| - l (r_a0 the origin) in place of the
+    # fused |r_O| - l: the terms it adds against the residual's finite differences
+    from types import SimpleNamespace
+
+    from pedloc.calibrate.fit import _rest_from_calibrated_centre
+    from pedloc.solvers.fused.layout import R_O, REST, REST_LENGTH
+
+    rng = np.random.default_rng(4)
+    m = 3
+    rot0 = np.stack([np.linalg.qr(rng.standard_normal((3, 3)))[0] for _ in range(m)])
+    weights = np.ones((m, 4))
+    weights[:, REST] = [2.0, 5.0, 0.5]
+    prob = SimpleNamespace(block_weights=weights, ctx=SimpleNamespace(
+        bins=SimpleNamespace(rot0=rot0)))
+    x = 0.003 * rng.standard_normal((m, 14))
+    x[:, R_O] += [[0.0, 0.0, 0.09], [0.02, -0.05, 0.06], [-0.07, 0.01, 0.04]]
+    x[:, REST_LENGTH] = 0.08
+    theta = np.zeros(model.N_THETA)
+    theta[model.Theta.fruit] = [0.004, -0.002, 0.003]
+
+    def added(xx: np.ndarray, th: np.ndarray) -> tuple[np.ndarray, ...]:
+        out = (np.zeros((m, 14, 14)), np.zeros((m, 14)), np.zeros((m, 14, model.N_THETA)),
+               np.zeros((m, model.N_THETA, model.N_THETA)), np.zeros((m, model.N_THETA)))
+        _rest_from_calibrated_centre(prob, xx, th, *out)  # type: ignore[arg-type]
+        return out
+
+    def r1(xx: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return np.asarray(np.linalg.norm(xx[:, R_O] - rot0 @ a, axis=1) - xx[:, REST_LENGTH])
+
+    def energy(xx: np.ndarray, a: np.ndarray) -> np.ndarray:
+        r0 = np.linalg.norm(xx[:, R_O], axis=1) - xx[:, REST_LENGTH]
+        return np.asarray(0.5 * weights[:, REST] * (r1(xx, a) ** 2 - r0**2))
+
+    normal, grad, h_xt, h_tt, g_t = added(x, theta)
+    a = theta[model.Theta.fruit]
+    h = 1e-7
+    # gradients: the energy's in x and in Δa
+    gx = np.stack([(energy(x + h * np.eye(14)[k], a) - energy(x - h * np.eye(14)[k], a))
+                   / (2 * h) for k in range(14)], axis=1)
+    ga = np.stack([(energy(x, a + h * np.eye(3)[k]) - energy(x, a - h * np.eye(3)[k]))
+                   / (2 * h) for k in range(3)], axis=1)
+    np.testing.assert_allclose(grad, gx, rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(g_t[:, model.Theta.fruit], ga, rtol=1e-5, atol=1e-12)
+    assert np.abs(ga).max() > 0
+    # Gauss-Newton blocks: w J^T J of r1, in (x, Δa), less the fused w J0^T J0 in x
+    jx = np.stack([(r1(x + h * np.eye(14)[k], a) - r1(x - h * np.eye(14)[k], a)) / (2 * h)
+                   for k in range(14)], axis=1)
+    ja = np.stack([(r1(x, a + h * np.eye(3)[k]) - r1(x, a - h * np.eye(3)[k])) / (2 * h)
+                   for k in range(3)], axis=1)
+    w = weights[:, REST, None, None]
+    np.testing.assert_allclose(h_xt[:, :, model.Theta.fruit],
+                               w * jx[:, :, None] * ja[:, None, :], rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(h_tt[:, model.Theta.fruit, model.Theta.fruit],
+                               w * ja[:, :, None] * ja[:, None, :], rtol=1e-5, atol=1e-9)
+    normal0, grad0, *_ = added(x, np.zeros(model.N_THETA))
+    # at Δa = 0 it is the fused block: nothing added in x
+    np.testing.assert_allclose(normal0, 0.0, atol=1e-12)
+    np.testing.assert_allclose(grad0, 0.0, atol=1e-15)
+    assert np.abs(normal).max() > 0
+    # a hand case: r_O 9 cm out along R0's z, the centre moved 1 cm towards it: the stem
+    # of l = 8 cm is at rest from the calibrated centre (r1 = 0), 1 cm short from r_a0
+    # (r0 = 0.01, J0 = (0, 0, 1; -1) on (r_O; l)): the fused gradient is taken back
+    x[:] = 0.0
+    x[:, R_O] = [0.0, 0.0, 0.09]
+    x[:, REST_LENGTH] = 0.08
+    weights[:] = 1.0
+    rot0[:] = np.eye(3)
+    theta[model.Theta.fruit] = [0.0, 0.0, 0.01]
+    _, grad, _, _, g_t = added(x, theta)
+    np.testing.assert_allclose(grad[:, R_O], [[0.0, 0.0, -0.01]] * m, atol=1e-15)
+    np.testing.assert_allclose(grad[:, REST_LENGTH], 0.01, atol=1e-15)
+    np.testing.assert_allclose(g_t, 0.0, atol=1e-15)

@@ -54,7 +54,7 @@ from ..config import Config
 from ..limits import REST_LENGTH_M, STIFFNESS_N_PER_M
 from ..solvers.fused.arrays import solve
 from ..solvers.fused.gauss_newton import linearise, normal_equations, steps
-from ..solvers.fused.layout import COMPLIANCE, FRUIT_OFFSET, R_O, REST_LENGTH, TORQUE
+from ..solvers.fused.layout import COMPLIANCE, FRUIT_OFFSET, R_O, REST, REST_LENGTH, TORQUE
 from ..solvers.fused.options import FusedOptions
 from ..solvers.fused.priors import prior_template, priors
 from ..window import Window
@@ -329,6 +329,44 @@ def _robust_weights(x: Array, probe: Array, sigma: float, c: float) -> Array:
     return np.asarray(1.0 / np.sqrt(1.0 + q2 / (c * c)))
 
 
+def _rest_from_calibrated_centre(prob: _Problem, x: Array, theta: Array, normal: Array,
+                                 grad: Array, h_xt: Array, h_tt: Array, g_t: Array) -> None:
+    r"""Measure each pick's rest block from the calibrated fruit centre, in place.
+
+    The fused method measures the rest length from the nominal centre r_a0 (the origin),
+    :math:`|r_O| - l`, so that a pick's own δ (mostly the stem's exit off the centre) does
+    not move it (:mod:`pedloc.solvers.fused.rest`). Δa is not a pick's own: it moves the
+    centre itself, and the calibrated config measures from :math:`r_{a0} + R_0\Delta a`.
+    Left at r_a0, each pick's l_j absorbs the part of Δa along its stem, its magnitude
+    block then pins that part of δ_j to the old centre, and Δa (the δ_j's centre) is
+    shrunk towards the config's value by a quarter or so. Here the block's residual is
+    :math:`|r_O - R_0\Delta a| - l`: the fused normal equations' rest terms are swapped
+    for these, and its couplings in Δa added."""
+    w = prob.block_weights[:, REST]
+    rot0 = prob.ctx.bins.rot0
+    r_o = x[:, R_O]
+    # the fused terms, J0 = (r_O/|r_O|, -1) on (r_O, l), r0 = |r_O| - l
+    n0 = np.linalg.norm(r_o, axis=1)
+    u0 = r_o / np.maximum(n0, 1e-12)[:, None]
+    r0 = n0 - x[:, REST_LENGTH]
+    v = r_o - np.einsum("mab,b->ma", rot0, theta[Theta.fruit])
+    n1 = np.linalg.norm(v, axis=1)
+    u1 = v / np.maximum(n1, 1e-12)[:, None]
+    r1 = n1 - x[:, REST_LENGTH]
+    rest_cols = [*range(R_O.start, R_O.stop), REST_LENGTH]
+    j0 = np.concatenate((u0, -np.ones((x.shape[0], 1))), axis=1)
+    j1 = np.concatenate((u1, -np.ones((x.shape[0], 1))), axis=1)
+    idx = np.ix_(range(x.shape[0]), rest_cols, rest_cols)
+    normal[idx] += w[:, None, None] * (j1[:, :, None] * j1[:, None, :]
+                                       - j0[:, :, None] * j0[:, None, :])
+    grad[:, rest_cols] += w[:, None] * (j1 * r1[:, None] - j0 * r0[:, None])
+    # dr1/dΔa = -R0^T u1
+    jt = -np.einsum("mab,ma->mb", rot0, u1)
+    h_xt[:, rest_cols, Theta.fruit] += w[:, None, None] * j1[:, :, None] * jt[:, None, :]
+    h_tt[:, Theta.fruit, Theta.fruit] += w[:, None, None] * jt[:, :, None] * jt[:, None, :]
+    g_t[:, Theta.fruit] += w[:, None] * jt * r1[:, None]
+
+
 def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, float, float],
                 weights: Array) -> _State:
     """Gauss–Newton steps with the picks eliminated (see the module's text)."""
@@ -368,6 +406,7 @@ def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, fl
         h_tt[:, Theta.torque_block, Theta.torque_block] = w_t[:, None, None] * pieces.jb_jb
         g_t[:, Theta.torque_block] = w_t[:, None] * (pieces.gradient_b(x, b)
                                                      - pieces.eiv_b(x, b))
+        _rest_from_calibrated_centre(prob, x, theta, normal, grad, h_xt, h_tt, g_t)
         # eliminate the picks: H_jj^-1 [g_j, H_jθ]
         sol = solve(normal, np.concatenate((grad[:, :, None], h_xt), axis=2))
         hinv_g, hinv_h = sol[:, :, 0], sol[:, :, 1:]

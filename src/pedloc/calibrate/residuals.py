@@ -11,7 +11,9 @@ On top, the dataset-wide unknowns θ shared by every pick:
 
 * :math:`\Delta a` (3): the correction of ``fruit_in_sensor``, in {S}, m. It is the mean
   of the picks' fruit offsets :math:`\delta_j` (their prior's centre): a grasp that sits
-  the same few millimetres off on every pick;
+  the same few millimetres off on every pick. Unlike a pick's own :math:`\delta_j` it
+  moves the centre the rest block measures from, :math:`|r_O - R_0\Delta a| - l` (as
+  the calibrated config will: see :mod:`.fit`);
 * :math:`l_0`, :math:`c_0 = 1/k_0`: the nominal rest length and compliance, the centres
   of the picks' priors on :math:`l_j` and :math:`c_j` (whose σ are the spreads the
   calibration reports);
@@ -86,9 +88,11 @@ class TorquePieces:
 
     Errors in variables: the force's noise :math:`\epsilon_i` enters a bin's residual as
     :math:`([p_i - r_{T,i}]_	imes + R_iBR_i^T)\,\epsilon_i`, so
-    :math:`E_T = \sum_i w_{T,i}\sigma_i^2\,\lVert[p_i - r_{T,i}]_	imes + R_iBR_i^TVert_F^2
+    :math:`E_T = \sum_i w_{T,i}\sigma_i^2\,\lVert[p_i - r_{T,i}]_	imes + R_iBR_i^T
+Vert_F^2
     = E_T^	ext{fused} + \sum_i w_{T,i}\sigma_i^2\,(2(p_i - r_{T,i})\cdot R_ilpha(B) +
-    \lVert BVert_F^2)`, :math:`lpha(B)` the axial vector of :math:`B - B^T`. With
+    \lVert B
+Vert_F^2)`, :math:`lpha(B)` the axial vector of :math:`B - B^T`. With
     r_O held at the probe, that is all the plain least squares' bias has left to pull:
     uncorrected it shifts B's lines towards the sensor, by centimetres. The fused
     method's gradients carry :math:`E_T^	ext{fused}`'s; these its part in B (its
