@@ -25,6 +25,7 @@ from .physics import (
     Trace,
     _cross,
     grasp_mass_load,
+    pin_rows,
     rotate,
 )
 from .tree import TreeState, _TreeConsts
@@ -109,16 +110,8 @@ def residual(
     jac[:, :3, 3:] = -ks @ db
     jac[:, 3:, :3] = -sb @ ks
     jac[:, 3:, 3:] = -skew(force) @ db - sb @ ks @ db - grasp.kr[:, None, None] * _EYE3
-    if grasp.rigid_t.any():
-        rt = grasp.rigid_t
-        r[rt, :3] = w[rt]
-        jac[rt, :3, :] = 0.0
-        jac[rt, :3, :3] = _EYE3
-    if grasp.rigid_r.any():
-        rr = grasp.rigid_r
-        r[rr, 3:] = th[rr]
-        jac[rr, 3:, :] = 0.0
-        jac[rr, 3:, 3:] = _EYE3
+    pin_rows(r, jac, grasp.rigid_t, slice(0, 3), w)
+    pin_rows(r, jac, grasp.rigid_r, slice(3, 6), th)
     return r, jac, force, p, dgamma, nhat, b, slider_new
 
 

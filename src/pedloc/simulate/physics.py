@@ -70,6 +70,7 @@ __all__ = [
     "TreeTerms",
     "grasp_mass_load",
     "nominal_pull_to_threshold",
+    "pin_rows",
     "rotate",
     "sensor_wrench",
 ]
@@ -297,6 +298,17 @@ class Trace:
     iterations: NDArray[np.int64]
     node_w: Array | None = None
     stem_moment_w: Array | None = None
+
+
+
+def pin_rows(r: Array, jac: Array, rows: NDArray[np.bool_], block: slice, value: Array) -> None:
+    """Hold the unknowns of `block` rigid on the picks `rows` (a boolean mask), in place:
+    their residual becomes `value` (the unknowns' offset from where they are held) and
+    their Jacobian rows the identity on the block, so Newton puts them there in one step."""
+    if rows.any():
+        r[rows, block] = value[rows]
+        jac[rows, block, :] = 0.0
+        jac[rows, block, block] = _EYE3
 
 
 def _cross(a: Array, b: Array) -> Array:

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from .._typing import Array
 from .grasp import Grasp, _return_map
-from .physics import _EYE3, GRAVITY_W, PlantBatch, _cross, _skew
+from .physics import _EYE3, GRAVITY_W, PlantBatch, _cross, _skew, pin_rows
 
 __all__ = ["TreeState", "residual_tree"]
 
@@ -253,21 +253,9 @@ def _tree_eval_arrays(
     jac[:, 6:, :3] = g
     jac[:, 6:, 3:6] = -df_dth
     jac[:, 6:, 6:] = -c.kb - g
-    if c.rigid_t.any():
-        rt = c.rigid_t
-        r[rt, :3] = w[rt]
-        jac[rt, :3, :] = 0.0
-        jac[rt, :3, :3] = _EYE3
-    if c.rigid_r.any():
-        rr = c.rigid_r
-        r[rr, 3:6] = th[rr]
-        jac[rr, 3:6, :] = 0.0
-        jac[rr, 3:6, 3:6] = _EYE3
-    if c.branch_rigid.any():
-        rb = c.branch_rigid
-        r[rb, 6:] = q[rb] - c.tree_w[rb]
-        jac[rb, 6:, :] = 0.0
-        jac[rb, 6:, 6:] = _EYE3
+    pin_rows(r, jac, c.rigid_t, slice(0, 3), w)
+    pin_rows(r, jac, c.rigid_r, slice(3, 6), th)
+    pin_rows(r, jac, c.branch_rigid, slice(6, 9), q - c.tree_w)
     pieces = {"force": force, "p": p, "dgamma": dgamma, "nhat": nhat, "slider": slider_new,
               "node_slip": slips[:, 0], "cavity_slip": slips[:, 1], "moment": moment}
     return r, jac, pieces
