@@ -360,9 +360,9 @@ def test_tree_equilibrium_in_plain_floats_is_the_array_form(stage: str) -> None:
     sticking or sliding and with rigid grasp and branch rows."""
     from dataclasses import replace
 
-    from pedloc.simulate.grasp import Grasp, _yield0
-    from pedloc.simulate.tree import _tree_eval_arrays, _TreeConsts
-    from pedloc.simulate.tree_float import _tree_eval_rows
+    from pedloc.simulate.grasp import Grasp, grasp_yield_at_start
+    from pedloc.simulate.tree import TreeConsts, tree_eval_arrays
+    from pedloc.simulate.tree_float import tree_eval_rows
 
     x, (anchor, acc, slip, alpha, plant, grasp, state) = _tree_case(stage)
     n = x.shape[0]
@@ -377,11 +377,11 @@ def test_tree_equilibrium_in_plain_floats_is_the_array_form(stage: str) -> None:
     grasp = Grasp(kt=np.where(rigid_t, 1.0, grasp.kt), kr=np.where(rigid_r, 1.0, grasp.kr),
                   fy=np.where(rigid_t, np.inf, grasp.fy), h=grasp.h, sigma0=grasp.sigma0,
                    rigid_t=rigid_t, rigid_r=rigid_r)
-    c = _TreeConsts.of(plant, grasp)
-    y0 = _yield0(c, alpha, c.slide, c.step)
+    c = TreeConsts.of(plant, grasp)
+    y0 = grasp_yield_at_start(c, alpha, c.slide, c.step)
     w, th, q = x[:, :3], x[:, 3:6], x[:, 6:]
-    r_a, jac_a, pieces_a = _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, c, state, y0)
-    r_f, jac_f, pieces_f = _tree_eval_rows(w, th, q, anchor, acc, slip, alpha, c, state, y0)
+    r_a, jac_a, pieces_a = tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, c, state, y0)
+    r_f, jac_f, pieces_f = tree_eval_rows(w, th, q, anchor, acc, slip, alpha, c, state, y0)
     if stage != "slack":
         moved = pieces_a["slider"] != slider
         assert not moved[:4].any()

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from .._typing import Array
 from ..frames import skew
-from .grasp import Grasp, _yield0
+from .grasp import Grasp, grasp_yield_at_start
 from .physics import (
     _EYE3,
     PlantBatch,
@@ -28,7 +28,7 @@ from .physics import (
     pin_rows,
     rotate,
 )
-from .tree import TreeState, _TreeConsts
+from .tree import TreeConsts, TreeState
 from .tree_float import _tree_eval
 
 __all__ = ["residual", "simulate_batch"]
@@ -146,11 +146,11 @@ def _solve_step(
 
 def _solve_tree_step(
     x: Array, rows: NDArray[np.intp], anchor: Array, acc: Array, slip: Array, alpha: Array,
-    consts: _TreeConsts, state: TreeState, last: dict[str, Array],
+    consts: TreeConsts, state: TreeState, last: dict[str, Array],
 ) -> tuple[int, Array, Array]:
     """Newton on the 9-unknown equilibrium of one step for the picks `rows`.
 
-    ``consts`` are those of `rows` (``_TreeConsts.take(rows)``); ``x`` (P, 9) holds
+    ``consts`` are those of `rows` (``TreeConsts.take(rows)``); ``x`` (P, 9) holds
     (w, θ, q), the predicted state, and is updated in place for `rows`;
     ``last`` holds full-size arrays of the pieces of each pick's last evaluation (those of
     `rows` are replaced). Only the picks still unconverged are evaluated (the equilibria
@@ -171,7 +171,7 @@ def _solve_tree_step(
     st = TreeState(slider=state.slider[sel], node_slip=state.node_slip[sel],
                    cavity_slip=state.cavity_slip[sel])
     an, ac, sl, al = anchor[sel], acc[sel], slip[sel], alpha[sel]
-    y0 = _yield0(c, al, c.slide, c.step)     # the slip history is fixed within a step
+    y0 = grasp_yield_at_start(c, al, c.slide, c.step)  # slip history is fixed within a step
     xs = x[sel]
     best_merit = np.full(x.shape[0], np.inf)
     best_x = x.copy()
@@ -311,7 +311,7 @@ def simulate_batch(
     q = plant.tree_w.copy()
     q_prev = rec_q = q.copy()
     if general:
-        consts = _TreeConsts.of(plant, grasp)
+        consts = TreeConsts.of(plant, grasp)
         rows_consts = (np.arange(n), consts)
         last: dict[str, Array] = {
             key: np.zeros((n, 3)) for key in ("force", "p", "nhat", "node_slip",

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from .._typing import Array
 from .physics import _EYE3
 
-__all__ = ["Grasp"]
+__all__ = ["Grasp", "grasp_yield_at_start"]
 
 
 class _GraspConstants(Protocol):
@@ -80,7 +80,8 @@ def _staircase(alpha: Array, slide: Array, step: Array) -> tuple[Array, Array]:
     return y, dy
 
 
-def _yield0(grasp: _GraspConstants, alpha: Array, slide: Array, step: Array) -> Array:
+def grasp_yield_at_start(grasp: _GraspConstants, alpha: Array, slide: Array,
+                         step: Array) -> Array:
     """The grasp's yield at the start of a step, ``f_y + H α + Δf S(α/δ)``, N, (P,)."""
     stair0, _ = _staircase(alpha, slide, step)
     return np.asarray(grasp.fy + grasp.h * alpha + stair0)
@@ -93,11 +94,11 @@ def _return_map(
     """The grasp's radial return with yield ``f_y + H α + Δf S(α/δ)``: σ, its consistent
     tangent dσ/dw (P, 3, 3), the slip increment Δγ and its direction (P, 3).
 
-    ``yield0``: that yield, when already computed for this step (:func:`_yield0`)."""
+    ``yield0``: that yield, when already computed for this step (:func:`grasp_yield_at_start`)."""
     sig_tr = grasp.kt[:, None] * (w - slip)
     s_tr = sig_tr - grasp.sigma0
     s_norm = np.sqrt(np.einsum("ij,ij->i", s_tr, s_tr))
-    yield_ = _yield0(grasp, alpha, slide, step) if yield0 is None else yield0
+    yield_ = grasp_yield_at_start(grasp, alpha, slide, step) if yield0 is None else yield0
     plastic = (s_norm > yield_) & ~grasp.rigid_t
     excess = np.where(plastic, s_norm - yield_, 0.0)
     dgamma = excess / (grasp.kt + grasp.h)

@@ -6,8 +6,8 @@ pick with the fruit's deflection and rotation): the branch holds it with a stiff
 matrix :math:`K_b` (rigid rows: q = r_O), the stem is the tension-only spring from the
 fruit-side end p to q, with a Coulomb friction along itself, and bending springs with
 Coulomb frictions at the node and at the cavity load the stem's ends
-(:func:`residual_tree` gives the equations). :func:`_tree_eval_arrays` evaluates the residual
-and its exact Jacobian on constants prepared once per batch (:class:`_TreeConsts`); the
+(:func:`residual_tree` gives the equations). :func:`tree_eval_arrays` evaluates the residual
+and its exact Jacobian on constants prepared once per batch (:class:`TreeConsts`); the
 grasp's law is :mod:`~pedloc.simulate.grasp`'s.
 """
 
@@ -22,7 +22,7 @@ from .._typing import Array
 from .grasp import Grasp, _return_map
 from .physics import _EYE3, GRAVITY_W, PlantBatch, _cross, _skew, pin_rows
 
-__all__ = ["TreeState", "residual_tree"]
+__all__ = ["TreeConsts", "TreeState", "residual_tree", "tree_eval_arrays"]
 
 
 def _axial(
@@ -87,9 +87,9 @@ class TreeState:
 
 
 @dataclass(frozen=True)
-class _TreeConsts:
+class TreeConsts:
     """Everything the 9-unknown residual needs that does not change during a pull, one
-    row per pick, computed once per batch (internal); :meth:`take` selects rows."""
+    row per pick, computed once per batch; :meth:`take` selects rows."""
 
     tree_w: Array
     rest: Array
@@ -117,7 +117,7 @@ class _TreeConsts:
     b0_e0: Array         # (P, 2, 3): b0 and e0, rotated together
 
     @classmethod
-    def of(cls, plant: PlantBatch, grasp: Grasp) -> _TreeConsts:
+    def of(cls, plant: PlantBatch, grasp: Grasp) -> TreeConsts:
         t = plant.tree
         assert t is not None
         return cls(
@@ -133,9 +133,9 @@ class _TreeConsts:
             rigid_r=grasp.rigid_r, fruit_mass=plant.fruit_mass_kg,
             b0_e0=np.stack([plant.attach_offset_w, t.stem_dir0_w], axis=1))
 
-    def take(self, rows: NDArray[np.intp]) -> _TreeConsts:
+    def take(self, rows: NDArray[np.intp]) -> TreeConsts:
         """These constants for `rows` only."""
-        return _TreeConsts(**{f: getattr(self, f)[rows] for f in self.__dataclass_fields__})
+        return TreeConsts(**{f: getattr(self, f)[rows] for f in self.__dataclass_fields__})
 
     @property
     def grasp(self) -> Grasp:
@@ -158,17 +158,17 @@ def residual_tree(
     :math:`L = \max(|q - p|, l_s)`; the moments fade out as |q - p| falls from l_s to
     l_s/2) and the moment :math:`P m_c`; the branch holds the node, :math:`K_b (r_O - q) = F`.
     """
-    return _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, _TreeConsts.of(plant, grasp),
-                             state)
+    return tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, TreeConsts.of(plant, grasp),
+                            state)
 
 
-def _tree_eval_arrays(
+def tree_eval_arrays(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    c: _TreeConsts, state: TreeState, yield0: Array | None = None,
+    c: TreeConsts, state: TreeState, yield0: Array | None = None,
 ) -> tuple[Array, Array, dict[str, Array]]:
-    """:func:`residual_tree` on constants prepared once (:class:`_TreeConsts`), vectorised
+    """:func:`residual_tree` on constants prepared once (:class:`TreeConsts`), vectorised
     across the picks; ``yield0`` the grasp's yield at the step's start when already known
-    (:func:`_yield0`). :func:`~pedloc.simulate.tree_float._tree_eval` dispatches between
+    (:func:`grasp_yield_at_start`). :func:`~pedloc.simulate.tree_float._tree_eval` dispatches between
     this and the plain-float form."""
     n = w.shape[0]
     # exp([θ]x) of b0 and e0 with one set of coefficients, and J_l(θ)

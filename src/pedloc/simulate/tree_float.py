@@ -3,8 +3,8 @@ floats, and :func:`_tree_eval`, the evaluation the Newton loop calls.
 
 Half of the real-tree Newton iterations are on one or two picks (the last ones of a step
 still converging); on arrays that small numpy's per-call cost is nearly the whole cost.
-:func:`_tree_eval_rows` computes the same residual, exact Jacobian and commit pieces as
-:func:`~pedloc.simulate.tree._tree_eval_arrays`, pick by pick, with 3-vectors and 3x3
+:func:`tree_eval_rows` computes the same residual, exact Jacobian and commit pieces as
+:func:`~pedloc.simulate.tree.tree_eval_arrays`, pick by pick, with 3-vectors and 3x3
 matrices as tuples of Python floats (matrices row-major, nine entries); the two agree to
 rounding (a test compares them).
 """
@@ -16,11 +16,11 @@ import math
 import numpy as np
 
 from .._typing import Array
-from .grasp import _LOCAL_ITERATIONS, _RESTICK, _yield0
+from .grasp import _LOCAL_ITERATIONS, _RESTICK, grasp_yield_at_start
 from .physics import GRAVITY_W
-from .tree import TreeState, _tree_eval_arrays, _TreeConsts
+from .tree import TreeConsts, TreeState, tree_eval_arrays
 
-__all__: list[str] = []
+__all__ = ["tree_eval_rows"]
 
 V = tuple[float, float, float]
 M = tuple[float, float, float, float, float, float, float, float, float]
@@ -304,7 +304,7 @@ _SCALARS = ("rest", "k", "fc", "kf", "slide", "step", "kt", "kr", "fy", "h", "fr
             "rigid_t", "rigid_r", "branch_rigid")
 
 
-def _row_consts(c: _TreeConsts, i: int) -> dict[str, object]:
+def _row_consts(c: TreeConsts, i: int) -> dict[str, object]:
     """Pick i's constants as floats and tuples (made once per constants and pick)."""
     cache: dict[int, dict[str, object]] = c.__dict__.setdefault("_float_rows", {})
     if i in cache:
@@ -319,11 +319,11 @@ def _row_consts(c: _TreeConsts, i: int) -> dict[str, object]:
     return row
 
 
-def _tree_eval_rows(
+def tree_eval_rows(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    c: _TreeConsts, state: TreeState, yield0: Array,
+    c: TreeConsts, state: TreeState, yield0: Array,
 ) -> tuple[Array, Array, dict[str, Array]]:
-    """:func:`~pedloc.simulate.tree._tree_eval_arrays` pick by pick in plain floats (for a
+    """:func:`~pedloc.simulate.tree.tree_eval_arrays` pick by pick in plain floats (for a
     few picks; ``yield0`` as there, required)."""
     n = w.shape[0]
     rs, jacs = [], []
@@ -351,11 +351,11 @@ _FLOAT_ROWS = 4
 
 def _tree_eval(
     w: Array, th: Array, q: Array, anchor: Array, acc: Array, slip: Array, alpha: Array,
-    c: _TreeConsts, state: TreeState, yield0: Array | None = None,
+    c: TreeConsts, state: TreeState, yield0: Array | None = None,
 ) -> tuple[Array, Array, dict[str, Array]]:
-    """:func:`~pedloc.simulate.tree._tree_eval_arrays`, in plain floats for up to
+    """:func:`~pedloc.simulate.tree.tree_eval_arrays`, in plain floats for up to
     ``_FLOAT_ROWS`` picks."""
     if w.shape[0] <= _FLOAT_ROWS:
-        y0 = _yield0(c, alpha, c.slide, c.step) if yield0 is None else yield0
-        return _tree_eval_rows(w, th, q, anchor, acc, slip, alpha, c, state, y0)
-    return _tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, c, state, yield0)
+        y0 = grasp_yield_at_start(c, alpha, c.slide, c.step) if yield0 is None else yield0
+        return tree_eval_rows(w, th, q, anchor, acc, slip, alpha, c, state, y0)
+    return tree_eval_arrays(w, th, q, anchor, acc, slip, alpha, c, state, yield0)
