@@ -450,7 +450,7 @@ def test_the_rest_block_is_measured_from_the_calibrated_centre() -> None:
     # fused |r_O| - l: the terms it adds against the residual's finite differences
     from types import SimpleNamespace
 
-    from pedloc.calibrate.fit import _rest_from_calibrated_centre
+    from pedloc.calibrate.fit import rest_from_calibrated_centre
     from pedloc.solvers.fused.layout import R_O, REST, REST_LENGTH
 
     rng = np.random.default_rng(4)
@@ -469,7 +469,7 @@ def test_the_rest_block_is_measured_from_the_calibrated_centre() -> None:
     def added(xx: np.ndarray, th: np.ndarray) -> tuple[np.ndarray, ...]:
         out = (np.zeros((m, 14, 14)), np.zeros((m, 14)), np.zeros((m, 14, model.N_THETA)),
                np.zeros((m, model.N_THETA, model.N_THETA)), np.zeros((m, model.N_THETA)))
-        _rest_from_calibrated_centre(prob, xx, th, *out)  # type: ignore[arg-type]
+        rest_from_calibrated_centre(prob, xx, th, *out)  # type: ignore[arg-type]
         return out
 
     def r1(xx: np.ndarray, a: np.ndarray) -> np.ndarray:

@@ -60,7 +60,8 @@ from ..solvers.fused.priors import prior_template, priors
 from ..window import Window
 from .residuals import N_THETA, Theta, build, torque_pieces
 
-__all__ = ["Calibration", "CalibrationOptions", "calibrate_windows"]
+__all__ = ["Calibration", "CalibrationOptions", "ProbedProblem", "calibrate_windows",
+           "rest_from_calibrated_centre"]
 
 
 @dataclass(frozen=True)
@@ -218,13 +219,13 @@ def _spread(x: Array, centre: Array | float, var: Array, floor: float,
     return min(max(math.sqrt(var_hat), floor), ceiling)
 
 
-def _log_compliance_prior(prob: _Problem, m: int, spread: float) -> tuple[float, float]:
+def _log_compliance_prior(prob: ProbedProblem, m: int, spread: float) -> tuple[float, float]:
     """The variance of the picks' median ln c_j as the centre of ln c0 (1.2533 s/√m),
     and the prior's: (median's, prior's)."""
     return (1.2533 * spread) ** 2 / m, prob.opts.stiffness_log_sigma ** 2
 
 
-def _centre_compliance(state: _State, prob: _Problem) -> float:
+def _centre_compliance(state: _State, prob: ProbedProblem) -> float:
     """c0 for the next pass: the picks' median c_j (in logs), shrunk towards the
     config's 1/k by its prior (precision-weighted in logs: the median's variance is
     1.2533² s²/m, s the robust spread of ln c_j), within pedloc's plausible
@@ -240,7 +241,7 @@ def _centre_compliance(state: _State, prob: _Problem) -> float:
     return float(min(max(math.exp(centre), 1.0 / hi), 1.0 / lo))
 
 
-def _spreads(state: _State, prob: _Problem) -> tuple[float, float, float]:
+def _spreads(state: _State, prob: ProbedProblem) -> tuple[float, float, float]:
     """The spreads of l_j (m), ln c_j and δ_j (m, per axis) about their centres in θ,
     those of l and c pooled with the config's own (the fused priors it sets)."""
     x, theta, var = state.x, state.theta, state.hinv_diag
@@ -274,7 +275,7 @@ class _State:
     steps: int
 
 
-class _Problem:
+class ProbedProblem:
     """The probed picks as the fused method sees them, with their probes and θ's priors."""
 
     def __init__(self, windows: list[Window], probes_w: Array, config: Config,
@@ -329,8 +330,8 @@ def _robust_weights(x: Array, probe: Array, sigma: float, c: float) -> Array:
     return np.asarray(1.0 / np.sqrt(1.0 + q2 / (c * c)))
 
 
-def _rest_from_calibrated_centre(prob: _Problem, x: Array, theta: Array, normal: Array,
-                                 grad: Array, h_xt: Array, h_tt: Array, g_t: Array) -> None:
+def rest_from_calibrated_centre(prob: ProbedProblem, x: Array, theta: Array, normal: Array,
+                                grad: Array, h_xt: Array, h_tt: Array, g_t: Array) -> None:
     r"""Measure each pick's rest block from the calibrated fruit centre, in place.
 
     The fused method measures the rest length from the nominal centre r_a0 (the origin),
@@ -367,7 +368,7 @@ def _rest_from_calibrated_centre(prob: _Problem, x: Array, theta: Array, normal:
     g_t[:, Theta.fruit] += w[:, None] * jt * r1[:, None]
 
 
-def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, float, float],
+def _solve_pass(prob: ProbedProblem, x: Array, theta: Array, spreads: tuple[float, float, float],
                 weights: Array) -> _State:
     """Gauss–Newton steps with the picks eliminated (see the module's text)."""
     ctx, pieces, opts = prob.ctx, prob.pieces, prob.opts
@@ -406,7 +407,7 @@ def _solve_pass(prob: _Problem, x: Array, theta: Array, spreads: tuple[float, fl
         h_tt[:, Theta.torque_block, Theta.torque_block] = w_t[:, None, None] * pieces.jb_jb
         g_t[:, Theta.torque_block] = w_t[:, None] * (pieces.gradient_b(x, b)
                                                      - pieces.eiv_b(x, b))
-        _rest_from_calibrated_centre(prob, x, theta, normal, grad, h_xt, h_tt, g_t)
+        rest_from_calibrated_centre(prob, x, theta, normal, grad, h_xt, h_tt, g_t)
         # eliminate the picks: H_jj^-1 [g_j, H_jθ]
         sol = solve(normal, np.concatenate((grad[:, :, None], h_xt), axis=2))
         hinv_g, hinv_h = sol[:, :, 0], sol[:, :, 1:]
@@ -469,8 +470,8 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     if m < opts.min_picks:
         raise ConfigError(f"calibrate: {m} probed pick(s) could be windowed, need at least "
                           f"{opts.min_picks}")
-    prob = _Problem(list(windows), np.asarray(probes_w, dtype=float).reshape(m, 3), config,
-                    opts)
+    prob = ProbedProblem(list(windows), np.asarray(probes_w, dtype=float).reshape(m, 3), config,
+                         opts)
     theta = np.zeros(N_THETA)
     theta[Theta.rest_length] = config.model.rest_length
     theta[Theta.compliance] = 1.0 / config.model.stiffness
