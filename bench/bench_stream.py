@@ -182,7 +182,8 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
     trials = ds.trials[:small] if small else ds.trials
     runs: list[PickRun] = []
     joint_costs: list[tuple[float, float, float]] = []
-    stops: dict[float, list[tuple[float, float, bool, bool, bool]]] = {r: [] for r in RADII_CM}
+    stops: dict[float, list[tuple[float, float, bool, bool, bool, bool]]] = {
+        r: [] for r in RADII_CM}
     paper = pedloc.get_method("paper")
     sign = cfg.signal.force_sign
     for trial in trials:
@@ -227,7 +228,8 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
             stop_s = est.window.end_s - est.window.start_s
             covered = est.radius95_cm is not None and err <= est.radius95_cm
             stops[radius].append((stop_s, err, covered, sloc.stopped,
-                                  _first_below_covers(events, radius, r_o)))
+                                  _first_below_covers(events, radius, r_o),
+                                  trial.outcome == "success"))
     return {"runs": runs, "joints": joint_costs, "stops": stops}
 
 
@@ -271,13 +273,16 @@ def report(name: str, res: dict) -> list[tuple[str, bool, str]]:
     print(f"\none fit of the final window {fit * 1e3:.3f} ms (median); final latency "
           f"{latency * 1e3:.3f} ms (median); streamed final vs batch: at most {gap_mm:.2e} mm\n")
     t5 = np.array([r.threshold_s - r.pull_start_s for r in runs])
+    held5 = np.array([r.outcome == "success" for r in runs])
     fused5 = np.array([r.error_cm for r in runs])
     paper5 = np.array([r.paper_error_cm for r in runs])
-    print("| stop | stopped early | median stop time (s) | x time to 5 N | median error (cm) "
-          "| coverage at stop | coverage, first radius below R |")
-    print("|---|---|---|---|---|---|---|")
-    print(f"| fused at 5 N | - | {np.median(t5):.3f} | 1.00 | {np.median(fused5):.2f} | - | - |")
-    print(f"| paper at 5 N | - | {np.median(t5):.3f} | 1.00 | {np.median(paper5):.2f} | - | - |")
+    paper_held = float(np.median(paper5[held5]))
+    print("| stop | stopped early | median stop time (s) | x time to 5 N | median error, held "
+          "(cm) | median error, all (cm) | coverage at stop | coverage, first radius below R |")
+    print("|---|---|---|---|---|---|---|---|")
+    for label, errs in (("fused", fused5), ("paper", paper5)):
+        print(f"| {label} at 5 N | - | {np.median(t5):.3f} | 1.00 | "
+              f"{np.median(errs[held5]):.2f} | {np.median(errs):.2f} | - | - |")
     checks = [
         ("amortised pose push <= 1/20 fit", float(np.median(amort)) <= fit / 20,
          f"{np.median(amort) * 1e6:.1f} µs vs {fit / 20 * 1e6:.1f} µs"),
@@ -291,14 +296,14 @@ def report(name: str, res: dict) -> list[tuple[str, bool, str]]:
         a = np.array(rows, dtype=float)
         ratio = float(np.median(a[:, 0]) / np.median(t5))
         cov = float(a[:, 2].mean())
-        err = float(np.median(a[:, 1]))
+        err = float(np.median(a[a[:, 5] > 0, 1]))
         print(f"| R = {radius:g} cm | {a[:, 3].mean():.0%} | {np.median(a[:, 0]):.3f} | {ratio:.2f} "
-              f"| {err:.2f} | {cov:.1%} | {a[:, 4].mean():.1%} |")
+              f"| {err:.2f} | {np.median(a[:, 1]):.2f} | {cov:.1%} | {a[:, 4].mean():.1%} |")
         if radius == 2.0:
             checks += [
                 ("R=2: stop time <= 0.55x time to 5 N", ratio <= 0.55, f"{ratio:.2f}x"),
-                ("R=2: held error <= paper's at 5 N", err <= float(np.median(paper5)),
-                 f"{err:.2f} vs {np.median(paper5):.2f} cm"),
+                ("R=2: held error <= paper's at 5 N", err <= paper_held,
+                 f"{err:.2f} vs {paper_held:.2f} cm"),
                 ("R=2: coverage at stop >= 90 %", cov >= 0.9, f"{cov:.1%}"),
             ]
     return checks
