@@ -31,7 +31,7 @@ Run::
     python bench/bench_methods.py [MUJOCO_ORCHARD] [--out DIR] [--methods paper,fused] [--small N]
 
 ``MUJOCO_ORCHARD`` is the folder of the validation set simulated with another physics
-engine (e.g. ``../shared/data/mujoco_orchard``): its row is skipped with a note when the
+engine (e.g. ``PATH/TO/mujoco_orchard``): its row is skipped with a note when the
 path is not given or absent. It is only ever measured, never tuned on.
 """
 

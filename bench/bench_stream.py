@@ -3,7 +3,7 @@
 For the reference dataset (``pedloc simulate`` defaults, seed 0: 70 held + 35 failed
 grasps, simulated here twice, as pose CSV and as joint CSV), the ``orchard`` preset
 (``pedloc simulate --preset orchard``, seed 0: every real-tree effect of PHYSICS.md) and
-any dataset given as a path (e.g. ``../shared/data/mujoco_orchard``; skipped with a note
+any dataset given as a path (e.g. ``PATH/TO/mujoco_orchard``; skipped with a note
 when absent), every pick
 is pushed sample by sample through :class:`pedloc.StreamingLocalizer` (fused method, 20 Hz
 running estimates) and this one run prints:
