@@ -5,8 +5,9 @@ a moment the data chose: of many looks, a radius that noise or a passing agreeme
 model's parts made small is the likelier to stop the pull, so the coverage of r_O by that
 radius at the stop is optimistic. On ``pedloc simulate --preset orchard`` (seed 0, 105
 picks, fused method, 20 Hz running estimates), stopping on the first radius below
-R = 6 cm covered the true r_O at 61 % of the stops, though the same method's radius at
-the threshold covers 95 %.
+R = 6 cm held the true r_O for 59 % of the picks (at their stop, or the threshold for
+those that never stopped), though the same method's radius at the threshold holds it
+for 90 %.
 
 :class:`StopRule` asks for more than one look and reports a radius that holds for all of
 them: with the last :data:`STOP_CONSECUTIVE` running estimates :math:`x_j` (radii
@@ -18,10 +19,10 @@ newest :math:`x_i` is
 the smallest sphere about :math:`x_i` that holds each of their 95 % spheres, and the pull
 stops when it is below R. An estimate that still moves by about its own radius between
 looks (a window not yet long enough to pin r_O down) cannot stop the pull; one that has
-settled pays only its own radius. On the same orchard picks the covered stops rose from
-76 % (two radii in a row below R, at R = 6 cm) to 87 % (this rule), 92 % of all picks at
-their stop or threshold; on the reference picks (``pedloc simulate``, seed 0) every stop
-stayed covered (``bench/bench_stream.py`` measures it).
+settled pays only its own radius. On the same orchard picks at R = 6 cm this rule's
+radius holds r_O for 89.5 % of the picks at their stop or threshold; on the reference
+picks (``pedloc simulate``, seed 0) for all of them (``bench/bench_stream.py`` measures
+both rules).
 """
 
 from __future__ import annotations
