@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pedloc.solvers.fused.arrays import eigvalsh, solve
+from pedloc.solvers.fused.arrays import eigh, eigvalsh, solve
 
 
 def _spd(rng: np.random.Generator, m: int, k: int) -> np.ndarray:
@@ -41,3 +41,15 @@ def test_eigenvalues_direct_and_batched_agree() -> None:
     a = _spd(rng, 8, 3)
     np.testing.assert_allclose(eigvalsh(a[:2]), np.linalg.eigvalsh(a[:2]), rtol=1e-12)
     np.testing.assert_allclose(eigvalsh(a), np.linalg.eigvalsh(a), rtol=1e-12)
+
+
+def test_eigen_decompositions_direct_and_batched_agree() -> None:
+    rng = np.random.default_rng(3)
+    a = _spd(rng, 8, 3)
+    for stack in (a[:2], a):
+        vals, vecs = eigh(stack)
+        np.testing.assert_allclose(vals, np.linalg.eigvalsh(stack), rtol=1e-12)
+        # A V = V diag(w), V orthonormal
+        np.testing.assert_allclose(stack @ vecs, vecs * vals[:, None, :], atol=1e-12)
+        np.testing.assert_allclose(vecs.transpose(0, 2, 1) @ vecs,
+                                   np.broadcast_to(np.eye(3), stack.shape), atol=1e-12)

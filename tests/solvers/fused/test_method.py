@@ -15,7 +15,7 @@ from pedloc.solvers import METHODS, CheckedMethod, Estimate, FusedOptions
 from pedloc.solvers.fused import CHI2_3_95, chi2_3_cdf
 from pedloc.solvers.fused.signal import flatten
 from pedloc.solvers.fused.spring import paper_mse, paper_terms
-from pedloc.solvers.fused.uncertainty import widen
+from pedloc.solvers.fused.uncertainty import psd_sandwich, widen
 
 from ..synthetic import R_O, STEM, make_window, stem_direction
 
@@ -297,3 +297,41 @@ def test_only_the_excess_disagreement_widens_the_covariance() -> None:
                                                + share * np.diag([1.0, 0.0, 0.0])))
     assert abs(inflate - 10.0) < 1e-2
     assert abs(share - 0.9) < 1e-3
+
+
+def test_the_cross_term_only_adds_variance() -> None:
+    """By hand: Sigma_0 = diag(4, 1, 1), K = diag(-8, 1, 0) whitens to X = diag(-2, 1, 0);
+    its negative eigenvalue is dropped, so Sigma = diag(4, 2, 1) (Sigma_0 + K would have
+    a variance of -4). A K that only adds variance is kept whole, in any orientation."""
+    base = np.diag([4.0, 1.0, 1.0])[None]
+    np.testing.assert_allclose(psd_sandwich(base, np.diag([-8.0, 1.0, 0.0])[None])[0],
+                               np.diag([4.0, 2.0, 1.0]), atol=1e-12)
+    rng = np.random.default_rng(4)
+    a, b = rng.normal(size=(2, 5, 3, 3))
+    base, cross = a @ a.transpose(0, 2, 1) + np.eye(3), b @ b.transpose(0, 2, 1)
+    np.testing.assert_allclose(psd_sandwich(base, cross), base + cross, atol=1e-12)
+    # an indefinite K: the result is Sigma_0 plus a positive semi-definite term
+    mixed = cross - 3.0 * np.eye(3)
+    out = psd_sandwich(base, mixed)
+    assert np.linalg.eigvalsh(out - base).min() >= -1e-12
+    assert np.linalg.eigvalsh(base + mixed).min() < 0 < np.linalg.eigvalsh(out).min()
+
+
+def test_covariance_is_positive_definite_on_real_tree_picks(tmp_path) -> None:
+    """Orchard-preset picks (seed 2) on which the sandwich with the whole cross term had a
+    negative variance: every reported covariance is positive definite, never below the
+    fit's H^-1 in any direction, and the widened one holds it."""
+    from pedloc.api import localize_many, trial_inputs, trial_window
+    from pedloc.io import read_dataset
+    from pedloc.simulate import simulate_dataset
+    from pedloc.simulate.params import preset_params
+
+    simulate_dataset(tmp_path / "orchard", n_success=4, n_failed=2, seed=2,
+                     params=preset_params("orchard"), progress=False)
+    ds = read_dataset(tmp_path / "orchard")
+    inputs = [(trial_window(pick, ds.config, trial), stem)
+              for trial in ds.trials for pick, stem in [trial_inputs(ds, trial)]]
+    for est in localize_many([w for w, _ in inputs], [s for _, s in inputs]):
+        cov = _covariance(est)
+        assert np.linalg.eigvalsh(cov).min() > 0
+        assert np.linalg.eigvalsh(est.details["covariance_widened_w"] - cov).min() >= -1e-15

@@ -17,7 +17,7 @@ from scipy.linalg import lapack
 
 from ..._typing import Array
 
-__all__ = ["TINY", "cross", "cross_rolled", "diagonal", "dot", "eigvalsh", "matvec",
+__all__ = ["TINY", "cross", "cross_rolled", "diagonal", "dot", "eigh", "eigvalsh", "matvec",
            "sigmoid", "solve", "vecdot"]
 
 #: Guards divisions and square roots against zero.
@@ -74,6 +74,19 @@ def eigvalsh(a: Array) -> Array:
         w, _, info = lapack.dsyevd(a[j], compute_v=0, lower=1)
         out[j] = w if info == 0 else np.nan
     return out
+
+
+def eigh(a: Array) -> tuple[Array, Array]:
+    """Eigenvalues (m, k), ascending, and eigenvectors (m, k, k), in columns, of stacked
+    symmetric matrices (m, k, k)."""
+    if a.shape[0] > 2 * _DIRECT_UP_TO:
+        w, v = np.linalg.eigh(a)
+        return np.asarray(w), np.asarray(v)
+    vals, vecs = np.empty(a.shape[:-1]), np.empty(a.shape)
+    for j in range(a.shape[0]):
+        w, v, info = lapack.dsyevd(a[j], compute_v=1, lower=1)
+        vals[j], vecs[j] = (w, v) if info == 0 else (np.nan, np.nan)
+    return vals, vecs
 
 
 def diagonal(a: Array) -> Array:

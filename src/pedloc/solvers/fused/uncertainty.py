@@ -10,6 +10,15 @@ share the force's noise (:math:`\sum_i \lambda_i[P_i; \phi_iP_i]`,
 counted as independent, the two would claim about half the variance they have). That is
 what noise, the priors and the nuisances leave, right when the model holds.
 
+:math:`C` is formed from the weights held at the start and its :math:`\lambda_i` change
+sign with the lever, so it is not bounded by the blocks' own information as a true
+cross-covariance is (Cauchy–Schwarz): on picks whose lines barely turn it can take away
+more variance than :math:`H^{-1}` has (up to three times, on the orchard preset's picks),
+and the sandwich is then indefinite. So only the part of it that *adds* variance is kept
+(:func:`psd_sandwich`): in the frame that whitens :math:`[H^{-1}]_{r_O}`, the cross term's
+negative eigenvalues are dropped. The covariance is then positive definite and never
+smaller than :math:`[H^{-1}]_{r_O}` in any direction.
+
 Where the model does not hold, the two independent parts (torque lines vs
 direction/magnitude: one linearised step from the last linearisation with only their
 blocks, plus the rest length and the priors) disagree beyond it, so ``radius95_cm`` and
@@ -49,14 +58,14 @@ from numpy.typing import NDArray
 from scipy.special import erf
 
 from ..._typing import Array
-from .arrays import TINY, diagonal, eigvalsh, solve, vecdot
+from .arrays import TINY, diagonal, eigh, eigvalsh, solve, vecdot
 from .context import Context
 from .gauss_newton import Step, normal_equations
 from .layout import N_PARAMS, R_O, REST, TORQUE
 from .options import FusedOptions
 
 __all__ = ["CHI2_2_95", "CHI2_3_95", "Uncertainty", "chi2_3_cdf", "direction_radius95_deg",
-           "uncertainty", "widen"]
+           "psd_sandwich", "uncertainty", "widen"]
 
 #: The chi-square(3) 95 % quantile.
 CHI2_3_95 = 7.814727903251178
@@ -109,6 +118,24 @@ class Uncertainty:
     converged: NDArray[np.bool_]   # (m,)
 
 
+def psd_sandwich(base: Array, cross: Array) -> Array:
+    r"""`base` + the variance-adding part of `cross` (both (m, 3, 3), symmetric): with
+    :math:`\Sigma_0 = U D U^T` (`base`) and :math:`B = U D^{1/2}`, the whitened cross term
+    :math:`X = B^{-1} K B^{-T}` keeps its nonnegative eigenvalues only,
+    :math:`\Sigma = B (I + X_+) B^T` (module docstring). Positive definite where `base`
+    is, and :math:`\succeq \Sigma_0`; equal to :math:`\Sigma_0 + K` where
+    :math:`K \succeq 0`."""
+    d, u = eigh(base)
+    root = u * np.sqrt(np.maximum(d, 0.0))[:, None, :]                  # B = U D^1/2
+    inv = u / np.sqrt(np.maximum(d, TINY))[:, None, :]                 # B^-T = U D^-1/2
+    x = inv.transpose(0, 2, 1) @ cross @ inv
+    mu, v = eigh(0.5 * (x + x.transpose(0, 2, 1)))
+    keep = (v * np.maximum(mu, 0.0)[:, None, :]) @ v.transpose(0, 2, 1)
+    keep[:, [0, 1, 2], [0, 1, 2]] += 1.0
+    out = root @ keep @ root.transpose(0, 2, 1)
+    return np.asarray(0.5 * (out + out.transpose(0, 2, 1)))
+
+
 def widen(cov: Array, diff: Array, maha: Array, share: float = 1.0) -> Array:
     r"""The covariance behind ``radius95_cm`` and ``quality``: the fit's `cov` (m, 3, 3)
     widened by the parts' disagreement `diff` (m, 3) beyond what their covariances
@@ -139,9 +166,10 @@ def uncertainty(ctx: Context, step: Step, opts: FusedOptions) -> Uncertainty:
     # H^-1 (H + C + C^T) H^-1 with their scores' cross-covariance C = T' C_TD E_z
     cross = (ctx.torque_map.transpose(0, 2, 1) @ ctx.score_cross @ lin.stem_map[:, :3]) * (
         use[0] * use[1] / np.sqrt(scales[:, 0] * scales[:, 1]))[:, None, None]
-    # Sigma = [H^-1]_rO + [H^-1]' (C + C') [H^-1]
-    sandwich = h_ro[:, R_O] + h_ro.transpose(0, 2, 1) @ (cross + cross.transpose(0, 2, 1)) @ h_ro
-    cov = 0.5 * (sandwich + sandwich.transpose(0, 2, 1))
+    # Sigma = [H^-1]_rO + [H^-1]' (C + C') [H^-1], the cross term's variance-adding part
+    base = h_ro[:, R_O]
+    cov = psd_sandwich(0.5 * (base + base.transpose(0, 2, 1)),
+                       h_ro.transpose(0, 2, 1) @ (cross + cross.transpose(0, 2, 1)) @ h_ro)
 
     # ---- parts: one linearised step from the last linearisation with only their blocks --
     # (torque + rest + priors; direction + magnitude + rest + priors)
