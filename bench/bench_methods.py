@@ -16,7 +16,8 @@ be read — it fits every method and prints:
 * median localisation error (cm) and orientation error (degrees) per outcome, and the
   largest localisation error;
 * the share of picks whose true r_O lies inside ``radius95_cm`` of the estimate, per
-  outcome (``cov``; 0.95 is honest);
+  outcome (``cov``; 0.95 is honest), and whose true stem direction (probe − r_a0) lies
+  inside the ``direction_radius95_deg`` cone about the estimated one (``dir``);
 * how well ``quality`` separates good estimates from bad ones, as ROC AUCs (Mann–Whitney
   form, written with numpy) over all picks: bad is an error over 5 cm (what ``quality``
   rates) and over 2 cm (nan where one class is empty);
@@ -168,6 +169,7 @@ class Row:
     auc2: float
     skipped: int
     inside95: dict[str, float]  # share of picks within radius95_cm, per outcome
+    cone95: dict[str, float]    # share of picks whose stem direction is inside its 95 % cone
 
 
 def bench(name: str, root: Path, methods: list[str], threshold_n: float | None = None
@@ -200,6 +202,8 @@ def bench(name: str, root: Path, methods: list[str], threshold_n: float | None =
         quality = np.array([np.nan if e.quality is None else e.quality for e in batch])
         rated = np.isfinite(quality).all()
         radius = np.array([np.nan if e.radius95_cm is None else e.radius95_cm for e in batch])
+        cone = np.array([np.nan if e.direction_radius95_deg is None else e.direction_radius95_deg
+                         for e in batch])
         rows.append(Row(
             dataset=name, method=method, n=len(windows),
             single_med_s=float(np.median(single)), single_p99_s=float(np.percentile(single, 99)),
@@ -213,7 +217,10 @@ def bench(name: str, root: Path, methods: list[str], threshold_n: float | None =
             auc2=auc(quality, loc <= 2.0) if rated else float("nan"), skipped=skipped,
             inside95={o: float(np.mean(loc[outcomes == o] <= radius[outcomes == o]))
                       if np.isfinite(radius).all() else float("nan")
-                      for o in OUTCOMES if (outcomes == o).any()}))
+                      for o in OUTCOMES if (outcomes == o).any()},
+            cone95={o: float(np.mean(ang[outcomes == o] <= cone[outcomes == o]))
+                    if np.isfinite(cone).all() else float("nan")
+                    for o in OUTCOMES if (outcomes == o).any()}))
     return rows
 
 
@@ -228,6 +235,7 @@ def fmt(row: Row, paper: Row | None) -> str:
             f"{row.batch_s * 1e3:8.3f} {1.0 / row.batch_s:8.0f} {speedup:6.0f}   "
             f"{cells[0]}   {cells[1]}  {row.max_loc_cm:6.2f} {row.over5:3d} "
             f"{row.inside95.get('success', np.nan):5.2f} {row.inside95.get('failed', np.nan):5.2f} "
+            f"{row.cone95.get('success', np.nan):5.2f} {row.cone95.get('failed', np.nan):5.2f} "
             f"{row.auc5:5.2f} {row.auc2:5.2f}"
             + (f"  ({row.skipped} unreadable)" if row.skipped else ""))
 
@@ -349,7 +357,8 @@ def main(argv: list[str] | None = None) -> int:
     header = (f"{'dataset':27s} {'method':6s} {'n':>4s} {'1-med ms':>8s} {'1-p99 ms':>8s} "
               f"{'batch ms':>8s} {'picks/s':>8s} {'xpaper':>6s}   "
               f"{'success: cm   deg':>17s}   {'failed: cm    deg':>17s}  {'max cm':>6s} "
-              f"{'>5':>3s} {'cov-s':>5s} {'cov-f':>5s} {'AUC5':>5s} {'AUC2':>5s}")
+              f"{'>5':>3s} {'cov-s':>5s} {'cov-f':>5s} {'dir-s':>5s} {'dir-f':>5s} {'AUC5':>5s} "
+              f"{'AUC2':>5s}")
     print(f"datasets in {out}")
     print(header)
     print("-" * len(header))
@@ -363,7 +372,8 @@ def main(argv: list[str] | None = None) -> int:
     print("columns: single-pick fit time (median, p99), per pick in one batch, picks/s in a "
           "batch, the paper's time per pick over that; median localisation (cm) and "
           "orientation (deg) error per outcome; the largest localisation error; picks over "
-          "5 cm; share of held (cov-s) and failed (cov-f) picks within radius95_cm; ROC AUC "
+          "5 cm; share of held (cov-s) and failed (cov-f) picks within radius95_cm, and whose "
+          "stem direction lies within direction_radius95_deg (dir-s, dir-f); ROC AUC "
           "of quality over all picks for error <= 5 cm and <= 2 cm (Mann-Whitney)")
     if "paper" in methods and "fused" in methods:
         print("targets (fused against paper, this run):")
