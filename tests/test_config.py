@@ -53,3 +53,17 @@ def test_unknown_key_warns(tmp_path):
     path.write_text(DATASET_TOML + "stifness = 3\n")
     with pytest.warns(UserWarning, match=r"\[robot\] stifness: unknown key"):
         read_config(path)
+
+
+def test_calibration_spread_of_the_stem_end_is_a_fused_prior():
+    """``[calibration] fruit_offset_sigma_m`` sets the fused method's prior on the stem
+    end's offset, and is range-checked like the other spreads."""
+    from pedloc.config import config_from_mapping
+
+    model = {"stiffness": 632.0, "rest_length": 0.08, "fruit_in_sensor": [0.0, 0.0, 0.12]}
+    cfg = config_from_mapping({"model": model, "calibration": {"fruit_offset_sigma_m": 0.027}})
+    assert cfg.calibration.fused_options() == {"fruit_offset_sigma_m": 0.027}
+    with pytest.raises(ConfigError, match=r"d.toml: \[calibration\] fruit_offset_sigma_m: "
+                                          r"expected a number from 0 to 0.1 m"):
+        config_from_mapping({"model": model, "calibration": {"fruit_offset_sigma_m": 0.5}},
+                            source="d.toml")

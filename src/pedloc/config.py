@@ -149,11 +149,17 @@ class CalibrationConfig:
     stiffness_rel_sigma : float or None
         The relative spread of k from pick to pick about ``[model] stiffness``: the fused
         method's ``FusedOptions.stiffness_rel_sigma``.
+    fruit_offset_sigma_m : float or None
+        The spread, per axis and m, of the stem's fruit end about ``[model]
+        fruit_in_sensor`` from pick to pick: the grasp's scatter and where the stem leaves
+        the fruit (a few mm on a lab proxy, centimetres on fruit hanging from short stems):
+        the fused method's ``FusedOptions.fruit_offset_sigma_m``.
     """
 
     wrench_correction: tuple[float, ...] | None = None
     rest_length_sigma_m: float | None = None
     stiffness_rel_sigma: float | None = None
+    fruit_offset_sigma_m: float | None = None
 
     @property
     def correction_matrix(self) -> Any:
@@ -171,6 +177,8 @@ class CalibrationConfig:
             out["rest_length_sigma_m"] = self.rest_length_sigma_m
         if self.stiffness_rel_sigma is not None:
             out["stiffness_rel_sigma"] = self.stiffness_rel_sigma
+        if self.fruit_offset_sigma_m is not None:
+            out["fruit_offset_sigma_m"] = self.fruit_offset_sigma_m
         return out
 
 
@@ -292,7 +300,8 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
             return _vector(where, value, 6)
         case ("calibration", "wrench_correction"):
             return _wrench_correction(where, value)
-        case ("calibration", "rest_length_sigma_m") | ("calibration", "stiffness_rel_sigma"):
+        case (("calibration", "rest_length_sigma_m") | ("calibration", "stiffness_rel_sigma")
+              | ("calibration", "fruit_offset_sigma_m")):
             return check_in_range(where, key, value)
         case ("ros", _):
             if not isinstance(value, str) or not value:

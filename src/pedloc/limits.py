@@ -16,6 +16,8 @@ force_range_n          1 – 1e5 N             a wrist F/T sensor's rated force 
 torque_range_nm        0.01 – 1e4 N m        its rated torque range
 rest_length_sigma_m    0 – 0.1 m             l's spread over an orchard: [calibration]
 stiffness_rel_sigma    0 – 2                 k's relative spread: [calibration]
+fruit_offset_sigma_m   0 – 0.1 m             the stem end's spread about the fruit
+                                             centre, per axis: [calibration]
 wrench_correction      each entry within     a sensor calibration off by more than
                        0.5 of the identity   50 % is a broken sensor, not cross-talk
 =====================  ====================  ==========================================
@@ -55,6 +57,7 @@ FORCE_RANGE_N = (1.0, 1e5)
 TORQUE_RANGE_NM = (0.01, 1e4)
 REST_LENGTH_SIGMA_M = (0.0, 0.1)
 STIFFNESS_REL_SIGMA = (0.0, 2.0)
+FRUIT_OFFSET_SIGMA_M = (0.0, 0.1)
 #: An entry of ``[calibration] wrench_correction`` lies at most this far from the identity's.
 WRENCH_CORRECTION_MAX_DEVIATION = 0.5
 #: The fruit centre lies at most this far from {S}'s origin, m.
@@ -71,6 +74,7 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "torque_range_nm": (*TORQUE_RANGE_NM, "N m"),
     "rest_length_sigma_m": (*REST_LENGTH_SIGMA_M, "m"),
     "stiffness_rel_sigma": (*STIFFNESS_REL_SIGMA, ""),
+    "fruit_offset_sigma_m": (*FRUIT_OFFSET_SIGMA_M, "m"),
 }
 
 
