@@ -385,6 +385,30 @@ def test_calibrate_writes_a_complete_config_that_fit_reads(
     assert main(["calibrate", str(known_errors), "--out", str(out)]) == 0
 
 
+def test_the_stem_ends_spread_is_learnt_and_becomes_the_fused_prior(
+        tmp_path: Path, calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    """Where the stem leaves the fruit on the centre line (the exact model), the spread of
+    its end about the calibrated centre comes out well below the fused method's 12 mm
+    default; where it leaves a cavity 15-47 degrees off the fruit's axis, from a 35-40 mm
+    fruit on a 15-40 mm stem (the orchard's geometry: the stem's line passes centimetres
+    from the centre), well above it. Either is written to [calibration] and read back as
+    the fused prior."""
+    default = FusedOptions().fruit_offset_sigma_m
+    on_line = calibrated[0].fruit_offset_sigma_m
+    assert on_line < 0.6 * default
+    root = tmp_path / "off_line"
+    simulate_dataset(root, n_success=14, n_failed=0, seed=3, progress=False,
+                     params=_quiet_params(stem_at_surface=True, cavity_angle_deg=(15.0, 47.0),
+                                          stem_length_m=(0.015, 0.04),
+                                          fruit_radius_m=(0.035, 0.04)))
+    cal, _ = calibrate_dataset(read_dataset(root))
+    assert cal.fruit_offset_sigma_m > 1.5 * default
+    out = tmp_path / "calibrated.toml"
+    assert main(["calibrate", str(root), "--out", str(out)]) == 0
+    assert read_config(out).calibration.fused_options()["fruit_offset_sigma_m"] == (
+        pytest.approx(cal.fruit_offset_sigma_m, rel=1e-5))
+
+
 def test_calibrate_refuses_a_file_it_did_not_write(tmp_path: Path, known_errors: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "mine.toml"

@@ -132,6 +132,10 @@ class Calibration:
         config's, and `rest_length_se` in quadrature) and its standard error, m.
     stiffness_rel_sigma, stiffness_rel_sigma_se : float
         The same of k, relative.
+    fruit_offset_sigma_m, fruit_offset_sigma_se : float
+        The same of the stem end's offset δ about the calibrated fruit centre, per axis,
+        m: the grasp's scatter and where the stem leaves the fruit (the fused prior's
+        ``fruit_offset_sigma_m``).
     picks : tuple of str
         The picks it was fitted to.
     weights : ndarray, shape (m,)
@@ -160,6 +164,8 @@ class Calibration:
     rest_length_sigma_se: float
     stiffness_rel_sigma: float
     stiffness_rel_sigma_se: float
+    fruit_offset_sigma_m: float
+    fruit_offset_sigma_se: float
     picks: tuple[str, ...]
     weights: Array
     probe_offset_m: Array
@@ -185,16 +191,18 @@ class Calibration:
         cal = replace(config.calibration,
                       wrench_correction=tuple(float(v) for v in self.wrench_correction.ravel()),
                       rest_length_sigma_m=float(self.rest_length_sigma_m),
-                      stiffness_rel_sigma=float(self.stiffness_rel_sigma))
+                      stiffness_rel_sigma=float(self.stiffness_rel_sigma),
+                      fruit_offset_sigma_m=float(self.fruit_offset_sigma_m))
         return replace(config, model=model, calibration=cal)
 
 
 #: The σ of the picks' l_j (m) and relative c_j about l0 and c0 in the first pass:
 #: broad, so that each pick's own values come from its data.
 _BROAD_SPREADS = (0.02, 0.5)
-#: Lowest and highest spreads of l (m) and of ln k.
-_SPREAD_FLOORS = (1e-3, 0.02)
-_SPREAD_CEILINGS = (0.05, 1.0)
+#: Lowest and highest spreads of l (m), of ln k and of δ (m, per axis: the stem's end is
+#: on the fruit, whose radius is at most about 5 cm).
+_SPREAD_FLOORS = (1e-3, 0.02, 1e-3)
+_SPREAD_CEILINGS = (0.05, 1.0, 0.05)
 #: A step is the last when θ moved by less than this in its own standard deviations
 #: (squared, summed) and every r_O by less than _STEP_TOL_M.
 _THETA_TOL = 1e-4
@@ -243,7 +251,7 @@ def _centre_compliance(state: _State, prob: ProbedProblem) -> float:
 
 def _spreads(state: _State, prob: ProbedProblem) -> tuple[float, float, float]:
     """The spreads of l_j (m), ln c_j and δ_j (m, per axis) about their centres in θ,
-    those of l and c pooled with the config's own (the fused priors it sets)."""
+    each pooled with the config's own (the fused priors it sets)."""
     x, theta, var = state.x, state.theta, state.hinv_diag
     c = np.maximum(x[:, COMPLIANCE], 1e-9)
     nu0 = prob.opts.spread_prior_picks
@@ -253,10 +261,11 @@ def _spreads(state: _State, prob: ProbedProblem) -> tuple[float, float, float]:
             _spread(np.log(c), math.log(float(theta[Theta.compliance])),
                     var[:, COMPLIANCE] / c**2, _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1],
                     (prob.fused.stiffness_rel_sigma, nu0)),
-            # the fused method's own σ of δ at most: its prior also carries the stem's
-            # exit off the centre
+            # δ_j: the grasp's scatter and where the stem leaves the fruit, about the
+            # calibrated centre (a lab proxy's few mm, centimetres on hanging fruit)
             _spread(x[:, FRUIT_OFFSET], theta[Theta.fruit][None, :], var[:, FRUIT_OFFSET],
-                    _SPREAD_FLOORS[0], prob.fused.fruit_offset_sigma_m))
+                    _SPREAD_FLOORS[2], _SPREAD_CEILINGS[2],
+                    (prob.fused.fruit_offset_sigma_m, nu0)))
 
 
 #: Passes after the first at most, and the relative change of the spreads that ends them.
@@ -494,7 +503,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
             break
     final = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
     steps_taken += final.steps
-    sigma_l, sigma_k, _ = spreads
+    sigma_l, sigma_k, sigma_d = spreads
     # c0's standard error: the median's, 1.2533 sigma / sqrt(m) in logs, with its prior
     v_med, v_prior = _log_compliance_prior(prob, m, sigma_k)
     final.cov[Theta.compliance, Theta.compliance] = (
@@ -510,6 +519,8 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     sigma_l = min(math.hypot(sigma_l, float(se[Theta.rest_length])), _SPREAD_CEILINGS[0])
     sigma_k = min(math.hypot(sigma_k, float(se[Theta.compliance])
                              / float(final.theta[Theta.compliance])), _SPREAD_CEILINGS[1])
+    sigma_d = min(math.hypot(sigma_d, float(np.sqrt(np.mean(se[Theta.fruit] ** 2)))),
+                  _SPREAD_CEILINGS[2])
     theta = final.theta
     increment = np.eye(6)
     increment[3:, :3] = theta[Theta.torque_block].reshape(3, 3)
@@ -529,6 +540,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         stiffness=k0, stiffness_se=k0 * k0 * float(se[Theta.compliance]),
         rest_length_sigma_m=sigma_l, rest_length_sigma_se=sigma_l * spread_se,
         stiffness_rel_sigma=sigma_k, stiffness_rel_sigma_se=sigma_k * spread_se,
+        fruit_offset_sigma_m=sigma_d, fruit_offset_sigma_se=sigma_d * spread_se,
         picks=tuple(names), weights=final.weights,
         probe_offset_m=np.linalg.norm(final.x[:, R_O] - prob.probe, axis=1),
         scales=prob.block_weights, iterations=steps_taken,

@@ -94,6 +94,9 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
               f"pick, m; se {cal.rest_length_sigma_se * mm:.2g} mm (the fused prior's sigma)",
               f"stiffness_rel_sigma = {_num(cal.stiffness_rel_sigma)}  # relative spread of k "
               f"for a new pick; se {cal.stiffness_rel_sigma_se:.2g} (the fused prior's sigma)",
+              f"fruit_offset_sigma_m = {_num(cal.fruit_offset_sigma_m)}  # spread of the stem "
+              f"end about the fruit centre, per axis, m; se {cal.fruit_offset_sigma_se * mm:.2g} "
+              "mm (the fused prior's sigma)",
               "# (the picks' spreads pooled with the former ones, the nominal's se in quadrature)",
               ""]
     return "\n".join(lines)
@@ -113,6 +116,8 @@ def moved_table(config: Config, cal: Calibration) -> str:
                  cal.rest_length_sigma_m * 1e3, cal.rest_length_sigma_se * 1e3, "mm"))
     rows.append(("stiffness_rel_sigma", before.get("stiffness_rel_sigma", math.nan) * 100,
                  cal.stiffness_rel_sigma * 100, cal.stiffness_rel_sigma_se * 100, "%"))
+    rows.append(("fruit_offset_sigma", before.get("fruit_offset_sigma_m", math.nan) * 1e3,
+                 cal.fruit_offset_sigma_m * 1e3, cal.fruit_offset_sigma_se * 1e3, "mm"))
     c0 = config.calibration.correction_matrix
     names = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
     # the force-to-torque block, the one estimated (the rest of C is kept as it was)
