@@ -8,16 +8,18 @@ import numpy as np
 import pytest
 
 from pedloc.solvers import METHODS
-from pedloc.solvers.fused.uncertainty import CHI2_2_95, direction_radius95_deg
+from pedloc.solvers.fused.uncertainty import CHI2_3_95, direction_radius95_deg
 
 from ..synthetic import R_O, STEM, make_window
 
 
 def test_cone_by_hand() -> None:
-    # stem along x, 5 cm; only the across-x variances turn it: the larger is 4e-6 m^2
+    # stem along x, 5 cm; only the across-x variances turn it: the larger is 4e-6 m^2, and
+    # the cone holds the shadow of radius95's chi2_3 ellipsoid: atan(sqrt(7.81 * 4e-6) / 0.05)
     stem = np.array([[0.05, 0.0, 0.0]])
     cov = np.diag([9e-4, 4e-6, 1e-6])[None]
-    expected = math.degrees(math.atan(math.sqrt(CHI2_2_95 * 4e-6) / 0.05))
+    expected = math.degrees(math.atan(math.sqrt(CHI2_3_95 * 4e-6) / 0.05))
+    assert expected == pytest.approx(6.3803, abs=1e-3)
     assert direction_radius95_deg(stem, cov)[0] == pytest.approx(expected, rel=1e-9)
     # a rotated copy gives the same cone
     c, s = math.cos(0.7), math.sin(0.7)

@@ -64,13 +64,11 @@ from .gauss_newton import Step, normal_equations
 from .layout import N_PARAMS, R_O, REST, TORQUE
 from .options import FusedOptions
 
-__all__ = ["CHI2_2_95", "CHI2_3_95", "Uncertainty", "chi2_3_cdf", "direction_radius95_deg",
+__all__ = ["CHI2_3_95", "Uncertainty", "chi2_3_cdf", "direction_radius95_deg",
            "psd_sandwich", "uncertainty", "widen"]
 
 #: The chi-square(3) 95 % quantile.
 CHI2_3_95 = 7.814727903251178
-#: The chi-square(2) 95 % quantile, -2 ln 0.05.
-CHI2_2_95 = 5.991464547107979
 #: Width of the smooth max(D^2 / 3 - 1, 0) that inflates the covariance behind quality.
 _INFLATE_WIDTH = 0.25
 #: Regularisation of the parts' normal matrices (relative to their diagonal).
@@ -84,14 +82,19 @@ def direction_radius95_deg(stem: Array, covariance: Array) -> Array:
 
     Only the error across :math:`u` turns the direction: with
     :math:`P = I - uu^T`, the across part :math:`P\Sigma P` (rank 2) has largest
-    eigenvalue :math:`\lambda_\perp`, and, as for ``radius95_cm``, the 95 % cone's
-    half-angle is bounded by :math:`\arctan(\sqrt{\chi^2_2(0.95)\,\lambda_\perp}/|v|)`.
+    eigenvalue :math:`\lambda_\perp`, and the cone's half-angle is
+    :math:`\arctan(\sqrt{\chi^2_3(0.95)\,\lambda_\perp}/|v|)`: the cone that holds the
+    shadow, across the stem, of the same 95 % ellipsoid
+    :math:`e^T\Sigma^{-1}e \le \chi^2_3(0.95)` that ``radius95_cm`` bounds (the shadow of
+    that ellipsoid is :math:`e_\perp^T(P\Sigma P)^+e_\perp \le \chi^2_3(0.95)`), so an
+    r_O inside the one points inside the other. (With :math:`\chi^2_2`, the across error's
+    own 95 % ellipse, the cone held 69 % of the orchard preset's held picks.)
     """
     length = np.sqrt(vecdot(stem, stem))
     u = stem / np.maximum(length, TINY)[:, None]
     across = np.eye(3) - u[:, :, None] * u[:, None, :]
     lam = eigvalsh(across @ covariance @ across)[:, -1]
-    return np.asarray(np.degrees(np.arctan2(np.sqrt(CHI2_2_95 * np.maximum(lam, 0.0)),
+    return np.asarray(np.degrees(np.arctan2(np.sqrt(CHI2_3_95 * np.maximum(lam, 0.0)),
                                             length)))
 
 
