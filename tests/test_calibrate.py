@@ -183,6 +183,33 @@ def test_cross_talk_is_recovered_within_3_se(known_errors: Path,
     np.testing.assert_array_equal(cal.wrench_correction[:, 3:], np.eye(6)[:, 3:])
 
 
+def test_shrinkage_by_the_standard_errors_by_hand() -> None:
+    from pedloc.calibrate.fit import shrunk
+
+    se = np.array([1.0, 1.0, 2.0])
+    centre = np.array([1.0, 0.0, 0.0])
+    # z² = 3² + 4² + 0 = 25 in its own se: 1 - (3 - 2)/25 of the move is kept
+    np.testing.assert_allclose(shrunk(np.array([4.0, 4.0, 0.0]), centre, se),
+                               [1.0 + 3.0 * 0.96, 4.0 * 0.96, 0.0])
+    # z² = 0.25 + 0.25 < p - 2: the data cannot tell it from the centre
+    np.testing.assert_allclose(shrunk(np.array([1.5, 0.5, 0.0]), centre, se), centre)
+    # fewer than 3 entries: no shrinkage dominates the estimate itself
+    np.testing.assert_allclose(shrunk(np.array([0.1, 0.0]), centre[:2], se[:2]), [0.1, 0.0])
+
+
+def test_a_clean_sensor_is_left_at_the_identity_and_a_crossed_one_is_not(
+        tmp_path: Path, known_errors: Path) -> None:
+    # the reference physics has no cross-talk: the force-to-torque block the calibration
+    # estimates on it is noise about its model's error, and shrinks back to none; the
+    # known 1 % cross-talk stands far outside its noise and stays (within 3 se: above)
+    root = tmp_path / "clean"
+    simulate_dataset(root, n_success=8, n_failed=4, seed=2, progress=False)
+    cal, _ = calibrate_dataset(read_dataset(root))
+    np.testing.assert_allclose(cal.wrench_correction, np.eye(6), atol=1e-12)
+    crossed, _ = calibrate_dataset(read_dataset(known_errors))
+    assert np.abs(crossed.wrench_correction[3:, :3]).max() > 0.005
+
+
 def test_a_handful_of_clean_picks_keeps_the_config_within_its_prior(
         tmp_path: Path) -> None:
     # the reference physics (nothing systematic wrong: no cross-talk, the grasp where

@@ -61,7 +61,7 @@ from ..window import Window
 from .residuals import N_THETA, Theta, build, torque_pieces
 
 __all__ = ["Calibration", "CalibrationOptions", "ProbedProblem", "calibrate_windows",
-           "rest_from_calibrated_centre"]
+           "rest_from_calibrated_centre", "shrunk"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +98,9 @@ class CalibrationOptions:
         Gauss–Newton steps per pass at most.
     min_picks : int
         Fewer probed picks than this are refused.
+    shrink : bool
+        Shrink the force-to-torque block and the fruit's correction towards the config
+        by their own standard errors (:func:`shrunk`).
     """
 
     probe_sigma_m: float = 0.002
@@ -109,6 +112,7 @@ class CalibrationOptions:
     loss_scale: float = 2.5
     max_steps: int = 12
     min_picks: int = 3
+    shrink: bool = True
 
 
 @dataclass(frozen=True)
@@ -321,6 +325,22 @@ class ProbedProblem:
         return weight, mean, one_sided
 
 
+def shrunk(value: Array, centre: Array, se: Array) -> Array:
+    r"""`value` shrunk towards `centre` by its own standard errors `se`: the positive-part
+    James–Stein estimate :math:`c + \max(0, 1 - (p - 2)/z^2)\,(v - c)`, :math:`z^2` the
+    squared distance in standard errors and p the entries (below 3, `value` as it is).
+    An empirical-Bayes posterior mean: the entries' spread about the centre is estimated
+    from the entries themselves, so a block the data cannot tell from its centre goes
+    back to it and one far outside its noise stays (shrunk by about (p - 2)/z² of its
+    move)."""
+    p = value.size
+    if p < 3:
+        return value
+    d = value - centre
+    z2 = float(((d / np.maximum(se, 1e-300)) ** 2).sum())
+    return np.asarray(centre + max(0.0, 1.0 - (p - 2) / max(z2, 1e-300)) * d)
+
+
 def _robust_weights(x: Array, probe: Array, sigma: float, c: float) -> Array:
     """Soft-L1 weights of the probes' ties: the fitted r_O's distance from its probe in
     units of the picks' typical one (1.4826 MAD per axis, at least the probe's σ)."""
@@ -505,12 +525,16 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     has_prior = prob.theta_prior > 0
     var[has_prior] = np.minimum(var[has_prior], 1.0 / prob.theta_prior[has_prior])
     se = np.sqrt(np.maximum(var, 0.0))
+    theta = final.theta.copy()
+    if opts.shrink:
+        # empirical Bayes: a block its data cannot tell from the config goes back to it
+        for block in (Theta.torque_block, Theta.fruit):
+            theta[block] = shrunk(theta[block], prob.theta_centre[block], se[block])
     # the spreads written are a new pick's about the calibrated centres: the picks'
     # spread and the centre's own uncertainty, σ² + se²
     sigma_l = min(math.hypot(sigma_l, float(se[Theta.rest_length])), _SPREAD_CEILINGS[0])
     sigma_k = min(math.hypot(sigma_k, float(se[Theta.compliance])
-                             / float(final.theta[Theta.compliance])), _SPREAD_CEILINGS[1])
-    theta = final.theta
+                             / float(theta[Theta.compliance])), _SPREAD_CEILINGS[1])
     increment = np.eye(6)
     increment[3:, :3] = theta[Theta.torque_block].reshape(3, 3)
     correction_se = np.zeros((6, 6))
