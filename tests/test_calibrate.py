@@ -8,6 +8,7 @@ import dataclasses
 import json
 import tomllib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -188,13 +189,16 @@ def test_shrinkage_by_the_standard_errors_by_hand() -> None:
 
     se = np.array([1.0, 1.0, 2.0])
     centre = np.array([1.0, 0.0, 0.0])
-    # z² = 3² + 4² + 0 = 25 in its own se: 1 - (3 - 2)/25 of the move is kept
+    # z² = 3² + 4² + 0 = 25 in its own se, p = 3: 1 - 3/25 = 0.88 of the move is kept
     np.testing.assert_allclose(shrunk(np.array([4.0, 4.0, 0.0]), centre, se),
-                               [1.0 + 3.0 * 0.96, 4.0 * 0.96, 0.0])
-    # z² = 0.25 + 0.25 < p - 2: the data cannot tell it from the centre
-    np.testing.assert_allclose(shrunk(np.array([1.5, 0.5, 0.0]), centre, se), centre)
-    # fewer than 3 entries: no shrinkage dominates the estimate itself
-    np.testing.assert_allclose(shrunk(np.array([0.1, 0.0]), centre[:2], se[:2]), [0.1, 0.0])
+                               [1.0 + 3.0 * 0.88, 4.0 * 0.88, 0.0])
+    # z² = 0.25 + 0.25 + 1 < p: the data cannot tell it from the centre
+    np.testing.assert_allclose(shrunk(np.array([1.5, 0.5, 2.0]), centre, se), centre)
+    # one entry 4 se out: 1 - 1/16 of it kept; 0.9 se out: none
+    np.testing.assert_allclose(shrunk(np.array([0.08]), np.array([0.0]), np.array([0.02])),
+                               [0.08 * 15 / 16])
+    np.testing.assert_allclose(shrunk(np.array([0.018]), np.array([0.0]), np.array([0.02])),
+                               [0.0])
 
 
 def test_a_clean_sensor_is_left_at_the_identity_and_a_crossed_one_is_not(
@@ -222,11 +226,16 @@ def test_a_handful_of_clean_picks_keeps_the_config_within_its_prior(
     ds = read_dataset(root)
     opts = CalibrationOptions()
     cal, _ = calibrate_dataset(ds, options=opts)
-    # each prior loosened on its own (a MAP is monotone in its own penalty's weight; with
-    # l0 and the fruit's shift along the stems correlated, loosening several at once
-    # need not move each one farther)
-    free_l, _ = calibrate_dataset(ds, options=dataclasses.replace(opts, rest_length_sigma_m=10.0))
-    free_k, _ = calibrate_dataset(ds, options=dataclasses.replace(opts, stiffness_log_sigma=10.0))
+    # each prior loosened on its own, in the joint fit alone (a MAP is monotone in its own
+    # penalty's weight; with l0 and the fruit's shift along the stems correlated,
+    # loosening several at once need not move each one farther; the shrinkage and the
+    # nominal's refit on the free fits come after it)
+    joint = dataclasses.replace(opts, shrink=False, refine_nominal=False)
+    tied, _ = calibrate_dataset(ds, options=joint)
+    free_l, _ = calibrate_dataset(ds, options=dataclasses.replace(joint,
+                                                                  rest_length_sigma_m=10.0))
+    free_k, _ = calibrate_dataset(ds, options=dataclasses.replace(joint,
+                                                                  stiffness_log_sigma=10.0))
     model_cfg = ds.config.model
     # each value inside its prior's 95 % range about the config (k too, though the
     # reference chain's effective k is below the config's 632 N/m: the branch's
@@ -241,9 +250,9 @@ def test_a_handful_of_clean_picks_keeps_the_config_within_its_prior(
     assert np.all(np.abs(cal.wrench_correction[3:, :3]) < 2 * opts.correction_sigma)
     assert np.all(cal.wrench_correction_se[3:, :3] <= opts.correction_sigma)
     # the prior pulls: the nominal k and l no farther from the config than without it
-    assert (abs(np.log(cal.stiffness / model_cfg.stiffness))
+    assert (abs(np.log(tied.stiffness / model_cfg.stiffness))
             <= abs(np.log(free_k.stiffness / model_cfg.stiffness)) + 1e-9)
-    assert (abs(cal.rest_length - model_cfg.rest_length)
+    assert (abs(tied.rest_length - model_cfg.rest_length)
             <= abs(free_l.rest_length - model_cfg.rest_length) + 1e-6)
     # the written spreads are pooled with the config's own (4 picks' worth against 6):
     # at least sqrt(4/10) of the fused method's 1 cm and 15 %, whatever 6 picks showed
@@ -280,6 +289,50 @@ def test_the_correction_regressors_are_the_correction_applied_to_the_recording(
     assert np.abs(change).max() > 1e-3                  # B moves the torque measurably
     np.testing.assert_allclose(predicted, ctx_b.bins.torque, atol=1e-6 * np.abs(change).max()
                                + 1e-9)
+
+
+def test_the_nominals_refit_sees_the_windows_and_the_fit_the_calibrated_config_makes(
+        known_errors: Path) -> None:
+    # corrected_window is the window the calibrated config cuts (fruit_in_sensor moved by
+    # Δa, the force-to-torque block B added to C), and free_fits is the fused method's own
+    # batch fit of those windows under the calibrated l0, k0 and spreads
+    from pedloc.api import localize_many, stem_for
+    from pedloc.calibrate.predict import corrected_window, free_fits
+    from pedloc.solvers.fused import FusedOptions
+
+    ds = read_dataset(known_errors)
+    shift = np.array([0.002, -0.003, 0.004])
+    b = np.array([[0.0, 0.02, -0.01], [-0.015, 0.0, 0.03], [0.01, -0.02, 0.005]])
+    c = np.eye(6)
+    c[3:, :3] = b
+    model_cfg = ds.config.model
+    calibrated_cfg = dataclasses.replace(
+        ds.config,
+        model=dataclasses.replace(model_cfg, stiffness=500.0, rest_length=0.075,
+                                  fruit_in_sensor=tuple(np.asarray(
+                                      model_cfg.fruit_in_sensor) + shift)),
+        calibration=dataclasses.replace(ds.config.calibration, wrench_correction=tuple(c.ravel()),
+                                        rest_length_sigma_m=0.006, stiffness_rel_sigma=0.3))
+    picks = [read_pick(ds.pick_path(t), ds.config) for t in ds.trials[:4]]
+    plain = [window_for(p, ds.config) for p in picks]
+    want = [window_for(p, calibrated_cfg) for p in picks]
+    for w0, w1 in zip(plain, want, strict=True):
+        got = corrected_window(w0, shift, b)
+        assert got.n_samples == w1.n_samples
+        np.testing.assert_allclose(got.fruit_w, w1.fruit_w, atol=1e-12)
+        np.testing.assert_allclose(got.fruit_in_sensor, w1.fruit_in_sensor, atol=1e-12)
+        np.testing.assert_allclose(got.force_w, w1.force_w, atol=1e-9)
+        np.testing.assert_allclose(got.torque_w, w1.torque_w, atol=1e-9)
+    theta = np.zeros(model.N_THETA)
+    theta[model.Theta.fruit] = shift
+    theta[model.Theta.torque_block] = b.ravel()
+    theta[model.Theta.rest_length] = 0.075
+    theta[model.Theta.compliance] = 1.0 / 500.0
+    opts: dict[str, Any] = dict(calibrated_cfg.calibration.fused_options())
+    r_o = free_fits(plain, FusedOptions(), theta, (opts["rest_length_sigma_m"],
+                                                   opts["stiffness_rel_sigma"]))
+    ests = localize_many(want, [stem_for(calibrated_cfg)] * len(want), **opts)
+    np.testing.assert_allclose(r_o, np.array([e.position_w for e in ests]), atol=1e-7)
 
 
 def test_the_torque_pieces_match_the_fused_blocks_finite_differences(

@@ -5,6 +5,8 @@
   wrench correction's force-to-torque block, the nominal l and k) shared by all;
 * :mod:`.fit` — the robust Gauss–Newton fit of θ, the picks' own unknowns eliminated
   at each step, and the spreads of l and k;
+* :mod:`.predict` — the nominal l and k refitted to the fused method's own free fits'
+  misses from the probes;
 * :mod:`.run` — reading a dataset's probed picks for it;
 * :mod:`.write` — the calibrated ``dataset.toml``.
 """

@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     write_calibrated(calibrated_toml(dataset.config, cal, source=str(dataset.root)), out,
                      protect=protect)
     print(f"calibrated on {len(cal.picks)} probed pick(s) in {cal.elapsed_s:.2f} s "
-          f"({cal.iterations} Gauss-Newton steps)")
+          f"({cal.iterations} Gauss-Newton steps, {cal.batch_fits} batch fits)")
     print(moved_table(dataset.config, cal))
     low = cal.down_weighted()
     if low:

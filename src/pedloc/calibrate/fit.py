@@ -32,6 +32,14 @@ towards it, precision-weighted), and the spreads of l and ln c pooled with the c
 own as ``spread_prior_picks`` picks' worth. A few picks move θ only as far as their
 evidence outweighs the prior; many move it freely.
 
+After the joint fit (each a switch of :class:`CalibrationOptions`): every block of θ
+(the force-to-torque block, the fruit's correction, l0, ln c0) is shrunk towards the
+config by its own standard errors (:func:`shrunk`: an empirical-Bayes posterior mean, so
+that noise about the model's own error is not written as a correction), and l0 and c0,
+between the two, are refitted to what the calibration is for, the fused method's free
+fits' misses from the probes (:mod:`.predict`: the tied fit's l and k are not the free
+fit's).
+
 Standard errors: the larger of the model's (:math:`S^{-1}`, the prior in it) and the
 picks' own scatter (the sandwich over picks, :math:`S^{-1}(\sum_j \tilde s_j\tilde
 s_j^T)S^{-1}\,m/(m-1)` with :math:`\tilde s_j` pick j's reduced score less the picks'
@@ -44,6 +52,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -58,6 +67,7 @@ from ..solvers.fused.layout import COMPLIANCE, FRUIT_OFFSET, R_O, REST, REST_LEN
 from ..solvers.fused.options import FusedOptions
 from ..solvers.fused.priors import prior_template, priors
 from ..window import Window
+from .predict import refine_nominal
 from .residuals import N_THETA, Theta, build, torque_pieces
 
 __all__ = ["Calibration", "CalibrationOptions", "ProbedProblem", "calibrate_windows",
@@ -99,8 +109,11 @@ class CalibrationOptions:
     min_picks : int
         Fewer probed picks than this are refused.
     shrink : bool
-        Shrink the force-to-torque block and the fruit's correction towards the config
-        by their own standard errors (:func:`shrunk`).
+        Shrink each calibrated block (the force-to-torque block, the fruit's correction,
+        l0, ln k0) towards the config by its own standard errors (:func:`shrunk`).
+    refine_nominal : bool
+        Refit l0 and k0 to the fused method's free fits' misses from the probes
+        (:mod:`.predict`), after the joint fit with r_O tied to them.
     """
 
     probe_sigma_m: float = 0.002
@@ -113,6 +126,7 @@ class CalibrationOptions:
     max_steps: int = 12
     min_picks: int = 3
     shrink: bool = True
+    refine_nominal: bool = True
 
 
 @dataclass(frozen=True)
@@ -147,7 +161,9 @@ class Calibration:
         The block weights each pick's own fused fit found (1 / block scale, per
         :data:`pedloc.solvers.fused.BLOCKS`), held.
     iterations : int
-        Gauss–Newton steps, both passes.
+        Gauss–Newton steps of the joint fit, all passes.
+    batch_fits : int
+        Batch fits of the picks the nominal l and k's refit took (:mod:`.predict`).
     elapsed_s : float
         Wall-clock time, s.
     """
@@ -169,6 +185,7 @@ class Calibration:
     probe_offset_m: Array
     scales: Array
     iterations: int
+    batch_fits: int
     elapsed_s: float
 
     def down_weighted(self, below: float = 0.5) -> list[tuple[str, float, float]]:
@@ -326,19 +343,17 @@ class ProbedProblem:
 
 
 def shrunk(value: Array, centre: Array, se: Array) -> Array:
-    r"""`value` shrunk towards `centre` by its own standard errors `se`: the positive-part
-    James–Stein estimate :math:`c + \max(0, 1 - (p - 2)/z^2)\,(v - c)`, :math:`z^2` the
-    squared distance in standard errors and p the entries (below 3, `value` as it is).
-    An empirical-Bayes posterior mean: the entries' spread about the centre is estimated
-    from the entries themselves, so a block the data cannot tell from its centre goes
-    back to it and one far outside its noise stays (shrunk by about (p - 2)/z² of its
-    move)."""
+    r"""`value` shrunk towards `centre` by its own standard errors `se`, an empirical-Bayes
+    posterior mean: with the block's p entries spread about the centre as
+    :math:`N(0, \tau^2)` and each estimated with its se, the marginal likelihood's
+    :math:`\hat\tau^2 = \max(0, z^2/p - 1)\,\overline{se^2}` gives
+    :math:`c + \max(0, 1 - p/z^2)\,(v - c)`, :math:`z^2` the squared distance in
+    standard errors. A block its data cannot tell from the centre goes back to it, one
+    far outside its noise stays (less p/z² of its move)."""
     p = value.size
-    if p < 3:
-        return value
     d = value - centre
     z2 = float(((d / np.maximum(se, 1e-300)) ** 2).sum())
-    return np.asarray(centre + max(0.0, 1.0 - (p - 2) / max(z2, 1e-300)) * d)
+    return np.asarray(centre + max(0.0, 1.0 - p / max(z2, 1e-300)) * d)
 
 
 def _robust_weights(x: Array, probe: Array, sigma: float, c: float) -> Array:
@@ -462,7 +477,8 @@ def _solve_pass(prob: ProbedProblem, x: Array, theta: Array, spreads: tuple[floa
 
 def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
                       config: Config, *,
-                      options: CalibrationOptions | None = None) -> Calibration:
+                      options: CalibrationOptions | None = None,
+                      groups: Sequence[str] | None = None) -> Calibration:
     """Fit θ to probed picks' windows (all windowed under `config`).
 
     Parameters
@@ -473,6 +489,9 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         Their probed attachment points in {W}, m.
     names : list of str
         Their trial names (for the report).
+    groups : sequence of str, optional
+        Each pick's group, its outcome: the free fits' misses are weighed by their own
+        group's spread (:mod:`.predict`); by default one group.
     config : Config
         The configuration the windows were cut with (its ``fruit_in_sensor``, wrench
         correction, nominal k and l and the fused priors it sets are the starting point).
@@ -526,10 +545,35 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     var[has_prior] = np.minimum(var[has_prior], 1.0 / prob.theta_prior[has_prior])
     se = np.sqrt(np.maximum(var, 0.0))
     theta = final.theta.copy()
+    fits = 0
     if opts.shrink:
-        # empirical Bayes: a block its data cannot tell from the config goes back to it
         for block in (Theta.torque_block, Theta.fruit):
             theta[block] = shrunk(theta[block], prob.theta_centre[block], se[block])
+    if opts.refine_nominal:
+        lo, hi = STIFFNESS_N_PER_M
+        nominal = refine_nominal(
+            list(windows), np.asarray(probes_w, dtype=float).reshape(m, 3), prob.fused,
+            theta, (sigma_l, sigma_k), config_rest_length=config.model.rest_length,
+            config_compliance=1.0 / config.model.stiffness,
+            rest_length_sigma_m=opts.rest_length_sigma_m,
+            stiffness_log_sigma=opts.stiffness_log_sigma, probe_sigma_m=opts.probe_sigma_m,
+            loss_scale=opts.loss_scale, compliance_limits=(1.0 / hi, 1.0 / lo),
+            groups=None if groups is None else np.unique(np.asarray(groups),
+                                                         return_inverse=True)[1].astype(float))
+        theta[Theta.rest_length], theta[Theta.compliance] = (nominal.rest_length,
+                                                             nominal.compliance)
+        se[Theta.rest_length], se[Theta.compliance] = (nominal.rest_length_se,
+                                                       nominal.compliance_se)
+        fits = nominal.fits
+    if opts.shrink:
+        theta[Theta.rest_length] = float(shrunk(
+            np.array([theta[Theta.rest_length]]),
+            np.array([config.model.rest_length]), np.array([se[Theta.rest_length]]))[0])
+        c0 = float(theta[Theta.compliance])
+        theta[Theta.compliance] = math.exp(float(shrunk(
+            np.array([math.log(c0)]), np.array([prob.log_c_config]),
+            np.array([float(se[Theta.compliance]) / c0]))[0]))
+        se[Theta.compliance] *= float(theta[Theta.compliance]) / c0
     # the spreads written are a new pick's about the calibrated centres: the picks'
     # spread and the centre's own uncertainty, σ² + se²
     sigma_l = min(math.hypot(sigma_l, float(se[Theta.rest_length])), _SPREAD_CEILINGS[0])
@@ -555,5 +599,5 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         stiffness_rel_sigma=sigma_k, stiffness_rel_sigma_se=sigma_k * spread_se,
         picks=tuple(names), weights=final.weights,
         probe_offset_m=np.linalg.norm(final.x[:, R_O] - prob.probe, axis=1),
-        scales=prob.block_weights, iterations=steps_taken,
+        scales=prob.block_weights, iterations=steps_taken, batch_fits=fits,
         elapsed_s=time.perf_counter() - started)

@@ -78,5 +78,6 @@ def calibrate_dataset(dataset: Dataset, *, config: Config | None = None,
     probed = probed_picks(dataset, config) if probed is None else probed
     probes = np.array([t.probe_w for t in probed.trials], dtype=float).reshape(-1, 3)
     cal = calibrate_windows(list(probed.windows), probes, [t.name for t in probed.trials],
-                            config, options=options)
+                            config, options=options,
+                            groups=[t.outcome for t in probed.trials])
     return cal, probed
