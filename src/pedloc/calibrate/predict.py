@@ -54,7 +54,10 @@ from .residuals import Theta
 __all__ = ["Nominal", "corrected_window", "free_fits", "refine_nominal"]
 
 #: Gauss–Newton steps at most, halvings per step at most, and the step (in its own
-#: standard deviations, squared, summed) below which none is taken.
+#: standard deviations, squared, summed) below which none is taken. Along l against k
+#: the objective is nearly flat where nothing is wrong; up to 8 steps moved the learning
+#: curve's held medians by under 0.01 cm on the reference dataset and cost up to 4 times
+#: the batch fits.
 _MAX_STEPS = 3
 _HALVINGS = 3
 _STEP_TOL = 1e-2
