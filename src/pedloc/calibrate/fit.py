@@ -489,12 +489,14 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         Their probed attachment points in {W}, m.
     names : list of str
         Their trial names (for the report).
-    groups : sequence of str, optional
-        Each pick's group, its outcome: the free fits' misses are weighed by their own
-        group's spread (:mod:`.predict`); by default one group.
     config : Config
         The configuration the windows were cut with (its ``fruit_in_sensor``, wrench
         correction, nominal k and l and the fused priors it sets are the starting point).
+    options : CalibrationOptions, optional
+        The settings; by default ``CalibrationOptions()``.
+    groups : sequence of str, optional
+        Each pick's group, its outcome: the free fits' misses are weighed by their own
+        group's spread (:mod:`.predict`); by default one group.
 
     Raises
     ------
