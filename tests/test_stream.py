@@ -202,6 +202,50 @@ def test_each_pull_sample_is_moved_to_the_world_frame_as_it_comes() -> None:
         np.testing.assert_allclose(rows.fruit_w[j], (1, 2, 3.12), atol=1e-15)
 
 
+def test_the_fused_fit_reads_the_rows_where_they_were_written(sim: pedloc.Dataset) -> None:
+    """The pull's rows in {W} are laid out as the fused method lays out a window's samples,
+    so its fit at the threshold reads them in place: the same values as flattening the
+    window, and the same estimate as the fit of the window itself (and of the batch's)."""
+    from pedloc.solvers.fused import FusedMethod
+    from pedloc.solvers.fused.options import DEFAULT_OPTIONS
+    from pedloc.solvers.fused.signal import flatten
+
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    batch = pedloc.localize(pick, sim.config)
+    w, stem = batch.window, batch.stem
+    s, n = w.start_index, w.end_index + 1
+    buf = SampleBuffers(4)
+    while buf.capacity < n:
+        buf.grow()
+    buf.stamp_s[:n], buf.rot[:n], buf.pos[:n] = (pick.stamp_s[:n], pick.sensor2world_rot[:n],
+                                                 pick.sensor2world_pos[:n])
+    rows = WorldRows(s, w.tare_force_s, w.tare_torque_s,
+                     np.asarray(sim.config.model.fruit_in_sensor, dtype=float), w.n_still,
+                     capacity=4)                       # it grows as the rows come
+    half = (s + n) // 2
+    for lo, hi in ((s, half), (half, n)):
+        rows.fill(pick.sensor2world_rot[lo:hi], pick.sensor2world_pos[lo:hi],
+                  pick.force_s[lo:hi], pick.torque_s[lo:hi])
+    window = rows.window(w.end_index, np.zeros(0, dtype=bool), buf, sim.config.signal)
+    flat, copied = rows.flat(w.end_index, buf, stem), flatten([window], [stem])
+    for name in ("samples", "stamp", "starts", "counts", "origin", "rot0", "k0", "l0"):
+        np.testing.assert_array_equal(getattr(flat, name), getattr(copied, name), err_msg=name)
+    assert not flat.samples.flags.writeable         # views of the rows, read-only
+    in_place = FusedMethod().fit_flat(flat, window, stem, DEFAULT_OPTIONS)
+    np.testing.assert_allclose(in_place.position_w, FusedMethod().fit(window, stem).position_w,
+                               rtol=0, atol=1e-12)
+    assert in_place.radius95_cm == pytest.approx(batch.radius95_cm, rel=1e-9)
+    assert np.linalg.norm(in_place.position_w - batch.position_w) <= 1e-9
+
+
+def test_unknown_fused_options_are_refused_when_the_localiser_is_built(
+        sim: pedloc.Dataset) -> None:
+    with pytest.raises(ConfigError, match="unknown option 'max_bin'"):
+        StreamingLocalizer(sim.config, max_bin=10)
+    with pytest.raises(ConfigError, match="max_bins"):
+        StreamingLocalizer(sim.config, max_bins=-1)
+
+
 def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> None:
     path, _ = _csv(sim, 0)
     pick = pedloc.read_pick(path, sim.config)

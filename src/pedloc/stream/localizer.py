@@ -19,9 +19,12 @@ How each part stays cheap per sample:
   operations), and the window ends where :func:`pedloc.window.window_end` would end it:
   the first sample whose tared |F| reaches the threshold and that is not saturated (a
   spike is left out of the window, as in the batch). When the next sample may reach the
-  threshold (the last rise, twice over, would take it there), the clean window through
-  it is built ahead, over rows written in place: the threshold's push is then an
-  ordinary push and the fit.
+  threshold (twice the last rise, or four times the running mean rise, would take it
+  there), the clean window through it is built ahead, over rows written in place: the
+  threshold's push is then an ordinary push and the fit;
+- the fused method's fit reads the pull's rows where they were written, laid out as it
+  lays out a window's samples (:meth:`~pedloc.stream.pull.WorldRows.flat`), with its
+  options and the stem checked once, when the localiser is built.
 
 Wrench and pose on their own stamps are paired by :class:`~pedloc.stream.align.PoseAligner`;
 what is buffered lives in :mod:`pedloc.stream.pull`, and when to stop early is
@@ -41,11 +44,14 @@ from numpy.typing import NDArray
 from .._typing import Array
 from ..api import calibrated_options
 from ..config import Config
-from ..errors import ConfigError, DataError, PedlocError
+from ..errors import ConfigError, DataError, FitError, PedlocError
 from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
 from ..model import StemModel
 from ..pick import Pick
 from ..solvers import DEFAULT_METHOD, Estimate, get_method
+from ..solvers.base import check_estimate, check_stem
+from ..solvers.fused import FusedMethod, FusedOptions
+from ..solvers.fused.options import DEFAULT_OPTIONS
 from ..window import (
     Window,
     WindowError,
@@ -62,6 +68,8 @@ from .stop import StopRule
 __all__ = ["StreamingLocalizer", "push_pick"]
 
 _NO_EVENTS: tuple[StreamEvent, ...] = ()
+#: The running mean |rise| per sample of the tared |F|: its gain (about 16 samples).
+_RISE_GAIN = 1.0 / 16.0
 
 
 class StreamingLocalizer:
@@ -137,6 +145,17 @@ class StreamingLocalizer:
         self.stem = StemModel(
             stiffness=config.model.stiffness if stiffness is None else float(stiffness),
             rest_length=config.model.rest_length if rest_length is None else float(rest_length))
+        # the fused method reads the pull's rows where they are written
+        # (WorldRows.flat), its options and the stem checked here once rather than at
+        # every fit (an empty batch checks the options' names)
+        self._fused: tuple[FusedMethod, FusedOptions] | None = None
+        impl = getattr(self._method, "method", self._method)
+        if isinstance(impl, FusedMethod):
+            check_stem(self.stem)
+            self._method.fit_batch([], [], **self.options)
+            # (the default object when none are given: per-option constants are cached by it)
+            self._fused = (impl, FusedOptions(**self.options) if self.options
+                           else DEFAULT_OPTIONS)
         self.estimate_hz = float(estimate_hz)
         self.stop_radius_cm = stop_radius_cm
         self.stop_min_force_n = float(stop_min_force_n)
@@ -161,6 +180,7 @@ class StreamingLocalizer:
         self.pull_start_index: int | None = None
         self._rows: WorldRows | None = None   # the pull's rows in {W}, from its start
         self._last_f = 0.0                     # the last pushed sample's tared |F|
+        self._mean_rise = 0.0                  # a running mean of its |rise| per sample
         self._ahead: tuple[int, Window] | None = None   # a window built ahead of its end
         self._max_f = self._max_tau = 0.0   # the pull's largest tared |F| and |τ| so far
         self._rated = (config.signal.force_range_n is not None
@@ -387,6 +407,7 @@ class StreamingLocalizer:
         # the samples since the start may already have reached the threshold
         tared = np.linalg.norm(b.force_s[start:n] - ps.tare_force_s, axis=1)
         self._max_f = float(tared.max())
+        self._last_f = float(tared[-1])
         self._max_tau = float(np.linalg.norm(b.torque_s[start:n] - ps.tare_torque_s, axis=1).max())
         if (tared >= self._threshold).any():
             end = self._window_end(n - 1)
@@ -428,9 +449,12 @@ class StreamingLocalizer:
                            + (torque_s[2] - c) ** 2)
         self._max_f = max(self._max_f, force)
         self._max_tau = max(self._max_tau, torque)
-        rise, self._last_f = force - self._last_f, force
+        rise, self._last_f = abs(force - self._last_f), force
+        self._mean_rise += _RISE_GAIN * (rise - self._mean_rise)
         if force < self._threshold:
-            if force + 2.0 * abs(rise) >= self._threshold:
+            # the next sample may reach the threshold: twice the last rise, or four times
+            # the mean |rise| (3 sigma of the force's noise where the noise makes the rise)
+            if force + max(2.0 * rise, 4.0 * self._mean_rise) >= self._threshold:
                 self._window_ahead(i + 1)
         else:
             # the batch rule ends here unless this or an earlier sample is saturated; when
@@ -523,7 +547,17 @@ class StreamingLocalizer:
             window = ahead[1]
         else:
             window = self._window(end, saturated)
-        return self._method.fit(window, self.stem, **self.options)
+        if self._fused is None or saturated.any():
+            return self._method.fit(window, self.stem, **self.options)
+        rows = self._rows
+        assert rows is not None
+        flat = rows.flat(end, self._buf, self.stem)
+        with np.errstate(all="ignore"):   # as the method's front door: check_estimate names it
+            if not np.isfinite(flat.samples[:3]).all():   # every push's numbers were finite
+                raise FitError(f"stream: the pull's rows in {{W}} up to t = {window.end_s:.4g} s "
+                               "hold non-finite values", status="non_finite")
+            return check_estimate(self._fused[0].fit_flat(flat, window, self.stem,
+                                                          self._fused[1]))
 
     def _finish(self, end: int, force: float) -> StreamEvent:
         """The final estimate on the window ending at `end` (:meth:`_window_end` found it)."""

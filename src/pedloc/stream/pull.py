@@ -17,12 +17,17 @@ from numpy.typing import NDArray
 from .._typing import Array
 from ..config import SignalConfig
 from ..frames import transform_points, wrench_world_from_sensor
+from ..model import StemModel
+from ..solvers.fused.signal import Flat
 from ..window import Window, kept_samples
 
 __all__ = ["NO_SATURATION", "SampleBuffers", "WorldRows", "frozen", "rotation_row"]
 
 #: No sample left out (a clean window's mask).
 NO_SATURATION = np.zeros(0, dtype=bool)
+#: One window's first sample in a :class:`~pedloc.solvers.fused.signal.Flat`.
+_FIRST = np.zeros(1, dtype=np.intp)
+_FIRST.flags.writeable = False
 
 
 def frozen(a: Array) -> Array:
@@ -101,23 +106,37 @@ class WorldRows:
         self.tare_f = tuple(float(v) for v in self.tare_force_s)
         self.tare_tau = tuple(float(v) for v in self.tare_torque_s)
         self._fruit_t = tuple(float(v) for v in fruit_in_sensor)
-        self.force_w = np.empty((capacity, 3))
-        self.torque_w = np.empty((capacity, 3))
-        self.fruit_w = np.empty((capacity, 3))
+        # force, torque, fruit centre and sensor position in {W}, component-major: the
+        # fused method's layout (:class:`~pedloc.solvers.fused.signal.Flat`), so a fit
+        # reads the rows in place
+        self.cols = np.empty((4, 3, capacity))
         self.end = start             # rows [start, end) are filled
+        self._flat_consts: tuple[Array, Array, Array, Array] | None = None
+
+    @property
+    def force_w(self) -> Array:
+        """(capacity, 3) tared force in {W} per row (a view), N."""
+        return self.cols[0].T  # type: ignore[no-any-return]
+
+    @property
+    def torque_w(self) -> Array:
+        """(capacity, 3) tared torque about {W}'s origin per row (a view), N m."""
+        return self.cols[1].T  # type: ignore[no-any-return]
+
+    @property
+    def fruit_w(self) -> Array:
+        """(capacity, 3) fruit centre r_a in {W} per row (a view), m."""
+        return self.cols[2].T  # type: ignore[no-any-return]
 
     def reserve(self, rows: int) -> None:
         """Room for `rows` rows (the filled ones kept)."""
-        have = self.force_w.shape[0]
+        have = self.cols.shape[2]
         if rows <= have:
             return
         used = self.end - self.start
-        size = max(rows, 2 * have)
-        for name in ("force_w", "torque_w", "fruit_w"):
-            old = getattr(self, name)
-            new = np.empty((size, 3))
-            new[:used] = old[:used]
-            setattr(self, name, new)
+        new = np.empty((4, 3, max(rows, 2 * have)))
+        new[:, :, :used] = self.cols[:, :, :used]
+        self.cols = new
 
     def fill(self, rot: Array, pos: Array, force_s: Array, torque_s: Array) -> None:
         """Append rows in one vectorised chunk: poses (k, 3, 3), (k, 3), wrench (k, 3) as
@@ -126,9 +145,12 @@ class WorldRows:
         lo = self.end - self.start
         self.reserve(lo + k)
         w = slice(lo, lo + k)
-        self.force_w[w], self.torque_w[w] = wrench_world_from_sensor(
+        force_w, torque_w = wrench_world_from_sensor(
             rot, pos, force_s - self.tare_force_s, torque_s - self.tare_torque_s)
-        self.fruit_w[w] = transform_points(rot, pos, self.fruit_in_sensor)
+        c = self.cols
+        c[0, :, w], c[1, :, w] = force_w.T, torque_w.T
+        c[2, :, w] = transform_points(rot, pos, self.fruit_in_sensor).T
+        c[3, :, w] = pos.T
         self.end += k
 
     def append(self, rot: tuple[float, ...], position_w: tuple[float, float, float],
@@ -154,12 +176,14 @@ class WorldRows:
         a, b, c = self._fruit_t
         j = self.end - self.start
         self.reserve(j + 1)
-        self.force_w[j] = (gx, gy, gz)
-        self.torque_w[j] = (r00 * tx + r01 * ty + r02 * tz + py * gz - pz * gy,
-                            r10 * tx + r11 * ty + r12 * tz + pz * gx - px * gz,
-                            r20 * tx + r21 * ty + r22 * tz + px * gy - py * gx)
-        self.fruit_w[j] = (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
-                           r20 * a + r21 * b + r22 * c + pz)
+        self.cols[:, :, j] = (
+            (gx, gy, gz),
+            (r00 * tx + r01 * ty + r02 * tz + py * gz - pz * gy,
+             r10 * tx + r11 * ty + r12 * tz + pz * gx - px * gz,
+             r20 * tx + r21 * ty + r22 * tz + px * gy - py * gx),
+            (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
+             r20 * a + r21 * b + r22 * c + pz),
+            (px, py, pz))
         self.end += 1
 
     def window_ahead(self, end: int, samples: SampleBuffers,
@@ -173,6 +197,22 @@ class WorldRows:
             samples.grow()
         self.reserve(end + 1 - self.start)
         return self.window(end, NO_SATURATION, samples, signal)
+
+    def flat(self, end: int, samples: SampleBuffers, stem: StemModel) -> Flat:
+        """The clean window through `end` laid out as the fused method lays a window's
+        samples (:func:`~pedloc.solvers.fused.signal.flatten`: the same values), as views
+        of these rows: what its fit would otherwise copy, written as each row came."""
+        consts = self._flat_consts
+        if consts is None:                   # the pull's first row's, and the stem's
+            consts = self._flat_consts = (frozen(self.cols[2, :, :1].T.copy()),
+                                          frozen(samples.rot[self.start:self.start + 1].copy()),
+                                          frozen(np.array([float(stem.stiffness)])),
+                                          frozen(np.array([float(stem.rest_length)])))
+        origin, rot0, k0, l0 = consts
+        n = end + 1 - self.start
+        return Flat(samples=frozen(self.cols[:, :, :n]),
+                    stamp=frozen(samples.stamp_s[self.start:end + 1]), starts=_FIRST,
+                    counts=np.array([n], dtype=np.intp), origin=origin, rot0=rot0, k0=k0, l0=l0)
 
     def window(self, end: int, saturated: NDArray[np.bool_], samples: SampleBuffers,
                signal: SignalConfig) -> Window:
@@ -196,9 +236,10 @@ class WorldRows:
             found = kept_samples(saturated, b.stamp_s[start:end + 1], signal, where="stream")
             kept, sl = found, start + found
             left_out = tuple(int(j) for j in start + np.flatnonzero(saturated))
+        c = self.cols
         return Window(
-            stamp_s=frozen(b.stamp_s[sl]), force_w=frozen(self.force_w[kept]),
-            torque_w=frozen(self.torque_w[kept]), fruit_w=frozen(self.fruit_w[kept]),
+            stamp_s=frozen(b.stamp_s[sl]), force_w=frozen(c[0][:, kept].T),
+            torque_w=frozen(c[1][:, kept].T), fruit_w=frozen(c[2][:, kept].T),
             sensor2world_rot=frozen(b.rot[sl]), sensor2world_pos=frozen(b.pos[sl]),
             start_index=start, end_index=end, tare_force_s=self.tare_force_s,
             tare_torque_s=self.tare_torque_s, n_still=self.n_still, pull_start_given=False,

@@ -32,7 +32,7 @@ from .layout import (
     STEM_END,
 )
 from .options import DEFAULT_OPTIONS, FusedOptions
-from .signal import flatten, sample_noise
+from .signal import Flat, flatten, sample_noise
 from .spring import paper_mse, paper_terms, spring_start
 from .uncertainty import Uncertainty, direction_radius95_deg, uncertainty
 
@@ -174,11 +174,24 @@ class FusedMethod:
             return []
         return self._run(list(windows), list(stems), options)
 
+    def fit_flat(self, flat: Flat, window: Window, stem: StemModel,
+                 opts: FusedOptions) -> Estimate:
+        """:meth:`fit` for a caller that already holds the window's samples laid out as
+        :func:`.signal.flatten` lays them (`flat`, the same values) and its options built:
+        the streaming localiser, which writes each row there as it comes, so the fit at
+        the threshold does not copy the window again."""
+        return self._run([window], [stem], opts, flat)[0]
+
     def _run(self, windows: Sequence[Window], stems: Sequence[StemModel],
-             options: dict[str, Any]) -> list[Estimate]:
-        opts = FusedOptions(**options) if options else DEFAULT_OPTIONS
+             options: dict[str, Any] | FusedOptions, flat: Flat | None = None
+             ) -> list[Estimate]:
+        if isinstance(options, FusedOptions):
+            opts = options
+        else:
+            opts = FusedOptions(**options) if options else DEFAULT_OPTIONS
         start = time.perf_counter()
-        flat = flatten(windows, stems)
+        if flat is None:
+            flat = flatten(windows, stems)
         noise = sample_noise(flat, opts)
         bins, means, var = bin_samples(flat, noise, opts.max_bins)
         groups = [[0]] if len(windows) == 1 else _length_groups(bins.n_bins.tolist())
