@@ -238,6 +238,51 @@ def test_the_fused_fit_reads_the_rows_where_they_were_written(sim: pedloc.Datase
     assert np.linalg.norm(in_place.position_w - batch.position_w) <= 1e-9
 
 
+def test_the_sums_kept_as_rows_come_are_the_fused_methods_own(sim: pedloc.Dataset) -> None:
+    """The sums the fused method forms over a window's samples (the wrench's second
+    differences, the positions' third differences, |F|^2) are kept as the rows come, one
+    at a time or in chunks, and give the same noise levels and accelerations."""
+    from pedloc.frames import matrix_to_quat
+    from pedloc.solvers.fused.options import DEFAULT_OPTIONS
+    from pedloc.solvers.fused.signal import flatten, sample_noise
+    from pedloc.solvers.fused.spring import paper_terms
+
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    w = pedloc.localize(pick, sim.config).window
+    s, n = w.start_index, w.end_index + 1
+    buf = SampleBuffers(4)
+    while buf.capacity < n:
+        buf.grow()
+    buf.stamp_s[:n], buf.rot[:n], buf.pos[:n] = (pick.stamp_s[:n], pick.sensor2world_rot[:n],
+                                                 pick.sensor2world_pos[:n])
+    fruit = np.asarray(sim.config.model.fruit_in_sensor, dtype=float)
+    one, chunks = (WorldRows(s, w.tare_force_s, w.tare_torque_s, fruit, w.n_still, capacity=4)
+                   for _ in range(2))
+    quats = matrix_to_quat(pick.sensor2world_rot)
+    for i in range(s, n):                                  # one at a time, as pushed
+        one.append(rotation_row(tuple(quats[i])), tuple(pick.sensor2world_pos[i]),
+                   tuple(pick.force_s[i]), tuple(pick.torque_s[i]))
+    for lo, hi in ((s, s + 1), (s + 1, s + 3), (s + 3, n)):    # chunks of 1, 2 and the rest
+        chunks.fill(pick.sensor2world_rot[lo:hi], pick.sensor2world_pos[lo:hi],
+                    pick.force_s[lo:hi], pick.torque_s[lo:hi])
+    stem = pedloc.StemModel(stiffness=sim.config.model.stiffness,
+                            rest_length=sim.config.model.rest_length)
+    window = one.window(w.end_index, np.zeros(0, dtype=bool), buf, sim.config.signal)
+    copied = flatten([window], [stem])
+    fresh = sample_noise(copied, DEFAULT_OPTIONS)
+    for rows in (one, chunks):
+        flat = rows.flat(w.end_index, buf, stem)
+        assert flat.running is not None
+        np.testing.assert_allclose(flat.samples, copied.samples, rtol=0, atol=1e-12)
+        kept = sample_noise(flat, DEFAULT_OPTIONS)
+        np.testing.assert_allclose(kept.sigma, fresh.sigma, rtol=1e-9)
+        np.testing.assert_allclose(kept.force_var, fresh.force_var, rtol=1e-9)
+        np.testing.assert_allclose(paper_terms(flat).nf2sum, paper_terms(copied).nf2sum,
+                                   rtol=1e-12)
+    # and a window that is not the rows written so far has its sums formed by the fit
+    assert one.flat(w.end_index - 1, buf, stem).running is None
+
+
 def test_unknown_fused_options_are_refused_when_the_localiser_is_built(
         sim: pedloc.Dataset) -> None:
     with pytest.raises(ConfigError, match="unknown option 'max_bin'"):

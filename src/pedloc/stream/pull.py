@@ -18,7 +18,7 @@ from .._typing import Array
 from ..config import SignalConfig
 from ..frames import transform_points, wrench_world_from_sensor
 from ..model import StemModel
-from ..solvers.fused.signal import Flat
+from ..solvers.fused.signal import Flat, Running
 from ..window import Window, kept_samples
 
 __all__ = ["NO_SATURATION", "SampleBuffers", "WorldRows", "frozen", "rotation_row"]
@@ -112,6 +112,16 @@ class WorldRows:
         self.cols = np.empty((4, 3, capacity))
         self.end = start             # rows [start, end) are filled
         self._flat_consts: tuple[Array, Array, Array, Array] | None = None
+        # the fused method's sums over the rows, kept as they come (its Running): the
+        # second differences of (F, R tau_S) in {W} (column c centred on row c + 1), the
+        # sums of their absolute values, of the positions' absolute third differences, and
+        # of |F|^2; the last rows' (F, R tau_S) and positions, for the next differences
+        self.d2 = np.empty((6, capacity))
+        self._abs_d2 = [0.0] * 6
+        self._abs_d3 = [0.0] * 3
+        self._force_sq = 0.0
+        self._tail_w: list[tuple[float, ...]] = []
+        self._tail_p: list[tuple[float, ...]] = []
 
     @property
     def force_w(self) -> Array:
@@ -134,9 +144,13 @@ class WorldRows:
         if rows <= have:
             return
         used = self.end - self.start
-        new = np.empty((4, 3, max(rows, 2 * have)))
+        size = max(rows, 2 * have)
+        new = np.empty((4, 3, size))
         new[:, :, :used] = self.cols[:, :, :used]
         self.cols = new
+        d2 = np.empty((6, size))
+        d2[:, :used] = self.d2[:, :used]
+        self.d2 = d2
 
     def fill(self, rot: Array, pos: Array, force_s: Array, torque_s: Array) -> None:
         """Append rows in one vectorised chunk: poses (k, 3, 3), (k, 3), wrench (k, 3) as
@@ -145,13 +159,29 @@ class WorldRows:
         lo = self.end - self.start
         self.reserve(lo + k)
         w = slice(lo, lo + k)
-        force_w, torque_w = wrench_world_from_sensor(
-            rot, pos, force_s - self.tare_force_s, torque_s - self.tare_torque_s)
+        tau_s = torque_s - self.tare_torque_s
+        force_w, torque_w = wrench_world_from_sensor(rot, pos, force_s - self.tare_force_s, tau_s)
         c = self.cols
         c[0, :, w], c[1, :, w] = force_w.T, torque_w.T
         c[2, :, w] = transform_points(rot, pos, self.fruit_in_sensor).T
         c[3, :, w] = pos.T
         self.end += k
+        # the running sums over the chunk, the differences reaching back into the rows before
+        self._force_sq += float(np.einsum("ki,ki->", force_w, force_w))
+        wrench = np.concatenate((np.reshape(self._tail_w, (-1, 6)),
+                                 np.hstack((force_w, (rot @ tau_s[..., None])[..., 0]))))
+        if wrench.shape[0] >= 3:
+            d2 = wrench[2:] - wrench[1:-1] - wrench[1:-1] + wrench[:-2]
+            c0 = lo - len(self._tail_w)
+            self.d2[:, c0:c0 + d2.shape[0]] = d2.T
+            self._abs_d2 = [a + b for a, b in zip(self._abs_d2, np.abs(d2).sum(axis=0).tolist(),
+                                                  strict=True)]
+        self._tail_w = [tuple(r) for r in wrench[-2:].tolist()]
+        p = np.concatenate((np.reshape(self._tail_p, (-1, 3)), pos))
+        if p.shape[0] >= 4:
+            d3 = np.abs(p[3:] - p[:-3] + 3.0 * (p[1:-2] - p[2:-1])).sum(axis=0).tolist()
+            self._abs_d3 = [a + b for a, b in zip(self._abs_d3, d3, strict=True)]
+        self._tail_p = [tuple(r) for r in p[-3:].tolist()]
 
     def append(self, rot: tuple[float, ...], position_w: tuple[float, float, float],
                force_s: tuple[float, float, float], torque_s: tuple[float, float, float]) -> None:
@@ -173,18 +203,56 @@ class WorldRows:
         gx = r00 * fx + r01 * fy + r02 * fz
         gy = r10 * fx + r11 * fy + r12 * fz
         gz = r20 * fx + r21 * fy + r22 * fz
+        sx = r00 * tx + r01 * ty + r02 * tz          # R tau_S: the torque about the sensor
+        sy = r10 * tx + r11 * ty + r12 * tz
+        sz = r20 * tx + r21 * ty + r22 * tz
         a, b, c = self._fruit_t
         j = self.end - self.start
         self.reserve(j + 1)
         self.cols[:, :, j] = (
             (gx, gy, gz),
-            (r00 * tx + r01 * ty + r02 * tz + py * gz - pz * gy,
-             r10 * tx + r11 * ty + r12 * tz + pz * gx - px * gz,
-             r20 * tx + r21 * ty + r22 * tz + px * gy - py * gx),
+            (sx + py * gz - pz * gy, sy + pz * gx - px * gz, sz + px * gy - py * gx),
             (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
              r20 * a + r21 * b + r22 * c + pz),
             (px, py, pz))
         self.end += 1
+        self._note(j, (gx, gy, gz, sx, sy, sz), (px, py, pz))
+
+    def _note(self, j: int, w: tuple[float, ...], p: tuple[float, ...]) -> None:
+        """Row `j` into the running sums: its (F, R tau_S) `w` and position `p` (the same
+        differences as :func:`~pedloc.solvers.fused.signal.robust_sigma` and
+        :func:`~pedloc.solvers.fused.signal.noise_span` take, in floats)."""
+        self._force_sq += w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+        tail = self._tail_w
+        if len(tail) == 2:
+            w2, w1 = tail
+            d0 = w[0] - w1[0] - w1[0] + w2[0]
+            d1 = w[1] - w1[1] - w1[1] + w2[1]
+            d2 = w[2] - w1[2] - w1[2] + w2[2]
+            d3 = w[3] - w1[3] - w1[3] + w2[3]
+            d4 = w[4] - w1[4] - w1[4] + w2[4]
+            d5 = w[5] - w1[5] - w1[5] + w2[5]
+            self.d2[:, j - 2] = (d0, d1, d2, d3, d4, d5)
+            s = self._abs_d2
+            s[0] += abs(d0)
+            s[1] += abs(d1)
+            s[2] += abs(d2)
+            s[3] += abs(d3)
+            s[4] += abs(d4)
+            s[5] += abs(d5)
+            self._tail_w = [w1, w]
+        else:
+            tail.append(w)
+        ptail = self._tail_p
+        if len(ptail) == 3:
+            p3, p2, p1 = ptail
+            e = self._abs_d3
+            e[0] += abs(p[0] - p3[0] + 3.0 * (p2[0] - p1[0]))
+            e[1] += abs(p[1] - p3[1] + 3.0 * (p2[1] - p1[1]))
+            e[2] += abs(p[2] - p3[2] + 3.0 * (p2[2] - p1[2]))
+            self._tail_p = [p2, p1, p]
+        else:
+            ptail.append(p)
 
     def window_ahead(self, end: int, samples: SampleBuffers,
                      signal: SignalConfig) -> Window | None:
@@ -210,9 +278,14 @@ class WorldRows:
                                           frozen(np.array([float(stem.rest_length)])))
         origin, rot0, k0, l0 = consts
         n = end + 1 - self.start
+        running = None
+        if self.end == end + 1 and n >= 3:    # the sums run over exactly these rows
+            running = Running(d2=frozen(self.d2[:, :n - 2]), abs_d2=np.array(self._abs_d2),
+                              abs_d3=np.array(self._abs_d3), force_sq=self._force_sq)
         return Flat(samples=frozen(self.cols[:, :, :n]),
                     stamp=frozen(samples.stamp_s[self.start:end + 1]), starts=_FIRST,
-                    counts=np.array([n], dtype=np.intp), origin=origin, rot0=rot0, k0=k0, l0=l0)
+                    counts=np.array([n], dtype=np.intp), origin=origin, rot0=rot0, k0=k0, l0=l0,
+                    running=running)
 
     def window(self, end: int, saturated: NDArray[np.bool_], samples: SampleBuffers,
                signal: SignalConfig) -> Window:

@@ -75,9 +75,37 @@ from ...window import Window
 from .arrays import cross
 from .options import FusedOptions
 
-__all__ = ["Flat", "SampleNoise", "acceleration", "flatten", "robust_sigma", "sample_noise"]
+__all__ = ["Flat", "Running", "SampleNoise", "acceleration", "flatten", "robust_sigma",
+           "sample_noise"]
 
 Index = NDArray[np.intp]
+
+
+@dataclass(frozen=True)
+class Running:
+    r"""What the passes over one window's raw samples below sum, summed as the samples came
+    by a caller that writes them one at a time (the streaming localiser), so that the fit
+    does not pass over them again: the same quantities, up to the order of the additions.
+
+    Attributes
+    ----------
+    d2 : ndarray, shape (6, N - 2)
+        Second differences of the force and of the torque about the sensor
+        (:math:`\tau - p \times F`, that is :math:`R\,\tau_S`), column c centred on
+        sample c + 1 (:func:`robust_sigma`).
+    abs_d2 : ndarray, shape (6,)
+        Σ |d2| per row.
+    abs_d3 : ndarray, shape (3,)
+        Σ over the window of the positions' absolute third differences, per axis
+        (:func:`noise_span`).
+    force_sq : float
+        Σ |F|² (:func:`.spring.paper_terms`).
+    """
+
+    d2: Array
+    abs_d2: Array
+    abs_d3: Array
+    force_sq: float
 
 
 @dataclass
@@ -110,6 +138,8 @@ class Flat:
         The sensor's orientation at each window's first sample.
     k0, l0 : ndarray, shape (m,)
         Nominal stiffness (N/m) and rest length (m).
+    running : Running, optional
+        One window's sums, kept as its samples came (None: formed here).
     """
 
     samples: Array
@@ -120,6 +150,7 @@ class Flat:
     rot0: Array
     k0: Array
     l0: Array
+    running: Running | None = None
 
     @property
     def force(self) -> Array:
@@ -217,12 +248,22 @@ def robust_sigma(x: Array, flat: Flat) -> Array:
         d2[:, bad[bad >= 0]] = 0.0
     per = 1.0 / (3.0 * np.maximum(flat.counts - 2, 1))
     # per-window sums of each row first, then over the vector's three components
-    s1 = flat.sums(np.abs(d2)).reshape(g, 3, -1).sum(axis=1) * (per * _L1_TO_SIGMA)
+    s1 = flat.sums(np.abs(d2)).reshape(g, 3, -1).sum(axis=1)
+    return _clipped_sigma(np.square(d2, out=d2), s1, flat, per)
+
+
+def _clipped_sigma(sq: Array, abs_sums: Array, flat: Flat, per: Array) -> Array:
+    """:func:`robust_sigma` from the squares of the second differences `sq` (3 g, n),
+    overwritten, and their absolute values' per-window sums `abs_sums` (g, m); `per` is
+    1 / (3 (N - 2)) per window."""
+    k, n = sq.shape
+    g = k // 3
+    s1 = abs_sums * (per * _L1_TO_SIGMA)
     clip = np.square(_CLIP * s1)                                   # (g, m)
-    sq = np.square(d2, out=d2).reshape(g, 3, n)
-    np.minimum(sq, (clip if flat.counts.size == 1 else np.repeat(clip, flat.counts, axis=1)
-                    )[:, None], out=sq)
-    ms = flat.sums(d2).reshape(g, 3, -1).sum(axis=1) * per
+    sq3 = sq.reshape(g, 3, n)
+    np.minimum(sq3, (clip if flat.counts.size == 1 else np.repeat(clip, flat.counts, axis=1)
+                     )[:, None], out=sq3)
+    ms = flat.sums(sq).reshape(g, 3, -1).sum(axis=1) * per
     return np.asarray(np.sqrt(ms / (6.0 * _CLIP_MEAN)).T)
 
 
@@ -305,16 +346,20 @@ def noise_span(flat: Flat, dt: Array) -> Index:
     acceleration of σ ‖kernel_H‖ / (H dt)², which falls as H^-2.5. A noiseless recording
     asks for nothing (H = 1), so ``accel_span_s`` alone sets the stencil there.
     """
-    x = flat.pos
-    n = x.shape[1]
-    d3 = np.zeros(x.shape)                 # column c: from samples c .. c + 3
-    if n >= 4:
-        d3[:, :-3] = x[:, 3:] - x[:, :-3] + 3.0 * (x[:, 1:-2] - x[:, 2:-1])
-    if flat.counts.size > 1:               # those that straddle two windows
-        bad = (flat.ends[:-1, None] - np.arange(1, 4)).ravel()
-        d3[:, bad[bad >= 0]] = 0.0
-    np.abs(d3, out=d3)
-    mean_abs = flat.sums(d3).sum(axis=0) / (3.0 * np.maximum(flat.counts - 3, 1))
+    if flat.running is not None:           # summed as the samples came
+        abs_sums = flat.running.abs_d3.sum(keepdims=True)
+    else:
+        x = flat.pos
+        n = x.shape[1]
+        d3 = np.zeros(x.shape)             # column c: from samples c .. c + 3
+        if n >= 4:
+            d3[:, :-3] = x[:, 3:] - x[:, :-3] + 3.0 * (x[:, 1:-2] - x[:, 2:-1])
+        if flat.counts.size > 1:           # those that straddle two windows
+            bad = (flat.ends[:-1, None] - np.arange(1, 4)).ravel()
+            d3[:, bad[bad >= 0]] = 0.0
+        np.abs(d3, out=d3)
+        abs_sums = flat.sums(d3).sum(axis=0)
+    mean_abs = abs_sums / (3.0 * np.maximum(flat.counts - 3, 1))
     sigma = mean_abs * (_L1_TO_SIGMA / math.sqrt(20.0))
     need = sigma / (np.square(dt) * _ACC_NOISE_M_S2)
     return np.minimum(np.searchsorted(_noise_gain(), need), _H_MAX - 1) + 1
@@ -380,14 +425,19 @@ class SampleNoise:
 
 def sample_noise(flat: Flat, opts: FusedOptions) -> SampleNoise:
     """The windows' noise levels and each raw sample's force variance (inertia included)."""
-    force, torque, pos = flat.force, flat.torque, flat.pos
-    # the force and the torque about the sensor, tau - p x F (the second differences of a
-    # torque about {W}'s origin would carry the moving lever's)
-    wrench = np.empty((6, force.shape[1]))
-    wrench[:3] = force
-    cross(pos[None], force[None], out=wrench[None, 3:])
-    np.subtract(torque, wrench[3:], out=wrench[3:])
-    sigma_raw = robust_sigma(wrench, flat)
+    run = flat.running
+    if run is not None:        # their second differences, summed as the samples came
+        sigma_raw = _clipped_sigma(np.square(run.d2), run.abs_d2.reshape(2, 3).sum(axis=1)[:, None],
+                                   flat, 1.0 / (3.0 * np.maximum(flat.counts - 2, 1)))
+    else:
+        force, torque, pos = flat.force, flat.torque, flat.pos
+        # the force and the torque about the sensor, tau - p x F (the second differences
+        # of a torque about {W}'s origin would carry the moving lever's)
+        wrench = np.empty((6, force.shape[1]))
+        wrench[:3] = force
+        cross(pos[None], force[None], out=wrench[None, 3:])
+        np.subtract(torque, wrench[3:], out=wrench[3:])
+        sigma_raw = robust_sigma(wrench, flat)
     white_force_var = sigma_raw[:, 0] ** 2
     sigma = np.maximum(sigma_raw, (opts.force_noise_floor_n, opts.torque_noise_floor_nm))
     acc, dt = acceleration(flat, opts.accel_span_s)

@@ -51,6 +51,8 @@ class PaperTerms:
 
 def paper_terms(flat: Flat) -> PaperTerms:
     """The point-independent parts of the paper's residual over every raw sample."""
+    if flat.running is not None:      # summed as the samples came
+        return PaperTerms(flat=flat, nf2sum=np.array([flat.running.force_sq]))
     f = flat.force
     return PaperTerms(flat=flat, nf2sum=flat.sums(np.einsum("kn,kn->n", f, f)))
 
