@@ -150,6 +150,31 @@ def test_the_window_built_ahead_is_the_batch_window(sim: pedloc.Dataset, capacit
     _same_as_batch(jpath, sim.config, jloc)
 
 
+def test_the_threshold_finds_its_window_built_on_the_sample_before(
+        sim: pedloc.Dataset, noisy: pedloc.Dataset, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Near the threshold the force's noise makes most of a sample's rise: the window
+    through the next sample is built ahead whenever the noise could take it there, so
+    the threshold's push only writes its row and fits."""
+    built: list[pedloc.Window] = []
+    original = WorldRows.window_ahead
+
+    def window_ahead(self: WorldRows, *args: Any) -> pedloc.Window | None:
+        window = original(self, *args)
+        if window is not None:
+            built.append(window)
+        return window
+
+    monkeypatch.setattr(WorldRows, "window_ahead", window_ahead)
+    for ds in (sim, noisy):
+        for i in range(2):
+            pick = pedloc.read_pick(_csv(ds, i)[0], ds.config)
+            built.clear()
+            loc = StreamingLocalizer(ds.config, estimate_hz=0)
+            assert [e.kind for e in push_pick(loc, pick)][-1] == "threshold"
+            assert loc.final is not None
+            assert any(w is loc.final.window for w in built)
+
+
 def test_a_saturated_spike_neither_ends_the_window_nor_enters_the_fit(sim: pedloc.Dataset) -> None:
     pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
     w = pedloc.localize(pick, sim.config).window

@@ -109,14 +109,15 @@ class WorldRows:
         # force, torque, fruit centre and sensor position in {W}, component-major: the
         # fused method's layout (:class:`~pedloc.solvers.fused.signal.Flat`), so a fit
         # reads the rows in place
-        self.cols = np.empty((4, 3, capacity))
+        # reads the rows in place; below them (rows 12-17), kept as the rows come for the
+        # same fit (its Running), the second differences of (F, R tau_S) in {W}, column j
+        # holding the one centred on row j - 1: one buffer, so a push writes one column
+        self._data = np.empty((18, capacity))
+        self.cols = self._data[:12].reshape(4, 3, capacity)
         self.end = start             # rows [start, end) are filled
         self._flat_consts: tuple[Array, Array, Array, Array] | None = None
-        # the fused method's sums over the rows, kept as they come (its Running): the
-        # second differences of (F, R tau_S) in {W} (column c centred on row c + 1), the
-        # sums of their absolute values, of the positions' absolute third differences, and
-        # of |F|^2; the last rows' (F, R tau_S) and positions, for the next differences
-        self.d2 = np.empty((6, capacity))
+        # and the sums of their absolute values, of the positions' absolute third
+        # differences and of |F|^2; the last rows' (F, R tau_S) and positions, for the next
         self._abs_d2 = [0.0] * 6
         self._abs_d3 = [0.0] * 3
         self._force_sq = 0.0
@@ -145,12 +146,10 @@ class WorldRows:
             return
         used = self.end - self.start
         size = max(rows, 2 * have)
-        new = np.empty((4, 3, size))
-        new[:, :, :used] = self.cols[:, :, :used]
-        self.cols = new
-        d2 = np.empty((6, size))
-        d2[:, :used] = self.d2[:, :used]
-        self.d2 = d2
+        new = np.empty((18, size))
+        new[:, :used] = self._data[:, :used]
+        self._data = new
+        self.cols = new[:12].reshape(4, 3, size)
 
     def fill(self, rot: Array, pos: Array, force_s: Array, torque_s: Array) -> None:
         """Append rows in one vectorised chunk: poses (k, 3, 3), (k, 3), wrench (k, 3) as
@@ -172,8 +171,8 @@ class WorldRows:
                                  np.hstack((force_w, (rot @ tau_s[..., None])[..., 0]))))
         if wrench.shape[0] >= 3:
             d2 = wrench[2:] - wrench[1:-1] - wrench[1:-1] + wrench[:-2]
-            c0 = lo - len(self._tail_w)
-            self.d2[:, c0:c0 + d2.shape[0]] = d2.T
+            c0 = lo - len(self._tail_w) + 2
+            self._data[12:, c0:c0 + d2.shape[0]] = d2.T
             self._abs_d2 = [a + b for a, b in zip(self._abs_d2, np.abs(d2).sum(axis=0).tolist(),
                                                   strict=True)]
         self._tail_w = [tuple(r) for r in wrench[-2:].tolist()]
@@ -209,50 +208,47 @@ class WorldRows:
         a, b, c = self._fruit_t
         j = self.end - self.start
         self.reserve(j + 1)
-        self.cols[:, :, j] = (
-            (gx, gy, gz),
-            (sx + py * gz - pz * gy, sy + pz * gx - px * gz, sz + px * gy - py * gx),
-            (r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
-             r20 * a + r21 * b + r22 * c + pz),
-            (px, py, pz))
-        self.end += 1
-        self._note(j, (gx, gy, gz, sx, sy, sz), (px, py, pz))
-
-    def _note(self, j: int, w: tuple[float, ...], p: tuple[float, ...]) -> None:
-        """Row `j` into the running sums: its (F, R tau_S) `w` and position `p` (the same
-        differences as :func:`~pedloc.solvers.fused.signal.robust_sigma` and
-        :func:`~pedloc.solvers.fused.signal.noise_span` take, in floats)."""
-        self._force_sq += w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+        # the running sums (flat's Running): the differences in floats, as
+        # robust_sigma and noise_span take them over the window
+        self._force_sq += gx * gx + gy * gy + gz * gz
+        w = (gx, gy, gz, sx, sy, sz)
         tail = self._tail_w
         if len(tail) == 2:
             w2, w1 = tail
-            d0 = w[0] - w1[0] - w1[0] + w2[0]
-            d1 = w[1] - w1[1] - w1[1] + w2[1]
-            d2 = w[2] - w1[2] - w1[2] + w2[2]
-            d3 = w[3] - w1[3] - w1[3] + w2[3]
-            d4 = w[4] - w1[4] - w1[4] + w2[4]
-            d5 = w[5] - w1[5] - w1[5] + w2[5]
-            self.d2[:, j - 2] = (d0, d1, d2, d3, d4, d5)
-            s = self._abs_d2
-            s[0] += abs(d0)
-            s[1] += abs(d1)
-            s[2] += abs(d2)
-            s[3] += abs(d3)
-            s[4] += abs(d4)
-            s[5] += abs(d5)
+            d0 = gx - w1[0] - w1[0] + w2[0]
+            d1 = gy - w1[1] - w1[1] + w2[1]
+            d2 = gz - w1[2] - w1[2] + w2[2]
+            d3 = sx - w1[3] - w1[3] + w2[3]
+            d4 = sy - w1[4] - w1[4] + w2[4]
+            d5 = sz - w1[5] - w1[5] + w2[5]
+            q = self._abs_d2
+            q[0] += abs(d0)
+            q[1] += abs(d1)
+            q[2] += abs(d2)
+            q[3] += abs(d3)
+            q[4] += abs(d4)
+            q[5] += abs(d5)
             self._tail_w = [w1, w]
         else:
+            d0 = d1 = d2 = d3 = d4 = d5 = 0.0      # none yet (never read)
             tail.append(w)
         ptail = self._tail_p
         if len(ptail) == 3:
             p3, p2, p1 = ptail
             e = self._abs_d3
-            e[0] += abs(p[0] - p3[0] + 3.0 * (p2[0] - p1[0]))
-            e[1] += abs(p[1] - p3[1] + 3.0 * (p2[1] - p1[1]))
-            e[2] += abs(p[2] - p3[2] + 3.0 * (p2[2] - p1[2]))
-            self._tail_p = [p2, p1, p]
+            e[0] += abs(px - p3[0] + 3.0 * (p2[0] - p1[0]))
+            e[1] += abs(py - p3[1] + 3.0 * (p2[1] - p1[1]))
+            e[2] += abs(pz - p3[2] + 3.0 * (p2[2] - p1[2]))
+            self._tail_p = [p2, p1, position_w]
         else:
-            ptail.append(p)
+            ptail.append(position_w)
+        self._data[:, j] = (
+            gx, gy, gz,
+            sx + py * gz - pz * gy, sy + pz * gx - px * gz, sz + px * gy - py * gx,
+            r00 * a + r01 * b + r02 * c + px, r10 * a + r11 * b + r12 * c + py,
+            r20 * a + r21 * b + r22 * c + pz,
+            px, py, pz, d0, d1, d2, d3, d4, d5)
+        self.end += 1
 
     def window_ahead(self, end: int, samples: SampleBuffers,
                      signal: SignalConfig) -> Window | None:
@@ -280,7 +276,7 @@ class WorldRows:
         n = end + 1 - self.start
         running = None
         if self.end == end + 1 and n >= 3:    # the sums run over exactly these rows
-            running = Running(d2=frozen(self.d2[:, :n - 2]), abs_d2=np.array(self._abs_d2),
+            running = Running(d2=frozen(self._data[12:, 2:n]), abs_d2=np.array(self._abs_d2),
                               abs_d3=np.array(self._abs_d3), force_sq=self._force_sq)
         return Flat(samples=frozen(self.cols[:, :, :n]),
                     stamp=frozen(samples.stamp_s[self.start:end + 1]), starts=_FIRST,
