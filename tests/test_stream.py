@@ -316,6 +316,31 @@ def test_unknown_fused_options_are_refused_when_the_localiser_is_built(
         StreamingLocalizer(sim.config, max_bins=-1)
 
 
+@pytest.mark.parametrize("model", ["ur3e", "ur5e", "ur10e", "ur16e"])
+def test_a_joint_pushs_pose_in_floats_is_the_readers_forward_kinematics(model: str) -> None:
+    """A joint push during the pull gets its pose from the same DH chain as the joint-form
+    readers (pedloc.kinematics.sensor_pose_from_joints), in floats; and by hand: all joints
+    at zero put a UR5e's tool0 at (a2 + a3, -(d4 + d6), d1 - d5) with the sensor 5 cm out."""
+    from pedloc.kinematics import get_robot_model, sensor_pose_from_joints
+    from pedloc.stream.pull import JointPoses
+
+    robot = get_robot_model(model)
+    flange = np.array([0.01, -0.02, 0.05, 0.3, -0.2, 1.1])
+    q = np.random.default_rng(4).uniform(-np.pi, np.pi, size=(20, 6))
+    rot, pos = sensor_pose_from_joints(robot, q, flange)
+    poses = JointPoses(robot, flange)
+    for k, joints in enumerate(q.tolist()):
+        r, p = poses(tuple(joints))
+        np.testing.assert_allclose(np.reshape(r, (3, 3)), rot[k], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(p, pos[k], rtol=0, atol=1e-14)
+    if model == "ur5e":
+        r, p = JointPoses(robot, np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0]))((0.0,) * 6)
+        # tool0's z (the flange's normal) points along -y of base at zero joints
+        np.testing.assert_allclose(p, (-0.425 - 0.3922, -(0.1333 + 0.0996) - 0.05,
+                                       0.1625 - 0.0997), atol=1e-12)
+        np.testing.assert_allclose(np.reshape(r, (3, 3))[:, 2], (0.0, -1.0, 0.0), atol=1e-12)
+
+
 def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> None:
     path, _ = _csv(sim, 0)
     pick = pedloc.read_pick(path, sim.config)

@@ -16,12 +16,13 @@ How each part stays cheap per sample:
   look (:mod:`pedloc.stream.detect`), and the batch window's rules decide the start and
   the tare once;
 - during the pull each sample is tared and moved to {W} as it comes (a few dozen float
-  operations), and the window ends where :func:`pedloc.window.window_end` would end it:
-  the first sample whose tared |F| reaches the threshold and that is not saturated (a
-  spike is left out of the window, as in the batch). When the next sample may reach the
-  threshold (twice the last rise, or four times the running mean rise, would take it
-  there), the clean window through it is built ahead, over rows written in place: the
-  threshold's push is then an ordinary push and the fit;
+  operations; a joint push's forward kinematics in floats too), and the window ends
+  where :func:`pedloc.window.window_end` would end it: the first sample whose tared |F|
+  reaches the threshold and that is not saturated (a spike is left out of the window, as
+  in the batch). When the next sample may reach the threshold (twice the last rise, or
+  four times the running mean rise, would take it there), the clean window through it is
+  built ahead, over rows written in place: the threshold's push is then an ordinary push
+  and the fit;
 - the fused method's fit reads the pull's rows where they were written, laid out as it
   lays out a window's samples (:meth:`~pedloc.stream.pull.WorldRows.flat`), with its
   options and the stem checked once, when the localiser is built.
@@ -62,7 +63,7 @@ from ..window import (
 from .align import PoseAligner, Vector
 from .detect import PullStartFinder
 from .events import State, StreamEvent
-from .pull import NO_SATURATION, SampleBuffers, WorldRows, frozen, rotation_row
+from .pull import NO_SATURATION, JointPoses, SampleBuffers, WorldRows, frozen, rotation_row
 from .stop import StopRule
 
 __all__ = ["StreamingLocalizer", "push_pick"]
@@ -164,6 +165,7 @@ class StreamingLocalizer:
         self._threshold = float(config.signal.tension_threshold)
         self._fruit = frozen(np.array(config.model.fruit_in_sensor, dtype=float))
         self._robot: Any = None
+        self._joint_pose: JointPoses | None = None    # a joint push's pose, in floats
         self._flange = np.asarray(config.robot.flange_to_sensor, dtype=float)
         self._buf = SampleBuffers(1024)
         self._n = 0
@@ -256,6 +258,7 @@ class StreamingLocalizer:
             from ..kinematics import get_robot_model
 
             self._robot = get_robot_model(self.config.robot.model)
+            self._joint_pose = JointPoses(self._robot, self._flange)
         self._set_mode("joints")
         joints = tuple(float(v) for v in q)
         if len(joints) != 6:
@@ -345,7 +348,7 @@ class StreamingLocalizer:
         if self.state == "pulling":
             rows = self._rows
             assert rows is not None
-            if rows.end == i and self._mode != "joints":
+            if rows.end == i:
                 self._world_row(i, (fx, fy, fz), (tx, ty, tz), raw, pos, rot)
             return self._pulling(i, t, (fx, fy, fz), (tx, ty, tz))
         # waiting for the pull: look for its start at detect_hz, or at once when the raw
@@ -509,17 +512,24 @@ class StreamingLocalizer:
                    position_w: tuple[float, float, float] | None, rot: Array | None) -> None:
         """Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
         only the fit remains (:meth:`WorldRows.append`; a pose push's rotation from
-        :func:`~pedloc.stream.pull.rotation_row`)."""
+        :func:`~pedloc.stream.pull.rotation_row`, a joint push's pose from
+        :class:`~pedloc.stream.pull.JointPoses`)."""
         rows = self._rows
         assert rows is not None
-        assert position_w is not None
         r: tuple[float, ...]
         if rot is not None:
             r = tuple(rot.ravel().tolist())
+        elif self._mode == "joints":
+            assert raw is not None
+            assert self._joint_pose is not None
+            r, position_w = self._joint_pose(raw)
+            self._buf.rot_flat[i] = r
+            self._buf.pos[i] = position_w
         else:
             assert raw is not None
             r = rotation_row(raw)
             self._buf.rot_flat[i] = r
+        assert position_w is not None
         rows.append(r, position_w, force_s, torque_s)
         self._ready = max(self._ready, i + 1)
 

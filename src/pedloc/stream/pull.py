@@ -9,6 +9,7 @@ copying (views of rows that never change again).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,12 +17,14 @@ from numpy.typing import NDArray
 
 from .._typing import Array
 from ..config import SignalConfig
-from ..frames import transform_points, wrench_world_from_sensor
+from ..frames import rpy_to_matrix, transform_points, wrench_world_from_sensor
+from ..kinematics import URModel
 from ..model import StemModel
 from ..solvers.fused.signal import Flat, Running
 from ..window import Window, kept_samples
 
-__all__ = ["NO_SATURATION", "SampleBuffers", "WorldRows", "frozen", "rotation_row"]
+__all__ = ["NO_SATURATION", "JointPoses", "SampleBuffers", "WorldRows", "frozen",
+           "rotation_row"]
 
 #: No sample left out (a clean window's mask).
 NO_SATURATION = np.zeros(0, dtype=bool)
@@ -44,6 +47,55 @@ def rotation_row(quaternion: tuple[float, ...]) -> tuple[float, ...]:
     return (1.0 - k * (y * y + z * z), k * (x * y - z * w), k * (x * z + y * w),
             k * (x * y + z * w), 1.0 - k * (x * x + z * z), k * (y * z - x * w),
             k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y))
+
+
+class JointPoses:
+    r"""One sample's pose of {S} in {W} from its joint angles, in floats: what
+    :func:`~pedloc.kinematics.sensor_pose_from_joints` computes for an array of samples
+    (the same chain :math:`A_1 \cdots A_6` of UR's DH transforms, then the fixed pose of
+    {S} in ``tool0``), for a joint push during the pull, where the array form's fixed cost
+    would be twenty times this one sample's arithmetic.
+
+    Parameters
+    ----------
+    robot : URModel
+    flange_to_sensor : array_like, shape (6,)
+        x, y, z (m) and roll, pitch, yaw (rad) of {S} in ``tool0``.
+    """
+
+    def __init__(self, robot: URModel, flange_to_sensor: Array) -> None:
+        offset = np.asarray(flange_to_sensor, dtype=float)
+        self._links = tuple((float(d), float(a), math.cos(alpha), math.sin(alpha))
+                            for d, a, alpha in zip(robot.d, robot.a, robot.alpha, strict=True))
+        self._flange_rot = tuple(rpy_to_matrix(offset[3:]).ravel().tolist())
+        self._flange_pos = tuple(offset[:3].tolist())
+
+    def __call__(self, q: tuple[float, ...]) -> tuple[tuple[float, ...], tuple[float, float, float]]:
+        """The rotation's 9 entries row by row and the position (m) of {S} in {W} for the
+        joint angles `q` (UR order, rad)."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+        px = py = pz = 0.0
+        for (d, a, ca, sa), qi in zip(self._links, q, strict=True):
+            # T <- T A_i, A_i = [[c, -s ca, s sa, a c], [s, c ca, -c sa, a s], [0, sa, ca, d]]
+            c, s = math.cos(qi), math.sin(qi)
+            ac, as_, m01, m02, m11, m12 = a * c, a * s, -s * ca, s * sa, c * ca, -c * sa
+            px, py, pz = (px + r00 * ac + r01 * as_ + r02 * d, py + r10 * ac + r11 * as_ + r12 * d,
+                          pz + r20 * ac + r21 * as_ + r22 * d)
+            r00, r01, r02 = (r00 * c + r01 * s, r00 * m01 + r01 * m11 + r02 * sa,
+                             r00 * m02 + r01 * m12 + r02 * ca)
+            r10, r11, r12 = (r10 * c + r11 * s, r10 * m01 + r11 * m11 + r12 * sa,
+                             r10 * m02 + r11 * m12 + r12 * ca)
+            r20, r21, r22 = (r20 * c + r21 * s, r20 * m01 + r21 * m11 + r22 * sa,
+                             r20 * m02 + r21 * m12 + r22 * ca)
+        f00, f01, f02, f10, f11, f12, f20, f21, f22 = self._flange_rot
+        x, y, z = self._flange_pos
+        return ((r00 * f00 + r01 * f10 + r02 * f20, r00 * f01 + r01 * f11 + r02 * f21,
+                 r00 * f02 + r01 * f12 + r02 * f22, r10 * f00 + r11 * f10 + r12 * f20,
+                 r10 * f01 + r11 * f11 + r12 * f21, r10 * f02 + r11 * f12 + r12 * f22,
+                 r20 * f00 + r21 * f10 + r22 * f20, r20 * f01 + r21 * f11 + r22 * f21,
+                 r20 * f02 + r21 * f12 + r22 * f22),
+                (px + r00 * x + r01 * y + r02 * z, py + r10 * x + r11 * y + r12 * z,
+                 pz + r20 * x + r21 * y + r22 * z))
 
 
 @dataclass
