@@ -13,9 +13,9 @@ running estimates) and this one run prints:
   pushes, and the amortised cost (all the
   pushes' time up to the final estimate, running estimates included, over the samples
   pushed), each the median over picks, for pose pushes and joint pushes;
-* the final latency (the push of the sample that crosses the threshold, fit included)
-  against one batch fit of the same window (``method.fit`` on it, timed in the same run,
-  the least of three),
+* the final latency (the push of the sample that crosses the threshold, fit included;
+  for pose pushes, and for joint pushes on the reference picks) against one batch fit of
+  the same window (``method.fit`` on it, timed in the same run, the least of three),
   and the largest distance between the streamed final and the batch estimate;
 * per ``--stop-radius-cm`` R in 1, 2, 3 (and 4, 6, where the method's radius gets below R
   before 5 N): how many picks stopped early, the median stop time (from the pull's start
@@ -181,7 +181,7 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
     truth = truth_points(root, ds)
     trials = ds.trials[:small] if small else ds.trials
     runs: list[PickRun] = []
-    joint_costs: list[tuple[float, float, float]] = []
+    joint_costs: list[tuple[float, float, float, float]] = []
     stops: dict[float, list[tuple[float, float, bool, bool, bool, bool]]] = {
         r: [] for r in RADII_CM}
     paper = pedloc.get_method("paper")
@@ -218,7 +218,7 @@ def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
             jpath = joint_root / trial.file
             _, jt, _ = _timed(cfg, _joint_rows(jpath), joints=True)
             joint_costs.append((float(np.median(jt)), float(np.percentile(jt, 99)),
-                                float(jt.sum() / jt.size)))
+                                float(jt.sum() / jt.size), float(jt[-1])))
         for radius in RADII_CM:
             sloc = StreamingLocalizer(cfg, stop_radius_cm=radius)
             _, sev = _push_all(sloc, rows, joints=False)
@@ -272,6 +272,10 @@ def report(name: str, res: dict) -> list[tuple[str, bool, str]]:
               f"{_us(joint_amort)} |")
     print(f"\none fit of the final window {fit * 1e3:.3f} ms (median); final latency "
           f"{latency * 1e3:.3f} ms (median); streamed final vs batch: at most {gap_mm:.2e} mm\n")
+    joint_latency = None
+    if res["joints"]:
+        joint_latency = float(np.median(np.array(res["joints"])[:, 3]))
+        print(f"joint pushes: final latency {joint_latency * 1e3:.3f} ms (median)\n")
     t5 = np.array([r.threshold_s - r.pull_start_s for r in runs])
     held5 = np.array([r.outcome == "success" for r in runs])
     fused5 = np.array([r.error_cm for r in runs])
@@ -292,6 +296,9 @@ def report(name: str, res: dict) -> list[tuple[str, bool, str]]:
     if joint_amort is not None:
         checks.append(("joint pushes <= 2x pose pushes", joint_amort <= 2 * float(np.median(amort)),
                        f"{joint_amort * 1e6:.1f} vs {np.median(amort) * 1e6:.1f} µs amortised"))
+    if joint_latency is not None:
+        checks.append(("joint final latency <= one fit", joint_latency <= fit,
+                       f"{joint_latency * 1e3:.3f} vs {fit * 1e3:.3f} ms"))
     for radius, rows in res["stops"].items():
         a = np.array(rows, dtype=float)
         ratio = float(np.median(a[:, 0]) / np.median(t5))
