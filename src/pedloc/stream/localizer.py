@@ -24,8 +24,8 @@ How each part stays cheap per sample:
   built ahead, over rows written in place: the threshold's push is then an ordinary push
   and the fit;
 - the fused method's fit reads the pull's rows where they were written, laid out as it
-  lays out a window's samples (:meth:`~pedloc.stream.pull.WorldRows.flat`), with its
-  options and the stem checked once, when the localiser is built.
+  lays out a window's samples (:mod:`pedloc.stream.fit`), with its options and the
+  stem checked once, when the localiser is built.
 
 Wrench and pose on their own stamps are paired by :class:`~pedloc.stream.align.PoseAligner`;
 what is buffered lives in :mod:`pedloc.stream.pull`, and when to stop early is
@@ -45,14 +45,11 @@ from numpy.typing import NDArray
 from .._typing import Array
 from ..api import calibrated_options
 from ..config import Config
-from ..errors import ConfigError, DataError, FitError, PedlocError
+from ..errors import ConfigError, DataError, PedlocError
 from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
 from ..model import StemModel
 from ..pick import Pick
 from ..solvers import DEFAULT_METHOD, Estimate, get_method
-from ..solvers.base import check_estimate, check_stem
-from ..solvers.fused import FusedMethod, FusedOptions
-from ..solvers.fused.options import DEFAULT_OPTIONS
 from ..window import (
     Window,
     WindowError,
@@ -63,6 +60,7 @@ from ..window import (
 from .align import PoseAligner, Vector
 from .detect import PullStartFinder
 from .events import State, StreamEvent
+from .fit import WindowFit
 from .pull import NO_SATURATION, JointPoses, SampleBuffers, WorldRows, frozen, rotation_row
 from .stop import StopRule
 
@@ -146,17 +144,8 @@ class StreamingLocalizer:
         self.stem = StemModel(
             stiffness=config.model.stiffness if stiffness is None else float(stiffness),
             rest_length=config.model.rest_length if rest_length is None else float(rest_length))
-        # the fused method reads the pull's rows where they are written
-        # (WorldRows.flat), its options and the stem checked here once rather than at
-        # every fit (an empty batch checks the options' names)
-        self._fused: tuple[FusedMethod, FusedOptions] | None = None
-        impl = getattr(self._method, "method", self._method)
-        if isinstance(impl, FusedMethod):
-            check_stem(self.stem)
-            self._method.fit_batch([], [], **self.options)
-            # (the default object when none are given: per-option constants are cached by it)
-            self._fused = (impl, FusedOptions(**self.options) if self.options
-                           else DEFAULT_OPTIONS)
+        # the fused method reads the pull's rows where they are written (pedloc.stream.fit)
+        self._fit_window = WindowFit(self._method, self.options, self.stem)
         self.estimate_hz = float(estimate_hz)
         self.stop_radius_cm = stop_radius_cm
         self.stop_min_force_n = float(stop_min_force_n)
@@ -557,17 +546,7 @@ class StreamingLocalizer:
             window = ahead[1]
         else:
             window = self._window(end, saturated)
-        if self._fused is None or saturated.any():
-            return self._method.fit(window, self.stem, **self.options)
-        rows = self._rows
-        assert rows is not None
-        flat = rows.flat(end, self._buf, self.stem)
-        with np.errstate(all="ignore"):   # as the method's front door: check_estimate names it
-            if not np.isfinite(flat.samples[:3]).all():   # every push's numbers were finite
-                raise FitError(f"stream: the pull's rows in {{W}} up to t = {window.end_s:.4g} s "
-                               "hold non-finite values", status="non_finite")
-            return check_estimate(self._fused[0].fit_flat(flat, window, self.stem,
-                                                          self._fused[1]))
+        return self._fit_window(window, self._rows, end, self._buf, saturated)
 
     def _finish(self, end: int, force: float) -> StreamEvent:
         """The final estimate on the window ending at `end` (:meth:`_window_end` found it)."""
