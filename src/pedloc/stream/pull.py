@@ -4,7 +4,10 @@ r"""What the streaming localiser buffers: the pushed samples, and the pull's row
 :class:`WorldRows` holds, from the pull's start on, each sample's tared wrench and fruit
 centre in {W}, filled as the samples come, so that at the threshold only the fit is left;
 :meth:`WorldRows.window` hands the batch's :class:`~pedloc.window.Window` of them without
-copying (views of rows that never change again).
+copying (views of rows that never change again), and :meth:`WorldRows.flat` the fused
+method's layout of the same rows with the sums it takes over them, kept as they came.
+:class:`JointPoses` is a joint push's forward kinematics in floats, :func:`rotation_row`
+a pose push's rotation.
 """
 
 from __future__ import annotations
@@ -160,7 +163,6 @@ class WorldRows:
         self._fruit_t = tuple(float(v) for v in fruit_in_sensor)
         # force, torque, fruit centre and sensor position in {W}, component-major: the
         # fused method's layout (:class:`~pedloc.solvers.fused.signal.Flat`), so a fit
-        # reads the rows in place
         # reads the rows in place; below them (rows 12-17), kept as the rows come for the
         # same fit (its Running), the second differences of (F, R tau_S) in {W}, column j
         # holding the one centred on row j - 1: one buffer, so a push writes one column
