@@ -150,6 +150,31 @@ def test_the_window_built_ahead_is_the_batch_window(sim: pedloc.Dataset, capacit
     _same_as_batch(jpath, sim.config, jloc)
 
 
+def test_the_threshold_finds_its_window_built_on_the_sample_before(
+        sim: pedloc.Dataset, noisy: pedloc.Dataset, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Near the threshold the force's noise makes most of a sample's rise: the window
+    through the next sample is built ahead whenever the noise could take it there, so
+    the threshold's push only writes its row and fits."""
+    built: list[pedloc.Window] = []
+    original = WorldRows.window_ahead
+
+    def window_ahead(self: WorldRows, *args: Any) -> pedloc.Window | None:
+        window = original(self, *args)
+        if window is not None:
+            built.append(window)
+        return window
+
+    monkeypatch.setattr(WorldRows, "window_ahead", window_ahead)
+    for ds in (sim, noisy):
+        for i in range(2):
+            pick = pedloc.read_pick(_csv(ds, i)[0], ds.config)
+            built.clear()
+            loc = StreamingLocalizer(ds.config, estimate_hz=0)
+            assert [e.kind for e in push_pick(loc, pick)][-1] == "threshold"
+            assert loc.final is not None
+            assert any(w is loc.final.window for w in built)
+
+
 def test_a_saturated_spike_neither_ends_the_window_nor_enters_the_fit(sim: pedloc.Dataset) -> None:
     pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
     w = pedloc.localize(pick, sim.config).window
@@ -200,6 +225,120 @@ def test_each_pull_sample_is_moved_to_the_world_frame_as_it_comes() -> None:
         np.testing.assert_allclose(rows.force_w[j], (0, 1, 0), atol=1e-15)
         np.testing.assert_allclose(rows.torque_w[j], (-3, 0, 1), atol=1e-15)
         np.testing.assert_allclose(rows.fruit_w[j], (1, 2, 3.12), atol=1e-15)
+
+
+def test_the_fused_fit_reads_the_rows_where_they_were_written(sim: pedloc.Dataset) -> None:
+    """The pull's rows in {W} are laid out as the fused method lays out a window's samples,
+    so its fit at the threshold reads them in place: the same values as flattening the
+    window, and the same estimate as the fit of the window itself (and of the batch's)."""
+    from pedloc.solvers.fused import FusedMethod
+    from pedloc.solvers.fused.options import DEFAULT_OPTIONS
+    from pedloc.solvers.fused.signal import flatten
+
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    batch = pedloc.localize(pick, sim.config)
+    w, stem = batch.window, batch.stem
+    s, n = w.start_index, w.end_index + 1
+    buf = SampleBuffers(4)
+    while buf.capacity < n:
+        buf.grow()
+    buf.stamp_s[:n], buf.rot[:n], buf.pos[:n] = (pick.stamp_s[:n], pick.sensor2world_rot[:n],
+                                                 pick.sensor2world_pos[:n])
+    rows = WorldRows(s, w.tare_force_s, w.tare_torque_s,
+                     np.asarray(sim.config.model.fruit_in_sensor, dtype=float), w.n_still,
+                     capacity=4)                       # it grows as the rows come
+    half = (s + n) // 2
+    for lo, hi in ((s, half), (half, n)):
+        rows.fill(pick.sensor2world_rot[lo:hi], pick.sensor2world_pos[lo:hi],
+                  pick.force_s[lo:hi], pick.torque_s[lo:hi])
+    window = rows.window(w.end_index, np.zeros(0, dtype=bool), buf, sim.config.signal)
+    flat, copied = rows.flat(w.end_index, buf, stem), flatten([window], [stem])
+    for name in ("samples", "stamp", "starts", "counts", "origin", "rot0", "k0", "l0"):
+        np.testing.assert_array_equal(getattr(flat, name), getattr(copied, name), err_msg=name)
+    assert not flat.samples.flags.writeable         # views of the rows, read-only
+    in_place = FusedMethod().fit_flat(flat, window, stem, DEFAULT_OPTIONS)
+    np.testing.assert_allclose(in_place.position_w, FusedMethod().fit(window, stem).position_w,
+                               rtol=0, atol=1e-12)
+    assert in_place.radius95_cm == pytest.approx(batch.radius95_cm, rel=1e-9)
+    assert np.linalg.norm(in_place.position_w - batch.position_w) <= 1e-9
+
+
+def test_the_sums_kept_as_rows_come_are_the_fused_methods_own(sim: pedloc.Dataset) -> None:
+    """The sums the fused method forms over a window's samples (the wrench's second
+    differences, the positions' third differences, |F|^2) are kept as the rows come, one
+    at a time or in chunks, and give the same noise levels and accelerations."""
+    from pedloc.frames import matrix_to_quat
+    from pedloc.solvers.fused.options import DEFAULT_OPTIONS
+    from pedloc.solvers.fused.signal import flatten, sample_noise
+    from pedloc.solvers.fused.spring import paper_terms
+
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    w = pedloc.localize(pick, sim.config).window
+    s, n = w.start_index, w.end_index + 1
+    buf = SampleBuffers(4)
+    while buf.capacity < n:
+        buf.grow()
+    buf.stamp_s[:n], buf.rot[:n], buf.pos[:n] = (pick.stamp_s[:n], pick.sensor2world_rot[:n],
+                                                 pick.sensor2world_pos[:n])
+    fruit = np.asarray(sim.config.model.fruit_in_sensor, dtype=float)
+    one, chunks = (WorldRows(s, w.tare_force_s, w.tare_torque_s, fruit, w.n_still, capacity=4)
+                   for _ in range(2))
+    quats = matrix_to_quat(pick.sensor2world_rot)
+    for i in range(s, n):                                  # one at a time, as pushed
+        one.append(rotation_row(tuple(quats[i])), tuple(pick.sensor2world_pos[i]),
+                   tuple(pick.force_s[i]), tuple(pick.torque_s[i]))
+    for lo, hi in ((s, s + 1), (s + 1, s + 3), (s + 3, n)):    # chunks of 1, 2 and the rest
+        chunks.fill(pick.sensor2world_rot[lo:hi], pick.sensor2world_pos[lo:hi],
+                    pick.force_s[lo:hi], pick.torque_s[lo:hi])
+    stem = pedloc.StemModel(stiffness=sim.config.model.stiffness,
+                            rest_length=sim.config.model.rest_length)
+    window = one.window(w.end_index, np.zeros(0, dtype=bool), buf, sim.config.signal)
+    copied = flatten([window], [stem])
+    fresh = sample_noise(copied, DEFAULT_OPTIONS)
+    for rows in (one, chunks):
+        flat = rows.flat(w.end_index, buf, stem)
+        assert flat.running is not None
+        np.testing.assert_allclose(flat.samples, copied.samples, rtol=0, atol=1e-12)
+        kept = sample_noise(flat, DEFAULT_OPTIONS)
+        np.testing.assert_allclose(kept.sigma, fresh.sigma, rtol=1e-9)
+        np.testing.assert_allclose(kept.force_var, fresh.force_var, rtol=1e-9)
+        np.testing.assert_allclose(paper_terms(flat).nf2sum, paper_terms(copied).nf2sum,
+                                   rtol=1e-12)
+    # and a window that is not the rows written so far has its sums formed by the fit
+    assert one.flat(w.end_index - 1, buf, stem).running is None
+
+
+def test_unknown_fused_options_are_refused_when_the_localiser_is_built(
+        sim: pedloc.Dataset) -> None:
+    with pytest.raises(ConfigError, match="unknown option 'max_bin'"):
+        StreamingLocalizer(sim.config, max_bin=10)
+    with pytest.raises(ConfigError, match="max_bins"):
+        StreamingLocalizer(sim.config, max_bins=-1)
+
+
+@pytest.mark.parametrize("model", ["ur3e", "ur5e", "ur10e", "ur16e"])
+def test_a_joint_pushs_pose_in_floats_is_the_readers_forward_kinematics(model: str) -> None:
+    """A joint push during the pull gets its pose from the same DH chain as the joint-form
+    readers (pedloc.kinematics.sensor_pose_from_joints), in floats; and by hand: all joints
+    at zero put a UR5e's tool0 at (a2 + a3, -(d4 + d6), d1 - d5) with the sensor 5 cm out."""
+    from pedloc.kinematics import get_robot_model, sensor_pose_from_joints
+    from pedloc.stream.pull import JointPoses
+
+    robot = get_robot_model(model)
+    flange = np.array([0.01, -0.02, 0.05, 0.3, -0.2, 1.1])
+    q = np.random.default_rng(4).uniform(-np.pi, np.pi, size=(20, 6))
+    rot, pos = sensor_pose_from_joints(robot, q, flange)
+    poses = JointPoses(robot, flange)
+    for k, joints in enumerate(q.tolist()):
+        r, p = poses(tuple(joints))
+        np.testing.assert_allclose(np.reshape(r, (3, 3)), rot[k], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(p, pos[k], rtol=0, atol=1e-14)
+    if model == "ur5e":
+        r, p = JointPoses(robot, np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0]))((0.0,) * 6)
+        # tool0's z (the flange's normal) points along -y of base at zero joints
+        np.testing.assert_allclose(p, (-0.425 - 0.3922, -(0.1333 + 0.0996) - 0.05,
+                                       0.1625 - 0.0997), atol=1e-12)
+        np.testing.assert_allclose(np.reshape(r, (3, 3))[:, 2], (0.0, -1.0, 0.0), atol=1e-12)
 
 
 def test_the_paper_method_fits_at_the_threshold_only(sim: pedloc.Dataset) -> None:

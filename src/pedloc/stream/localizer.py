@@ -16,12 +16,16 @@ How each part stays cheap per sample:
   look (:mod:`pedloc.stream.detect`), and the batch window's rules decide the start and
   the tare once;
 - during the pull each sample is tared and moved to {W} as it comes (a few dozen float
-  operations), and the window ends where :func:`pedloc.window.window_end` would end it:
-  the first sample whose tared |F| reaches the threshold and that is not saturated (a
-  spike is left out of the window, as in the batch). When the next sample may reach the
-  threshold (the last rise, twice over, would take it there), the clean window through
-  it is built ahead, over rows written in place: the threshold's push is then an
-  ordinary push and the fit.
+  operations; a joint push's forward kinematics in floats too), and the window ends
+  where :func:`pedloc.window.window_end` would end it: the first sample whose tared |F|
+  reaches the threshold and that is not saturated (a spike is left out of the window, as
+  in the batch). When the next sample may reach the threshold (twice the last rise, or
+  four times the running mean rise, would take it there), the clean window through it is
+  built ahead, over rows written in place: the threshold's push is then an ordinary push
+  and the fit;
+- the fused method's fit reads the pull's rows where they were written, laid out as it
+  lays out a window's samples (:mod:`pedloc.stream.fit`), with its options and the
+  stem checked once, when the localiser is built.
 
 Wrench and pose on their own stamps are paired by :class:`~pedloc.stream.align.PoseAligner`;
 what is buffered lives in :mod:`pedloc.stream.pull`, and when to stop early is
@@ -56,12 +60,15 @@ from ..window import (
 from .align import PoseAligner, Vector
 from .detect import PullStartFinder
 from .events import State, StreamEvent
-from .pull import NO_SATURATION, SampleBuffers, WorldRows, frozen, rotation_row
+from .fit import WindowFit
+from .pull import NO_SATURATION, JointPoses, SampleBuffers, WorldRows, frozen, rotation_row
 from .stop import StopRule
 
 __all__ = ["StreamingLocalizer", "push_pick"]
 
 _NO_EVENTS: tuple[StreamEvent, ...] = ()
+#: The running mean |rise| per sample of the tared |F|: its gain (about 16 samples).
+_RISE_GAIN = 1.0 / 16.0
 
 
 class StreamingLocalizer:
@@ -137,6 +144,8 @@ class StreamingLocalizer:
         self.stem = StemModel(
             stiffness=config.model.stiffness if stiffness is None else float(stiffness),
             rest_length=config.model.rest_length if rest_length is None else float(rest_length))
+        # the fused method reads the pull's rows where they are written (pedloc.stream.fit)
+        self._fit_window = WindowFit(self._method, self.options, self.stem)
         self.estimate_hz = float(estimate_hz)
         self.stop_radius_cm = stop_radius_cm
         self.stop_min_force_n = float(stop_min_force_n)
@@ -145,6 +154,7 @@ class StreamingLocalizer:
         self._threshold = float(config.signal.tension_threshold)
         self._fruit = frozen(np.array(config.model.fruit_in_sensor, dtype=float))
         self._robot: Any = None
+        self._joint_pose: JointPoses | None = None    # a joint push's pose, in floats
         self._flange = np.asarray(config.robot.flange_to_sensor, dtype=float)
         self._buf = SampleBuffers(1024)
         self._n = 0
@@ -161,6 +171,7 @@ class StreamingLocalizer:
         self.pull_start_index: int | None = None
         self._rows: WorldRows | None = None   # the pull's rows in {W}, from its start
         self._last_f = 0.0                     # the last pushed sample's tared |F|
+        self._mean_rise = 0.0                  # a running mean of its |rise| per sample
         self._ahead: tuple[int, Window] | None = None   # a window built ahead of its end
         self._max_f = self._max_tau = 0.0   # the pull's largest tared |F| and |τ| so far
         self._rated = (config.signal.force_range_n is not None
@@ -236,6 +247,7 @@ class StreamingLocalizer:
             from ..kinematics import get_robot_model
 
             self._robot = get_robot_model(self.config.robot.model)
+            self._joint_pose = JointPoses(self._robot, self._flange)
         self._set_mode("joints")
         joints = tuple(float(v) for v in q)
         if len(joints) != 6:
@@ -325,7 +337,7 @@ class StreamingLocalizer:
         if self.state == "pulling":
             rows = self._rows
             assert rows is not None
-            if rows.end == i and self._mode != "joints":
+            if rows.end == i:
                 self._world_row(i, (fx, fy, fz), (tx, ty, tz), raw, pos, rot)
             return self._pulling(i, t, (fx, fy, fz), (tx, ty, tz))
         # waiting for the pull: look for its start at detect_hz, or at once when the raw
@@ -387,6 +399,7 @@ class StreamingLocalizer:
         # the samples since the start may already have reached the threshold
         tared = np.linalg.norm(b.force_s[start:n] - ps.tare_force_s, axis=1)
         self._max_f = float(tared.max())
+        self._last_f = float(tared[-1])
         self._max_tau = float(np.linalg.norm(b.torque_s[start:n] - ps.tare_torque_s, axis=1).max())
         if (tared >= self._threshold).any():
             end = self._window_end(n - 1)
@@ -428,9 +441,12 @@ class StreamingLocalizer:
                            + (torque_s[2] - c) ** 2)
         self._max_f = max(self._max_f, force)
         self._max_tau = max(self._max_tau, torque)
-        rise, self._last_f = force - self._last_f, force
+        rise, self._last_f = abs(force - self._last_f), force
+        self._mean_rise += _RISE_GAIN * (rise - self._mean_rise)
         if force < self._threshold:
-            if force + 2.0 * abs(rise) >= self._threshold:
+            # the next sample may reach the threshold: twice the last rise, or four times
+            # the mean |rise| (3 sigma of the force's noise where the noise makes the rise)
+            if force + max(2.0 * rise, 4.0 * self._mean_rise) >= self._threshold:
                 self._window_ahead(i + 1)
         else:
             # the batch rule ends here unless this or an earlier sample is saturated; when
@@ -485,17 +501,24 @@ class StreamingLocalizer:
                    position_w: tuple[float, float, float] | None, rot: Array | None) -> None:
         """Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
         only the fit remains (:meth:`WorldRows.append`; a pose push's rotation from
-        :func:`~pedloc.stream.pull.rotation_row`)."""
+        :func:`~pedloc.stream.pull.rotation_row`, a joint push's pose from
+        :class:`~pedloc.stream.pull.JointPoses`)."""
         rows = self._rows
         assert rows is not None
-        assert position_w is not None
         r: tuple[float, ...]
         if rot is not None:
             r = tuple(rot.ravel().tolist())
+        elif self._mode == "joints":
+            assert raw is not None
+            assert self._joint_pose is not None
+            r, position_w = self._joint_pose(raw)
+            self._buf.rot_flat[i] = r
+            self._buf.pos[i] = position_w
         else:
             assert raw is not None
             r = rotation_row(raw)
             self._buf.rot_flat[i] = r
+        assert position_w is not None
         rows.append(r, position_w, force_s, torque_s)
         self._ready = max(self._ready, i + 1)
 
@@ -523,7 +546,7 @@ class StreamingLocalizer:
             window = ahead[1]
         else:
             window = self._window(end, saturated)
-        return self._method.fit(window, self.stem, **self.options)
+        return self._fit_window(window, self._rows, end, self._buf, saturated)
 
     def _finish(self, end: int, force: float) -> StreamEvent:
         """The final estimate on the window ending at `end` (:meth:`_window_end` found it)."""
