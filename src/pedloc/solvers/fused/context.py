@@ -147,7 +147,7 @@ def _outer6(a: Array, out: Array) -> None:
 
 @dataclass(frozen=True)
 class _Template:
-    """Per-option constants (cached per options object)."""
+    """Per-option constants (cached per options value)."""
 
     priors: PriorTemplate
     block_use: Array
@@ -156,13 +156,16 @@ class _Template:
     stats_map: Array
 
 
-_TEMPLATES: dict[int, tuple[FusedOptions, _Template]] = {}
+#: Per-option constants, keyed by the options' value: every fit with the same options
+#: (a calibrated config's spreads make a new, equal object per call) shares them, since
+#: building them costs about half a fit.
+_TEMPLATES: dict[FusedOptions, _Template] = {}
 
 
 def _template(opts: FusedOptions) -> _Template:
-    hit = _TEMPLATES.get(id(opts))
-    if hit is not None and hit[0] is opts:
-        return hit[1]
+    hit = _TEMPLATES.get(opts)
+    if hit is not None:
+        return hit
     if len(_TEMPLATES) > 64:
         _TEMPLATES.clear()
     use = np.array([name in opts.blocks for name in BLOCKS], dtype=float)
@@ -175,7 +178,7 @@ def _template(opts: FusedOptions) -> _Template:
                     stats_map=full[rows])
     for a in (use, up, out.stats_rows, out.stats_map):
         a.setflags(write=False)
-    _TEMPLATES[id(opts)] = (opts, out)
+    _TEMPLATES[opts] = out
     return out
 
 

@@ -172,5 +172,5 @@ class FusedOptions:
             raise ConfigError(f"fused: max_iterations = {self.max_iterations!r}: expected >= 1")
 
 
-#: The options when none are given (one object: per-option constants are cached by it).
+#: The options when none are given.
 DEFAULT_OPTIONS = FusedOptions()
