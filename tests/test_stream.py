@@ -227,6 +227,17 @@ def test_each_pull_sample_is_moved_to_the_world_frame_as_it_comes() -> None:
         np.testing.assert_allclose(rows.fruit_w[j], (1, 2, 3.12), atol=1e-15)
 
 
+def _buffers_holding(pick: pedloc.Pick, n: int) -> SampleBuffers:
+    """Sample buffers grown from a small capacity to hold the pick's first `n` stamps and
+    poses."""
+    buf = SampleBuffers(4)
+    while buf.capacity < n:
+        buf.grow()
+    buf.stamp_s[:n], buf.rot[:n], buf.pos[:n] = (pick.stamp_s[:n], pick.sensor2world_rot[:n],
+                                                 pick.sensor2world_pos[:n])
+    return buf
+
+
 def test_the_fused_fit_reads_the_rows_where_they_were_written(sim: pedloc.Dataset) -> None:
     """The pull's rows in {W} are laid out as the fused method lays out a window's samples,
     so its fit at the threshold reads them in place: the same values as flattening the
@@ -239,11 +250,7 @@ def test_the_fused_fit_reads_the_rows_where_they_were_written(sim: pedloc.Datase
     batch = pedloc.localize(pick, sim.config)
     w, stem = batch.window, batch.stem
     s, n = w.start_index, w.end_index + 1
-    buf = SampleBuffers(4)
-    while buf.capacity < n:
-        buf.grow()
-    buf.stamp_s[:n], buf.rot[:n], buf.pos[:n] = (pick.stamp_s[:n], pick.sensor2world_rot[:n],
-                                                 pick.sensor2world_pos[:n])
+    buf = _buffers_holding(pick, n)
     rows = WorldRows(s, w.tare_force_s, w.tare_torque_s,
                      np.asarray(sim.config.model.fruit_in_sensor, dtype=float), w.n_still,
                      capacity=4)                       # it grows as the rows come
@@ -275,11 +282,7 @@ def test_the_sums_kept_as_rows_come_are_the_fused_methods_own(sim: pedloc.Datase
     pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
     w = pedloc.localize(pick, sim.config).window
     s, n = w.start_index, w.end_index + 1
-    buf = SampleBuffers(4)
-    while buf.capacity < n:
-        buf.grow()
-    buf.stamp_s[:n], buf.rot[:n], buf.pos[:n] = (pick.stamp_s[:n], pick.sensor2world_rot[:n],
-                                                 pick.sensor2world_pos[:n])
+    buf = _buffers_holding(pick, n)
     fruit = np.asarray(sim.config.model.fruit_in_sensor, dtype=float)
     one, chunks = (WorldRows(s, w.tare_force_s, w.tare_torque_s, fruit, w.n_still, capacity=4)
                    for _ in range(2))
