@@ -67,7 +67,7 @@ from ..solvers.fused.layout import COMPLIANCE, FRUIT_OFFSET, R_O, REST, REST_LEN
 from ..solvers.fused.options import FusedOptions
 from ..solvers.fused.priors import prior_template, priors
 from ..window import Window
-from .predict import refine_nominal
+from .predict import miss_weights, refine_nominal
 from .residuals import N_THETA, Theta, build, torque_pieces
 from .result import Calibration, CalibrationOptions
 
@@ -225,11 +225,10 @@ def shrunk(value: Array, centre: Array, se: Array) -> Array:
 
 def _robust_weights(x: Array, probe: Array, sigma: float, c: float) -> Array:
     """Soft-L1 weights of the probes' ties: the fitted r_O's distance from its probe in
-    units of the picks' typical one (1.4826 MAD per axis, at least the probe's σ)."""
+    units of the picks' typical one (1.4826 MAD per axis, with the probe's σ), as
+    :func:`.predict.miss_weights` weighs the free fits' misses (one group here)."""
     e = x[:, R_O] - probe
-    typical = math.hypot(sigma, 1.4826 * float(np.median(np.abs(e))))
-    q2 = (e * e).sum(axis=1) / (3.0 * typical * typical)
-    return np.asarray(1.0 / np.sqrt(1.0 + q2 / (c * c)))
+    return miss_weights(e, sigma, c, np.zeros(e.shape[0]))[0]
 
 
 def rest_from_calibrated_centre(prob: ProbedProblem, x: Array, theta: Array, normal: Array,

@@ -51,7 +51,7 @@ from ..solvers.fused.signal import flatten, sample_noise
 from ..window import Window
 from .residuals import Theta
 
-__all__ = ["Nominal", "corrected_window", "free_fits", "refine_nominal"]
+__all__ = ["Nominal", "corrected_window", "free_fits", "miss_weights", "refine_nominal"]
 
 #: Gauss–Newton steps at most, halvings per step at most, and the step (in its own
 #: standard deviations, squared, summed) below which none is taken. Along l against k

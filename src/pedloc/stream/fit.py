@@ -56,7 +56,7 @@ class WindowFit:
         if isinstance(impl, FusedMethod):
             check_stem(stem)
             method.fit_batch([], [], **options)       # an empty batch checks the names
-            # the default object when none are given: per-option constants are cached by it
+            # built once, not per fit (the fused front door builds them at every call)
             self._fused = (impl, FusedOptions(**options) if options else DEFAULT_OPTIONS)
 
     def __call__(self, window: Window, rows: WorldRows | None, end: int,
