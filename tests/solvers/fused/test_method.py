@@ -233,6 +233,20 @@ def test_spring_part_is_moved_out_of_a_slack_stem() -> None:
     assert dist.min() < STEM.rest_length + 1e-3
 
 
+def test_options_given_as_lists_fit_as_the_tuples() -> None:
+    """A caller's lists (from JSON, a script) are the same options as the tuples: equal,
+    hashable (the constant maps are cached by value) and fitting the same."""
+    window = make_window(angle_deg=30.0)
+    listed = FusedOptions(blocks=["torque", "magnitude", "rest"],  # type: ignore[arg-type]
+                          gravity_w=[0, 0, -9.80665])  # type: ignore[arg-type]
+    tupled = FusedOptions(blocks=("torque", "magnitude", "rest"))
+    assert listed == tupled
+    assert hash(listed) == hash(tupled)
+    a = METHOD.fit(window, STEM, blocks=["torque", "magnitude", "rest"])
+    b = METHOD.fit(window, STEM, blocks=("torque", "magnitude", "rest"))
+    np.testing.assert_array_equal(a.position_w, b.position_w)
+
+
 def test_bad_options_are_refused() -> None:
     with pytest.raises(ConfigError, match="blocks"):
         FusedOptions(blocks=("torque", "psychic"))
@@ -240,6 +254,10 @@ def test_bad_options_are_refused() -> None:
         FusedOptions(hand_mass_kg=-1.0)
     with pytest.raises(ConfigError, match="max_iterations"):
         FusedOptions(max_iterations=0)
+    with pytest.raises(ConfigError, match="gravity_w"):
+        FusedOptions(gravity_w=(0.0, 0.0))  # type: ignore[arg-type]  # two on purpose
+    with pytest.raises(ConfigError, match="gravity_w"):
+        FusedOptions(gravity_w=(0.0, 0.0, 0.0))
     with pytest.raises(ConfigError, match=r"max_bins = 96\.5: expected a non-negative integer"):
         FusedOptions(max_bins=96.5)  # type: ignore[arg-type]  # a float on purpose
     with pytest.raises(ConfigError, match="scale_iterations"):

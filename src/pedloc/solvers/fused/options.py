@@ -153,6 +153,14 @@ class FusedOptions:
     max_bins: int = 96
 
     def __post_init__(self) -> None:
+        # Sequences as tuples: the options are hashed (the constant maps are cached by value)
+        # and a caller's list (JSON, a script) must give the same fit as the tuple.
+        object.__setattr__(self, "blocks", tuple(self.blocks))
+        object.__setattr__(self, "gravity_w", tuple(float(g) for g in self.gravity_w))
+        if (len(self.gravity_w) != 3 or not all(map(math.isfinite, self.gravity_w))
+                or not any(self.gravity_w)):
+            raise ConfigError(f"fused: gravity_w = {self.gravity_w!r}: expected 3 finite "
+                              "numbers, not all 0")
         unknown = [b for b in self.blocks if b not in BLOCKS]
         if unknown or not self.blocks:
             raise ConfigError(f"fused: blocks {self.blocks!r}: expected a non-empty subset of "
