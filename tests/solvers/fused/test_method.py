@@ -242,6 +242,7 @@ def test_options_given_as_lists_fit_as_the_tuples() -> None:
     tupled = FusedOptions(blocks=("torque", "magnitude", "rest"))
     assert listed == tupled
     assert hash(listed) == hash(tupled)
+    assert FusedOptions(blocks="torque").blocks == ("torque",)  # type: ignore[arg-type]
     a = METHOD.fit(window, STEM, blocks=["torque", "magnitude", "rest"])
     b = METHOD.fit(window, STEM, blocks=("torque", "magnitude", "rest"))
     np.testing.assert_array_equal(a.position_w, b.position_w)
@@ -258,6 +259,8 @@ def test_bad_options_are_refused() -> None:
         FusedOptions(gravity_w=(0.0, 0.0))  # type: ignore[arg-type]  # two on purpose
     with pytest.raises(ConfigError, match="gravity_w"):
         FusedOptions(gravity_w=(0.0, 0.0, 0.0))
+    with pytest.raises(ConfigError, match="gravity_w"):
+        FusedOptions(gravity_w=("down", 0.0, 0.0))  # type: ignore[arg-type]  # on purpose
     with pytest.raises(ConfigError, match=r"max_bins = 96\.5: expected a non-negative integer"):
         FusedOptions(max_bins=96.5)  # type: ignore[arg-type]  # a float on purpose
     with pytest.raises(ConfigError, match="scale_iterations"):

@@ -155,12 +155,17 @@ class FusedOptions:
     def __post_init__(self) -> None:
         # Sequences as tuples: the options are hashed (the constant maps are cached by value)
         # and a caller's list (JSON, a script) must give the same fit as the tuple.
-        object.__setattr__(self, "blocks", tuple(self.blocks))
-        object.__setattr__(self, "gravity_w", tuple(float(g) for g in self.gravity_w))
-        if (len(self.gravity_w) != 3 or not all(map(math.isfinite, self.gravity_w))
-                or not any(self.gravity_w)):
+        # (one name on its own is that block, not its letters)
+        blocks = (self.blocks,) if isinstance(self.blocks, str) else self.blocks
+        object.__setattr__(self, "blocks", tuple(blocks))
+        try:
+            gravity = tuple(float(g) for g in self.gravity_w)
+        except (TypeError, ValueError):
+            gravity = ()
+        if len(gravity) != 3 or not all(map(math.isfinite, gravity)) or not any(gravity):
             raise ConfigError(f"fused: gravity_w = {self.gravity_w!r}: expected 3 finite "
                               "numbers, not all 0")
+        object.__setattr__(self, "gravity_w", gravity)
         unknown = [b for b in self.blocks if b not in BLOCKS]
         if unknown or not self.blocks:
             raise ConfigError(f"fused: blocks {self.blocks!r}: expected a non-empty subset of "
