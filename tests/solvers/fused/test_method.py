@@ -251,6 +251,8 @@ def test_options_given_as_lists_fit_as_the_tuples() -> None:
 def test_bad_options_are_refused() -> None:
     with pytest.raises(ConfigError, match="blocks"):
         FusedOptions(blocks=("torque", "psychic"))
+    with pytest.raises(ConfigError, match="blocks"):
+        FusedOptions(blocks=3)  # type: ignore[arg-type]  # not a sequence, on purpose
     with pytest.raises(ConfigError, match="hand_mass_kg"):
         FusedOptions(hand_mass_kg=-1.0)
     with pytest.raises(ConfigError, match="max_iterations"):

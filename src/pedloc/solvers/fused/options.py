@@ -154,10 +154,14 @@ class FusedOptions:
 
     def __post_init__(self) -> None:
         # Sequences as tuples: the options are hashed (the constant maps are cached by value)
-        # and a caller's list (JSON, a script) must give the same fit as the tuple.
-        # (one name on its own is that block, not its letters)
+        # and a caller's list (JSON, a script) must give the same fit as the tuple. One
+        # block name on its own is that block, not its letters.
         blocks = (self.blocks,) if isinstance(self.blocks, str) else self.blocks
-        object.__setattr__(self, "blocks", tuple(blocks))
+        try:
+            object.__setattr__(self, "blocks", tuple(blocks))
+        except TypeError:
+            raise ConfigError(f"fused: blocks {self.blocks!r}: expected a non-empty subset "
+                              f"of {', '.join(BLOCKS)}") from None
         try:
             gravity = tuple(float(g) for g in self.gravity_w)
         except (TypeError, ValueError):
