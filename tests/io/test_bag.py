@@ -404,6 +404,28 @@ def test_joint_states_without_arm_joints_are_skipped_and_noted(tmp_path):
     )
 
 
+def test_other_joint_states_with_an_empty_position_array_are_skipped(tmp_path):
+    # sensor_msgs/JointState lets any of its arrays be empty: a gripper driver publishing
+    # only its joints' velocity on /joint_states must not make the arm's states unreadable
+    ns = START + np.arange(20) * 2_000_000
+    order = np.argsort(UR_JOINT_NAMES)
+    msgs = [("/wrench", int(s), wrench_msg(int(s))) for s in ns]
+    for i, s in enumerate(ns):
+        q = joints_at(np.array([i * 0.002]))[0]
+        msgs.append(("/joint_states", int(s) + 1, joint_msg(int(s), sorted(UR_JOINT_NAMES), q[order])))
+        gripper = joint_msg(int(s), ["finger_joint"], [])
+        gripper.velocity = np.array([0.1])
+        msgs.append(("/joint_states", int(s) + 2, gripper))
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/joint_states": JOINTS}, msgs)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    rot, pos = sensor_pose_from_joints("ur5e", joints_at((ns - ns[0]) / 1e9), FLANGE)
+    np.testing.assert_allclose(pick.sensor2world_pos, pos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(pick.sensor2world_rot, rot, rtol=0, atol=1e-12)
+    assert pick.notes == (
+        "/joint_states: 20 messages without the arm's joints skipped (names: finger_joint)",
+    )
+
+
 def test_joint_csv_and_joint_state_bag_give_the_same_pick(tmp_path):
     d = sample_pick(n=100)
     write_joint_csv(tmp_path / "p.csv", d["t"] - d["t"][0], d["force"], d["torque"], d["q"])

@@ -206,14 +206,6 @@ class _JointMapper:
         if self.error is not None:
             return None
         names = tuple(str(n) for n in msg.name)
-        position = np.asarray(msg.position, dtype=float).reshape(-1)
-        if position.size != len(names):
-            self.error = DataError(
-                f"{self._path}: topic {self._topic}: message {number}: {position.size} "
-                f"positions for {len(names)} joint names",
-                status="unreadable",
-            )
-            return None
         if names not in self._cache:
             if not any(n.endswith(j) for n in names for j in self._names):
                 self._cache[names] = None
@@ -228,7 +220,17 @@ class _JointMapper:
                     return None
         index = self._cache[names]
         if index is None:
+            # another device's joints (a gripper's), whose position may be empty: JointState
+            # allows any of its arrays to be
             self.skipped += 1
+            return None
+        position = np.asarray(msg.position, dtype=float).reshape(-1)
+        if position.size != len(names):
+            self.error = DataError(
+                f"{self._path}: topic {self._topic}: message {number}: {position.size} "
+                f"positions for {len(names)} joint names",
+                status="unreadable",
+            )
             return None
         return position[index]
 
