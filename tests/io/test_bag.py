@@ -764,6 +764,22 @@ def test_unstamped_wrench(tmp_path):
         read_bag_pick(tmp_path / "p", CONFIG)
 
 
+def test_messages_never_stamped_are_dropped_not_taken_as_the_time_base(tmp_path):
+    # a node on sim time publishes stamp 0 until the first /clock: those messages must not
+    # become t = 0 (the rest would sit 1.7e9 s later) nor a pose sample to interpolate from
+    ns = START + np.arange(20) * 2_000_000
+    msgs = [("/wrench", int(s), wrench_msg(0 if i < 2 else int(s), fx=float(i))) for i, s in enumerate(ns)]
+    msgs += [("/tool_pose", int(s), pose_msg(0 if i == 0 else int(s))) for i, s in enumerate(ns)]
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE}, msgs)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    np.testing.assert_allclose(pick.stamp_s, (ns[2:] - ns[2]) / 1e9, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(pick.force_s[:, 0], np.arange(2, 20))
+    assert pick.notes == (
+        "/wrench: 2 messages with a zero header stamp dropped (never stamped)",
+        "/tool_pose: 1 message with a zero header stamp dropped (never stamped)",
+    )
+
+
 def test_topic_without_messages(tmp_path):
     msgs = [("/wrench", START + i, wrench_msg(START + i)) for i in range(10)]
     raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE}, msgs)

@@ -24,7 +24,9 @@ the bag's receive time; the pose stream goes by its header stamps too, and is
 interpolated at the wrench stamps (:mod:`pedloc.io.align`). Wrench samples outside the
 pose stream's span are dropped and noted; when trailing ones were, ``Pick.pose_end_s``
 says where the pose stream ended (a window reaching past it is an error), and a pick's
-first stamp is above 0 when leading ones were. Frame names matter only on ``tf_topic``.
+first stamp is above 0 when leading ones were. A message whose header stamp is zero was
+never stamped (a node on sim time before the first ``/clock``): it is dropped and noted.
+Frame names matter only on ``tf_topic``.
 
 Messages are numbered from 0 per topic, in the bag's order, in error messages.
 """
@@ -425,6 +427,16 @@ def _first_bad_row(values: Array) -> int | None:
     return int(np.flatnonzero(bad)[0]) if bad.any() else None
 
 
+def _unstamped_note(topic: str, stamps_ns: NDArray[np.int64]) -> tuple[str, ...]:
+    """The note for messages whose header stamp is zero: never stamped (a node on sim time
+    before the first /clock), so neither the time base nor the alignment may use them."""
+    n = int(np.count_nonzero(stamps_ns == 0))
+    if not n:
+        return ()
+    return (f"{topic}: {n} message{'s' if n > 1 else ''} with a zero header stamp dropped "
+            f"(never stamped)",)
+
+
 def _finish(
     path: Path, wrench: _Stream, pose: _Stream, source: PoseSource, notes: tuple[str, ...]
 ) -> BagStreams:
@@ -446,6 +458,9 @@ def _finish(
             f"is the wrench header stamp, not the bag's receive time)",
             status="unreadable",
         )
+    notes = (*notes, *_unstamped_note(wrench.topic, w_ns))
+    w = w[w_ns != 0]
+    w_ns = w_ns[w_ns != 0]
     message = np.asarray(pose.message, dtype=np.intp)
     width = 6 if source == "joints" else 7
     values = pose.array(width)
@@ -471,6 +486,8 @@ def _finish(
             f"to the wrench by header stamps)",
             status="unreadable",
         )
+    notes = (*notes, *_unstamped_note(pose.topic, p_ns))
+    values, message, p_ns = values[p_ns != 0], message[p_ns != 0], p_ns[p_ns != 0]
     return BagStreams(
         path=path,
         wrench_topic=wrench.topic,
