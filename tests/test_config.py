@@ -32,6 +32,8 @@ def test_example_config_reads():
          r"\[signal\] tension_threshold: expected a number from 0.1 to 200 N"),
         (("rest_length = 0.08\n", ""), r"\[model\] rest_length: missing \(required\)"),
         (("[signal]", "[signal"), "not valid TOML"),
+        (('model = "ur5e"', 'model = "ur5"'),
+         r"\[robot\] model: expected one of ur3e, ur5e, ur10e, ur16e, found 'ur5'$"),
     ],
 )
 def test_bad_config_one_line(tmp_path, replace, match):
@@ -67,3 +69,9 @@ def test_calibration_spread_of_the_stem_end_is_a_fused_prior():
                                           r"expected a number from 0 to 0.1 m"):
         config_from_mapping({"model": model, "calibration": {"fruit_offset_sigma_m": 0.5}},
                             source="d.toml")
+
+
+def test_robot_model_is_matched_without_case_or_spaces(tmp_path):
+    path = tmp_path / "dataset.toml"
+    path.write_text(DATASET_TOML.replace('model = "ur5e"', 'model = " UR5e "'))
+    assert read_config(path).robot.model == "ur5e"

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pedloc.config import read_config
-from pedloc.errors import DataError
+from pedloc.config import Config, RobotConfig, read_config
+from pedloc.errors import ConfigError, DataError
 from pedloc.io import csv_pick, read_dataset, read_pick, read_trials
 from pedloc.kinematics import sensor_pose_from_joints
 
@@ -336,6 +336,21 @@ def test_whitespace_only_file_is_empty(tmp_path, config):
     path.write_text("\n  \n\n")
     with pytest.raises(DataError, match=r"pick\.csv: empty file"):
         read_pick(path, config)
+
+
+def test_joint_form_needs_the_arm_however_its_header_is_written(tmp_path):
+    # a quoted header (as spreadsheets write it) is still the joint form: without [robot]
+    # it is refused naming the pick, not read with an empty model name
+    path = tmp_path / "joints.csv"
+    names = csv_pick.JOINT_COLUMNS
+    row = ",".join(["0.0"] * 7 + ["0.1", "-1.2", "1.5", "-1.8", "-1.6", "0.3"])
+    path.write_text(",".join(f'"{n}"' for n in names) + "\n" + row + "\n")
+    with pytest.raises(ConfigError, match=r"^dataset\.toml: \[robot\]: missing; \S*joints\.csv "
+                                          r"\(a joint-form pick\) needs the arm's model"):
+        read_pick(path, Config())
+    with pytest.raises(ConfigError, match=r"^dataset\.toml: \[robot\] model: unknown robot model "
+                                          r"'ur7': .*\(\S*joints\.csv is a joint-form pick\)$"):
+        read_pick(path, Config(robot=RobotConfig(model="ur7")))
 
 
 def test_joint_form_reads_through_forward_kinematics(tmp_path, config):

@@ -293,9 +293,12 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
                 raise ConfigError(f"{where}: expected a positive integer, found {value!r}")
             return value
         case ("robot", "model"):
-            if not isinstance(value, str) or not value.strip():
-                raise ConfigError(f"{where}: expected a robot model name, found {value!r}")
-            return value.lower()
+            from .kinematics import UR_MODELS  # here: the kinematics need numpy and scipy
+
+            if not isinstance(value, str) or value.strip().lower() not in UR_MODELS:
+                raise ConfigError(f"{where}: expected one of {', '.join(UR_MODELS)}, "
+                                  f"found {value!r}")
+            return value.strip().lower()
         case ("robot", "flange_to_sensor"):
             return _vector(where, value, 6)
         case ("calibration", "wrench_correction"):

@@ -16,14 +16,17 @@ import io
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from ..config import Config
-from ..errors import DataError
+from ..errors import ConfigError, DataError
 from ..frames import QuaternionError, normalize_quaternions, quat_to_matrix
 from ..pick import Pick, make_pick, stream_info
+
+if TYPE_CHECKING:
+    from ..kinematics import URModel
 
 __all__ = ["JOINT_COLUMNS", "POSE_COLUMNS", "read_csv_pick", "read_csv_table"]
 
@@ -286,8 +289,22 @@ class _Arrays:
         return self.buffers.pop(key)[: self.n]
 
 
-def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Config) -> _Arrays:
-    """The pick's arrays from the blocks, each block turned into them as it comes.
+def _robot_model(path: Path, config: Config) -> URModel:
+    """The arm a joint-form pick needs, or a one-line error naming ``dataset.toml`` and `path`."""
+    from ..kinematics import get_robot_model
+
+    config.require_robot(f"{path} (a joint-form pick)")
+    try:
+        return get_robot_model(config.robot.model)
+    except ConfigError as exc:
+        where = config.path if config.path is not None else "dataset.toml"
+        raise ConfigError(f"{where}: [robot] model: {exc} ({path} is a joint-form pick)") from None
+
+
+def _assemble(path: Path, blocks: Iterator[Block], model: URModel | None,
+              config: Config) -> _Arrays:
+    """The pick's arrays from the blocks, each block turned into them as it comes; `model`
+    is the arm of a joint-form pick (None: pose form).
 
     A bad quaternion, else the first stamp that does not increase, is raised once every
     block has been seen (as a whole-file check would); from the block that holds it on,
@@ -309,7 +326,7 @@ def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Conf
             i = int(later[0])
             bad_time = (int(lines[i]), float(t[i]), float(prev[i]))
         last_t = float(t[-1])
-        if pose_form:
+        if model is None:
             try:
                 quats = normalize_quaternions(values[:, 10:14])
             except QuaternionError as exc:
@@ -325,8 +342,7 @@ def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Conf
                 continue
             from ..kinematics import sensor_pose_from_joints
 
-            rot, pos = sensor_pose_from_joints(
-                config.robot.model, values[:, 7:13], config.robot.flange_to_sensor)
+            rot, pos = sensor_pose_from_joints(model, values[:, 7:13], config.robot.flange_to_sensor)
         out.add(rows_hint, t=t, force=values[:, 1:4], torque=values[:, 4:7], pos=pos, rot=rot)
     if bad_quat:
         raise DataError(f"{path}: row {bad_quat[0]}: columns qx,qy,qz,qw: {bad_quat[1]}",
@@ -388,15 +404,18 @@ def read_csv_pick(path: str | Path, config: Config) -> Pick:
             f"(found: {', '.join(header)})",
             status="missing_stream",
         )
+    model: URModel | None = None
+    if not pose_form:
+        model = _robot_model(path, config)
     cols = [seen[n] for n in names]
     width = len(header)
     data = None
     if byte_offset >= 0:
         # on _Retry, read again after this block, once the first attempt's arrays are freed
         with contextlib.suppress(_Retry):
-            data = _assemble(path, _arrow_blocks(path, byte_offset, width, cols), pose_form, config)
+            data = _assemble(path, _arrow_blocks(path, byte_offset, width, cols), model, config)
     if data is None:
-        data = _assemble(path, _csv_blocks(path, width, cols, names), pose_form, config)
+        data = _assemble(path, _csv_blocks(path, width, cols, names), model, config)
     stamps = data.pop("t")
     pose_kind = "pose" if pose_form else "joints"
     streams = (stream_info("wrench", "csv", stamps), stream_info(pose_kind, "csv", stamps))

@@ -22,23 +22,6 @@ __all__ = ["Reader", "read_pick", "reader_for"]
 Reader = Callable[[Path, Config], Pick]
 
 
-def _read_csv(path: Path, config: Config) -> Pick:
-    if _is_joint_form(path):
-        config.require_robot(f"{path} (a joint-form pick)")
-    return read_csv_pick(path, config)
-
-
-def _is_joint_form(path: Path) -> bool:
-    """Whether a pick CSV's header names joint angles and no pose (read from its first line)."""
-    try:
-        with path.open("rb") as fh:
-            first = fh.readline(65536).decode("utf-8", errors="replace")
-    except OSError:
-        return False  # the reader says why the file cannot be read
-    columns = {c.strip().lstrip("\ufeff") for c in first.split(",")}
-    return "q1" in columns and not columns & {"px", "qw"}
-
-
 def _read_bag(path: Path, config: Config) -> Pick:
     from .bag import read_bag_pick
 
@@ -67,7 +50,7 @@ def reader_for(path: str | Path) -> tuple[str, Reader]:
                         status="unreadable")
     suffix = p.suffix.lower()
     if suffix == ".csv":
-        return "csv", _read_csv
+        return "csv", read_csv_pick
     if suffix == ".bag":
         return "ros1 bag", _read_bag
     if suffix in (".db3", ".mcap"):
