@@ -75,3 +75,10 @@ def test_robot_model_is_matched_without_case_or_spaces(tmp_path):
     path = tmp_path / "dataset.toml"
     path.write_text(DATASET_TOML.replace('model = "ur5e"', 'model = " UR5e "'))
     assert read_config(path).robot.model == "ur5e"
+
+
+def test_a_byte_order_mark_is_not_part_of_the_toml(tmp_path):
+    # trials.csv and pick CSVs may start with one; dataset.toml saved by the same editor too
+    path = tmp_path / "dataset.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + DATASET_TOML.replace("\n", "\r\n").encode())
+    assert read_config(path).model.stiffness == 632.0
