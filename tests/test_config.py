@@ -32,6 +32,12 @@ def test_example_config_reads():
          r"\[signal\] tension_threshold: expected a number from 0.1 to 200 N"),
         (("rest_length = 0.08\n", ""), r"\[model\] rest_length: missing \(required\)"),
         (("[signal]", "[signal"), "not valid TOML"),
+        (("[0.0, 0.0, 0.0375, 0.0, 0.0, 0.0]", "[0.0, 0.0, 37.5, 0.0, 0.0, 0.0]"),
+         r"\[robot\] flange_to_sensor: expected x y z within 0.5 m of tool0 \(metres\), "
+         r"found \[0.0, 0.0, 37.5\]$"),
+        (("[0.0, 0.0, 0.0375, 0.0, 0.0, 0.0]", "[0.0, 0.0, 0.0375, 0.0, 0.0, 90]"),
+         r"\[robot\] flange_to_sensor: expected roll pitch yaw within 2 pi \(radians\), "
+         r"found \[0.0, 0.0, 90.0\]$"),
         (('model = "ur5e"', 'model = "ur5"'),
          r"\[robot\] model: expected one of ur3e, ur5e, ur10e, ur16e, found 'ur5'$"),
     ],

@@ -11,6 +11,7 @@ from typing import Any
 
 from .errors import ConfigError, describe_os_error
 from .limits import (
+    FLANGE_TO_SENSOR_MAX_M,
     FRUIT_IN_SENSOR_MAX_M,
     WRENCH_CORRECTION_MAX_DEVIATION,
     check_in_range,
@@ -295,12 +296,21 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
         case ("robot", "model"):
             from .kinematics import UR_MODELS  # here: the kinematics need numpy and scipy
 
-            if not isinstance(value, str) or value.strip().lower() not in UR_MODELS:
+            if not isinstance(value, str) or not value.strip():
+                raise ConfigError(f"{where}: expected a robot model name, found {value!r}")
+            if value.strip().lower() not in UR_MODELS:
                 raise ConfigError(f"{where}: expected one of {', '.join(UR_MODELS)}, "
                                   f"found {value!r}")
             return value.strip().lower()
         case ("robot", "flange_to_sensor"):
-            return _vector(where, value, 6)
+            offset = _vector(where, value, 6)
+            if math.hypot(*offset[:3]) > FLANGE_TO_SENSOR_MAX_M:
+                raise ConfigError(f"{where}: expected x y z within {FLANGE_TO_SENSOR_MAX_M:g} m "
+                                  f"of tool0 (metres), found {list(offset[:3])!r}")
+            if any(abs(a) > 2 * math.pi for a in offset[3:]):
+                raise ConfigError(f"{where}: expected roll pitch yaw within 2 pi (radians), "
+                                  f"found {list(offset[3:])!r}")
+            return offset
         case ("calibration", "wrench_correction"):
             return _wrench_correction(where, value)
         case (("calibration", "rest_length_sigma_m") | ("calibration", "stiffness_rel_sigma")

@@ -11,6 +11,9 @@ parameter              range                 why
 stiffness              10 – 1e5 N/m          soft herbaceous stems to woody spurs
 rest_length            5 mm – 0.5 m          a stem from a few millimetres to half a metre
 fruit_in_sensor        within 0.5 m of {S}   the fruit is held in the hand on the sensor
+flange_to_sensor       within 0.5 m of       a sensor mounted on the flange: an
+                       tool0, angles within  offset of 37.5 (mm) or an angle of 90
+                       2 pi                  (degrees) is a unit slip
 tension_threshold      0.1 – 200 N           above sensor noise, below a stem's breaking load
 force_range_n          1 – 1e5 N             a wrist F/T sensor's rated force range
 torque_range_nm        0.01 – 1e4 N m        its rated torque range
@@ -37,6 +40,7 @@ import numpy as np
 from .errors import ConfigError, PedlocError
 
 __all__ = [
+    "FLANGE_TO_SENSOR_MAX_M",
     "FORCE_RANGE_N",
     "FRUIT_IN_SENSOR_MAX_M",
     "LIMITS",
@@ -62,6 +66,8 @@ FRUIT_OFFSET_SIGMA_M = (0.0, 0.1)
 WRENCH_CORRECTION_MAX_DEVIATION = 0.5
 #: The fruit centre lies at most this far from {S}'s origin, m.
 FRUIT_IN_SENSOR_MAX_M = 0.5
+#: {S}'s origin lies at most this far from ``tool0``'s, m.
+FLANGE_TO_SENSOR_MAX_M = 0.5
 #: How far beyond the rest length from r_a0 an estimate may lie before it is ``diverged``, m.
 REACH_M = 1.0
 
