@@ -788,6 +788,22 @@ def test_topic_without_messages(tmp_path):
     assert info.value.status == "missing_stream"
 
 
+@pytest.mark.parametrize("storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP])
+def test_a_pose_topic_without_messages_gives_way_to_the_next_pose_source(tmp_path, storage):
+    # `ros2 bag record -a` lists every topic it saw advertised: an empty /tool_pose must not
+    # hide the joint states the arm did publish
+    ns = START + np.arange(20) * 2_000_000
+    msgs = [("/wrench", int(s), wrench_msg(int(s))) for s in ns]
+    q = joints_at((ns - ns[0]) / 1e9)
+    msgs += [("/joint_states", int(s), joint_msg(int(s), UR_JOINT_NAMES, q[i])) for i, s in enumerate(ns)]
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE, "/joint_states": JOINTS}, msgs,
+             storage=storage)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    assert [s.name for s in pick.streams] == ["/wrench", "/joint_states"]
+    _, pos = sensor_pose_from_joints("ur5e", q, FLANGE)
+    np.testing.assert_allclose(pick.sensor2world_pos, pos, rtol=0, atol=1e-12)
+
+
 # --- the example recordings --------------------------------------------------------------------
 
 EXAMPLE_BAGS = {

@@ -8,7 +8,8 @@ ROS 2 Humble type store.
 Streams, by ``config.ros`` topic names:
 
 - the wrench, ``geometry_msgs/msg/WrenchStamped`` on ``wrench_topic``, in {S};
-- the pose of {S} in {W}, from the first of these that the bag holds:
+- the pose of {S} in {W}, from the first of these that the bag holds messages on (a
+  recorder lists topics it saw advertised but never published to):
 
   1. ``geometry_msgs/msg/TransformStamped`` or ``PoseStamped`` on ``pose_topic``: {S} in {W};
   2. ``tf2_msgs/msg/TFMessage`` on ``tf_topic``: the transforms whose
@@ -315,18 +316,23 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         )
     _check_type(path, ros.wrench_topic, types[ros.wrench_topic], (WRENCH_STAMPED,))
 
-    # The pose source, in SPEC order; a joint-state topic is read beside /tf in case /tf
-    # lacks the transform, and its problems only count if it is then needed.
+    # The pose source, in SPEC order, among the topics with messages (a recorder lists
+    # every topic it saw advertised, published to or not); a joint-state topic is read
+    # beside /tf in case /tf lacks the transform, and its problems only count if it is
+    # then needed.
+    held = {topic for topic, conns in by_topic.items() if sum(c.msgcount for c in conns)}
+    sources = {ros.pose_topic, ros.tf_topic, ros.joint_states_topic}
+    present = held if sources & held else set(by_topic)  # none has any: name the empty one
     wanted: dict[str, PoseSource] = {}
     joints_type_error: DataError | None = None
-    if ros.pose_topic in by_topic:
+    if ros.pose_topic in present:
         _check_type(path, ros.pose_topic, types[ros.pose_topic], PLAIN_POSE_TYPES)
         wanted[ros.pose_topic] = "pose"
     else:
-        if ros.tf_topic in by_topic:
+        if ros.tf_topic in present:
             _check_type(path, ros.tf_topic, types[ros.tf_topic], (TF_MESSAGE,))
             wanted[ros.tf_topic] = "tf"
-        if ros.joint_states_topic in by_topic:
+        if ros.joint_states_topic in present:
             try:
                 _check_type(path, ros.joint_states_topic, types[ros.joint_states_topic], (JOINT_STATE,))
                 wanted[ros.joint_states_topic] = "joints"
