@@ -431,3 +431,20 @@ def test_a_clean_file_is_read_by_pyarrow_alone(tmp_path, config, monkeypatch):
     lines = _lines(path)
     _assert_same_pick(read_pick(_write_lines(path, ["", lines[0], "", *lines[1:]], "\r\n"), config),
                       reference)
+
+
+def test_a_link_inside_the_dataset_is_followed_but_dotdot_may_not_leave_it(tiny_dataset, tmp_path):
+    # picks/ kept on a data disk, linked into the dataset: its picks are inside the dataset
+    store = tmp_path / "disk"
+    (tiny_dataset / "picks").rename(store)
+    (tiny_dataset / "picks").symlink_to(store)
+    ds = read_dataset(tiny_dataset)
+    assert ds.pick_path(ds.trials[1]) == tiny_dataset / "picks" / "p1.csv"
+    # a ".." after the link climbs out of the disk folder, not back into the dataset
+    (tmp_path / "p1.csv").write_text("t\n")
+    text = (tiny_dataset / "trials.csv").read_text().replace("picks/p1.csv", "picks/../p1.csv")
+    (tiny_dataset / "trials.csv").write_text(text)
+    ds = read_dataset(tiny_dataset)
+    with pytest.raises(DataError, match=r"row 3: file: 'picks/\.\./p1\.csv' points outside") as info:
+        ds.pick_path(ds.trials[1])
+    assert info.value.status == "outside_dataset"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -100,7 +101,12 @@ class Dataset:
 
 
 def resolve_pick_path(root: Path, trial: Trial) -> Path:
-    """Resolve ``trial.file`` against `root`, refusing anything outside it."""
+    """Resolve ``trial.file`` against `root`, refusing anything outside it.
+
+    The path as written must stay inside the folder (no absolute path, no ``..`` that
+    leaves it); a symbolic link the user put inside the folder (``picks/`` on a data disk,
+    a link to a recording kept elsewhere) is followed.
+    """
     if trial.problem is not None:
         raise DataError(trial.problem, status="invalid_trial")
     where = f"{root / 'trials.csv'}: row {trial.row}: file"
@@ -108,23 +114,32 @@ def resolve_pick_path(root: Path, trial: Trial) -> Path:
     if rel.is_absolute():
         raise DataError(f"{where}: {trial.file!r} is an absolute path; it must be relative to "
                         f"the dataset folder", status="outside_dataset")
-    base = root.resolve()
-    try:
-        path = (base / rel).resolve()
-    except (RuntimeError, OSError):  # Python says "Symlink loop from ..."
-        raise DataError(f"{where}: {trial.file!r} cannot be read (a loop of symbolic links)",
-                        status="unreadable") from None
-    if path != base and base not in path.parents:
+    base = Path(os.path.abspath(root))
+    path = Path(os.path.normpath(base / rel))
+    if not _inside(path, base) or (".." in rel.parts and not _inside_resolved(base / rel, base)):
         raise DataError(f"{where}: {trial.file!r} points outside the dataset folder",
                         status="outside_dataset")
     try:
-        path.stat()
+        (base / rel).stat()
     except FileNotFoundError:
         raise DataError(f"{where}: {trial.file!r} does not exist", status="unreadable") from None
     except OSError as exc:
         raise DataError(f"{where}: {trial.file!r} cannot be read ({describe_os_error(exc)})",
                         status="unreadable") from None
     return root / rel
+
+
+def _inside(path: Path, base: Path) -> bool:
+    return path == base or base in path.parents
+
+
+def _inside_resolved(path: Path, base: Path) -> bool:
+    """Whether `path` stays inside `base` once symbolic links are followed: a ``..`` after
+    a link goes up from where the link points, not from where it sits."""
+    try:
+        return _inside(path.resolve(), base.resolve())
+    except (RuntimeError, OSError):  # a loop of links: stat() names it
+        return True
 
 
 def _optional_float(src: Path, row: int, name: str, text: str, *,
