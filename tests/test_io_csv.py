@@ -353,6 +353,20 @@ def test_joint_form_needs_the_arm_however_its_header_is_written(tmp_path):
         read_pick(path, Config(robot=RobotConfig(model="ur7")))
 
 
+@pytest.mark.parametrize("rows", [40, 70000])  # one block, and two (of pyarrow and of the csv module)
+def test_joint_angles_in_degrees_are_refused(tmp_path, config, rows):
+    t = np.arange(rows) / 500.0
+    q = np.tile([0.4, -2.2, -1.8, -0.75, -1.5, 1.9], (rows, 1))
+    q[rows - 5:, :5] = np.degrees(q[rows - 5:, :5])  # a logger switching to the pendant's units
+    data = np.column_stack([t, np.zeros((rows, 6)), q])
+    path = tmp_path / "joints.csv"
+    np.savetxt(path, data, delimiter=",", header="t,fx,fy,fz,tx,ty,tz,q1,q2,q3,q4,q5,q6",
+               comments="", fmt="%.9g")
+    with pytest.raises(DataError, match=rf"joints\.csv: row {rows - 3}: column q1: expected an angle "
+                                        r"within ±2π rad \(joint angles are radians\), found 22\.9183$"):
+        read_pick(path, config)
+
+
 def test_joint_form_reads_through_forward_kinematics(tmp_path, config):
     n = 50
     t = np.arange(n) / 500.0

@@ -24,6 +24,7 @@ from pedloc.kinematics import (
     get_robot_model,
     inverse_kinematics,
     joint_indices,
+    joint_out_of_range,
     sensor_pose_from_joints,
     solve_trajectory,
 )
@@ -457,3 +458,15 @@ def test_pick_009_ik_reproduces_the_recorded_joints() -> None:
     rot, pos = forward_kinematics("ur5e", joints)
     np.testing.assert_allclose(find_seed("ur5e", rot[0], pos[0]), joints[0], atol=1e-6)
     np.testing.assert_allclose(solve_trajectory("ur5e", rot, pos, joints[0]), joints, atol=1e-6)
+
+
+def test_joint_out_of_range_finds_degrees_among_radians():
+    q = np.tile([0.4, -2.2, -1.8, -0.75, -1.5, 1.9], (4, 1))
+    assert joint_out_of_range(q) is None
+    q[2, 1] = -90.0  # a shoulder lift in degrees
+    q[3, 0] = 45.0
+    assert joint_out_of_range(q) == (2, 1)
+    at_limit = np.array([[2 * np.pi, -2 * np.pi, 0.0, 0.0, 0.0, 0.0]])
+    assert joint_out_of_range(at_limit) is None
+    endless_wrist_3 = np.array([[0.0, -1.5, 1.5, 0.0, 0.0, 40.0]])  # the UR3e's turns on
+    assert joint_out_of_range(endless_wrist_3) is None

@@ -718,6 +718,19 @@ def test_joint_state_with_fewer_positions_than_names(tmp_path):
         read_bag_pick(tmp_path / "p", CONFIG)
 
 
+def test_joint_states_in_degrees_are_refused(tmp_path):
+    ns = START + np.arange(5) * 2_000_000
+    msgs = [("/wrench", int(s), wrench_msg(int(s))) for s in ns]
+    q = joints_at(np.zeros(1))[0]
+    msgs += [("/joint_states", int(s), joint_msg(int(s), UR_JOINT_NAMES, np.degrees(q) if i == 3 else q))
+             for i, s in enumerate(ns)]
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/joint_states": JOINTS}, msgs)
+    with pytest.raises(DataError, match=r"^\S*/p: topic /joint_states: message 3: shoulder_pan_joint: "
+                                        r"expected an angle within ±2π rad \(joint angles are "
+                                        r"radians\), found 11\.4592$"):
+        read_bag_pick(tmp_path / "p", CONFIG)
+
+
 def test_unknown_robot_model(tmp_path):
     write(tmp_path / "p", sample_pick(n=20), pose_message="joint_state")
     cfg = replace(CONFIG, robot=RobotConfig(model="ur7"))

@@ -476,7 +476,17 @@ def _finish(
             f"{path}: topic {pose.topic}: message {message[i]}: {what} is not finite",
             status="unreadable",
         )
-    if source != "joints":
+    if source == "joints":
+        from ..kinematics import UR_JOINT_NAMES, joint_out_of_range
+
+        if (where := joint_out_of_range(values)) is not None:
+            i, j = where
+            raise DataError(
+                f"{path}: topic {pose.topic}: message {message[i]}: {UR_JOINT_NAMES[j]}: expected "
+                f"an angle within ±2π rad (joint angles are radians), found {values[i, j]:g}",
+                status="unreadable",
+            )
+    else:
         try:
             with np.errstate(over="ignore", invalid="ignore"):  # garbage from a corrupt bag
                 values[:, 3:] = normalize_quaternions(values[:, 3:])

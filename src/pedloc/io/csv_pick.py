@@ -306,12 +306,13 @@ def _assemble(path: Path, blocks: Iterator[Block], model: URModel | None,
     """The pick's arrays from the blocks, each block turned into them as it comes; `model`
     is the arm of a joint-form pick (None: pose form).
 
-    A bad quaternion, else the first stamp that does not increase, is raised once every
-    block has been seen (as a whole-file check would); from the block that holds it on,
-    no arrays are kept.
+    A bad quaternion or joint angle, else the first stamp that does not increase, is
+    raised once every block has been seen (as a whole-file check would); from the block
+    that holds it on, no arrays are kept.
     """
     out = _Arrays()
     bad_quat: tuple[int, str] | None = None
+    bad_joint: tuple[int, int, float] | None = None
     bad_time: tuple[int, float, float] | None = None
     last_t: float | None = None
     for values, lines, rows_hint in blocks:
@@ -338,15 +339,23 @@ def _assemble(path: Path, blocks: Iterator[Block], model: URModel | None,
             rot = quat_to_matrix(quats)
             pos = values[:, 7:10]
         else:
-            if bad_time:
-                continue
-            from ..kinematics import sensor_pose_from_joints
+            from ..kinematics import joint_out_of_range, sensor_pose_from_joints
 
+            if bad_joint is None and (where := joint_out_of_range(values[:, 7:13])) is not None:
+                if lines is None:
+                    raise _Retry
+                bad_joint = (int(lines[where[0]]), where[1], float(values[where[0], 7 + where[1]]))
+            if bad_time or bad_joint:
+                continue
             rot, pos = sensor_pose_from_joints(model, values[:, 7:13], config.robot.flange_to_sensor)
         out.add(rows_hint, t=t, force=values[:, 1:4], torque=values[:, 4:7], pos=pos, rot=rot)
     if bad_quat:
         raise DataError(f"{path}: row {bad_quat[0]}: columns qx,qy,qz,qw: {bad_quat[1]}",
                         status="unreadable")
+    if bad_joint:
+        line, joint, angle = bad_joint
+        raise DataError(f"{path}: row {line}: column q{joint + 1}: expected an angle within "
+                        f"±2π rad (joint angles are radians), found {angle:g}", status="unreadable")
     if bad_time:
         line, t_now, t_prev = bad_time
         raise DataError(f"{path}: row {line}: t = {t_now:.9g} s does not increase "

@@ -42,12 +42,14 @@ from pedloc.frames import compose, rpy_to_matrix
 from .._typing import Array
 
 __all__ = [
+    "JOINT_RANGE_RAD",
     "UR_JOINT_NAMES",
     "UR_MODELS",
     "URModel",
     "forward_kinematics",
     "get_robot_model",
     "joint_indices",
+    "joint_out_of_range",
     "sensor_pose_from_joints",
 ]
 
@@ -60,6 +62,12 @@ UR_JOINT_NAMES: tuple[str, ...] = (
     "wrist_2_joint",
     "wrist_3_joint",
 )
+
+#: How far a UR e-Series joint turns from zero, rad: ±360° (the UR3e's wrist 3 turns
+#: without end, so wrist 3 is not checked). An angle beyond it is not in radians.
+JOINT_RANGE_RAD = 2 * np.pi
+#: Slack on :data:`JOINT_RANGE_RAD` for a controller reporting an angle at its limit.
+_JOINT_RANGE_SLACK_RAD = 0.01
 
 _HALF_PI = np.pi / 2
 _UR_ALPHA = (_HALF_PI, 0.0, 0.0, _HALF_PI, -_HALF_PI, 0.0)
@@ -221,6 +229,29 @@ def sensor_pose_from_joints(
         )
     tool2world_rot, tool2world_pos = forward_kinematics(model, joints)
     return compose(tool2world_rot, tool2world_pos, rpy_to_matrix(offset[3:]), offset[:3])
+
+
+def joint_out_of_range(joints: ArrayLike) -> tuple[int, int] | None:
+    """The first (sample, joint) whose angle lies beyond the arm's range, if any.
+
+    Parameters
+    ----------
+    joints : array_like, shape (n, 6)
+        Joint angles in UR order, rad.
+
+    Returns
+    -------
+    (int, int) or None
+        Sample and joint index (0 = shoulder pan) of the first angle of joints 1-5 beyond
+        ±:data:`JOINT_RANGE_RAD`: joint angles in degrees (-90 for a shoulder lift) land
+        there, as no UR joint turns farther than 360°.
+    """
+    q = _joints_array(joints).reshape(-1, 6)[:, :5]
+    beyond = np.abs(q) > JOINT_RANGE_RAD + _JOINT_RANGE_SLACK_RAD
+    if not beyond.any():
+        return None
+    sample, joint = np.argwhere(beyond)[0]
+    return int(sample), int(joint)
 
 
 def joint_indices(
