@@ -462,3 +462,22 @@ def test_a_link_inside_the_dataset_is_followed_but_dotdot_may_not_leave_it(tiny_
     with pytest.raises(DataError, match=r"row 3: file: 'picks/\.\./p1\.csv' points outside") as info:
         ds.pick_path(ds.trials[1])
     assert info.value.status == "outside_dataset"
+
+
+@pytest.mark.parametrize(
+    ("file", "match", "status"),
+    [("picks\\p1.csv", None, None),
+     ("picks\\..\\..\\outside.csv", "points outside the dataset folder", "outside_dataset"),
+     ("C:\\data\\p1.csv", "is an absolute path", "outside_dataset")],
+)
+def test_a_path_written_on_windows_names_its_folders(tiny_dataset, file, match, status):
+    (tiny_dataset.parent / "outside.csv").write_text("t\n")
+    text = (tiny_dataset / "trials.csv").read_text().replace("picks/p1.csv", file)
+    (tiny_dataset / "trials.csv").write_text(text)
+    ds = read_dataset(tiny_dataset)
+    if match is None:
+        assert ds.pick_path(ds.trials[1]) == tiny_dataset / "picks" / "p1.csv"
+        return
+    with pytest.raises(DataError, match=rf"trials\.csv: row 3: file: .*{match}") as info:
+        ds.pick_path(ds.trials[1])
+    assert info.value.status == status

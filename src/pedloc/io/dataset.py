@@ -7,7 +7,7 @@ import io
 import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
 from typing import Literal
 
 import numpy as np
@@ -111,7 +111,12 @@ def resolve_pick_path(root: Path, trial: Trial) -> Path:
         raise DataError(trial.problem, status="invalid_trial")
     where = f"{root / 'trials.csv'}: row {trial.row}: file"
     rel = Path(trial.file)
-    if rel.is_absolute():
+    absolute = rel.is_absolute()
+    if os.sep == "/" and "\\" in trial.file and not os.path.lexists(root / rel):
+        windows = PureWindowsPath(trial.file)  # written on Windows: picks\pick_001.csv
+        absolute = bool(windows.drive or windows.root)
+        rel = Path(windows.as_posix())
+    if absolute:
         raise DataError(f"{where}: {trial.file!r} is an absolute path; it must be relative to "
                         f"the dataset folder", status="outside_dataset")
     base = Path(os.path.abspath(root))
