@@ -782,7 +782,9 @@ def test_messages_never_stamped_are_dropped_not_taken_as_the_time_base(tmp_path)
     # become t = 0 (the rest would sit 1.7e9 s later) nor a pose sample to interpolate from
     ns = START + np.arange(20) * 2_000_000
     msgs = [("/wrench", int(s), wrench_msg(0 if i < 2 else int(s), fx=float(i))) for i, s in enumerate(ns)]
-    msgs += [("/tool_pose", int(s), pose_msg(0 if i == 0 else int(s))) for i, s in enumerate(ns)]
+    # a default ROS 1 pose is zeros: its quaternion too
+    msgs += [("/tool_pose", int(s), pose_msg(0, (0.0,) * 4) if i == 0 else pose_msg(int(s)))
+             for i, s in enumerate(ns)]
     raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE}, msgs)
     pick = read_bag_pick(tmp_path / "p", CONFIG)
     np.testing.assert_allclose(pick.stamp_s, (ns[2:] - ns[2]) / 1e9, rtol=0, atol=1e-12)

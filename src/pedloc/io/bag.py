@@ -451,12 +451,7 @@ def _finish(
         raise DataError(f"{path}: topic {wrench.topic}: no messages", status="missing_stream")
     if pose.count == 0:
         raise DataError(f"{path}: topic {pose.topic}: no messages", status="missing_stream")
-    w = wrench.array(6)
-    if (i := _first_bad_row(w)) is not None:
-        raise DataError(
-            f"{path}: topic {wrench.topic}: message {wrench.message[i]}: wrench is not finite",
-            status="unreadable",
-        )
+    # messages never stamped go first: a node that has no data yet may publish zeros
     w_ns = wrench.stamps()
     if not w_ns.any():
         raise DataError(
@@ -464,12 +459,26 @@ def _finish(
             f"is the wrench header stamp, not the bag's receive time)",
             status="unreadable",
         )
-    notes = (*notes, *_unstamped_note(wrench.topic, w_ns))
-    w = w[w_ns != 0]
+    p_ns = pose.stamps()
+    if not p_ns.any():
+        raise DataError(
+            f"{path}: topic {pose.topic}: every header stamp is zero (pedloc aligns the pose "
+            f"to the wrench by header stamps)",
+            status="unreadable",
+        )
+    notes = (*notes, *_unstamped_note(wrench.topic, w_ns), *_unstamped_note(pose.topic, p_ns))
+    w = wrench.array(6)[w_ns != 0]
+    w_message = np.asarray(wrench.message, dtype=np.intp)[w_ns != 0]
     w_ns = w_ns[w_ns != 0]
-    message = np.asarray(pose.message, dtype=np.intp)
+    if (i := _first_bad_row(w)) is not None:
+        raise DataError(
+            f"{path}: topic {wrench.topic}: message {w_message[i]}: wrench is not finite",
+            status="unreadable",
+        )
     width = 6 if source == "joints" else 7
-    values = pose.array(width)
+    values = pose.array(width)[p_ns != 0]
+    message = np.asarray(pose.message, dtype=np.intp)[p_ns != 0]
+    p_ns = p_ns[p_ns != 0]
     if (i := _first_bad_row(values[:, :3] if source != "joints" else values)) is not None:
         what = "joint position" if source == "joints" else "position"
         raise DataError(
@@ -495,15 +504,6 @@ def _finish(
                 f"{path}: topic {pose.topic}: message {message[exc.index]}: {exc.reason}",
                 status="unreadable",
             ) from None
-    p_ns = pose.stamps()
-    if not p_ns.any():
-        raise DataError(
-            f"{path}: topic {pose.topic}: every header stamp is zero (pedloc aligns the pose "
-            f"to the wrench by header stamps)",
-            status="unreadable",
-        )
-    notes = (*notes, *_unstamped_note(pose.topic, p_ns))
-    values, message, p_ns = values[p_ns != 0], message[p_ns != 0], p_ns[p_ns != 0]
     return BagStreams(
         path=path,
         wrench_topic=wrench.topic,
