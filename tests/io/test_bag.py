@@ -629,6 +629,19 @@ def test_broken_bag_directory(tmp_path, text, match):
         read_bag_pick(path, CONFIG)
 
 
+def test_a_bag_folder_without_metadata_says_how_to_read_it(tmp_path):
+    # what a recorder killed mid-pick leaves: the storage file, no metadata.yaml
+    path = write(tmp_path / "p", sample_pick(n=20))
+    whole = read_pick(path, CONFIG)
+    (path / "metadata.yaml").unlink()
+    storage = _storage_file(path)
+    with pytest.raises(DataError, match=rf"^\S*/p: a directory without metadata\.yaml is not a ROS 2 "
+                                        rf"bag \(name its {storage.name} itself, or restore "
+                                        rf"metadata\.yaml with `ros2 bag reindex`\)$"):
+        read_pick(path, CONFIG)
+    assert_same(read_pick(storage, CONFIG), whole, atol=0)
+
+
 def test_garbage_ros1_file(tmp_path):
     (tmp_path / "p.bag").write_bytes(bytes(range(256)) * 20)
     with pytest.raises(DataError, match=r"^\S*/p\.bag: cannot be read as a ROS bag"):

@@ -46,7 +46,12 @@ def reader_for(path: str | Path) -> tuple[str, Reader]:
             raise DataError(f"{p}: cannot be read (permission denied)", status="unreadable")
         if (p / "metadata.yaml").exists():
             return "ros2 bag", _read_bag
-        raise DataError(f"{p}: a directory without metadata.yaml is not a ROS 2 bag",
+        # a recorder that was killed writes no metadata.yaml: its storage file still reads
+        storage = sorted(f.name for f in p.iterdir() if f.suffix.lower() in (".db3", ".mcap"))
+        hint = (f" (name its {storage[0]} itself, or restore metadata.yaml with `ros2 bag "
+                f"reindex`)" if len(storage) == 1 else
+                " (restore metadata.yaml with `ros2 bag reindex`)" if storage else "")
+        raise DataError(f"{p}: a directory without metadata.yaml is not a ROS 2 bag{hint}",
                         status="unreadable")
     suffix = p.suffix.lower()
     if suffix == ".csv":
