@@ -481,3 +481,19 @@ def test_a_path_written_on_windows_names_its_folders(tiny_dataset, file, match, 
     with pytest.raises(DataError, match=rf"trials\.csv: row 3: file: .*{match}") as info:
         ds.pick_path(ds.trials[1])
     assert info.value.status == status
+
+
+def test_utf16_files_are_named_as_such(tmp_path, config):
+    # Windows PowerShell's Out-File writes UTF-16 with a byte-order mark
+    pick = _good_csv(tmp_path)
+    pick.write_bytes(pick.read_text().encode("utf-16"))
+    with pytest.raises(DataError, match=r"pick\.csv: UTF-16 text, expected a UTF-8 CSV file \(save it "
+                                        r"as UTF-8\)$"):
+        read_pick(pick, config)
+    trials = tmp_path / "trials.csv"
+    trials.write_bytes("trial,file,outcome,probe_x,probe_y,probe_z\n".encode("utf-16"))
+    with pytest.raises(DataError, match=r"trials\.csv: UTF-16 text, expected a UTF-8 CSV file"):
+        read_trials(trials)
+    pick.write_bytes(b"t,fx\n\x00\x01")
+    with pytest.raises(DataError, match=r"pick\.csv: binary data, expected a CSV text file$"):
+        read_pick(pick, config)

@@ -28,7 +28,7 @@ from ..pick import Pick, make_pick, stream_info
 if TYPE_CHECKING:
     from ..kinematics import URModel
 
-__all__ = ["JOINT_COLUMNS", "POSE_COLUMNS", "read_csv_pick", "read_csv_table"]
+__all__ = ["JOINT_COLUMNS", "POSE_COLUMNS", "not_text_error", "read_csv_pick", "read_csv_table"]
 
 WRENCH_COLUMNS = ("t", "fx", "fy", "fz", "tx", "ty", "tz")
 POSE_COLUMNS = (*WRENCH_COLUMNS, "px", "py", "pz", "qx", "qy", "qz", "qw")
@@ -51,6 +51,15 @@ def _unreadable(path: Path, exc: OSError) -> DataError:
     return DataError(f"{path}: cannot be read ({exc.strerror})", status="unreadable")
 
 
+def not_text_error(path: Path, head: bytes) -> DataError:
+    """The ``unreadable`` error for a CSV file holding NUL bytes, whose first bytes are
+    `head`: UTF-16 text (as Windows PowerShell writes it) said so, anything else binary."""
+    if head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return DataError(f"{path}: UTF-16 text, expected a UTF-8 CSV file (save it as UTF-8)",
+                         status="unreadable")
+    return DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+
+
 def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
     """Header and rows of a CSV file, with one-line errors for unreadable files.
 
@@ -64,7 +73,7 @@ def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
     except OSError as exc:
         raise _unreadable(path, exc) from None
     if b"\x00" in raw:
-        raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+        raise not_text_error(path, raw[:2])
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -106,7 +115,7 @@ def _check_text(path: Path) -> None:
             if not block:
                 break
             if b"\x00" in block:
-                raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+                raise not_text_error(path, block[:2] if offset == 0 else b"")
             if bad_byte is None and not (block.isascii() and not carry):
                 text = carry + block
                 try:

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from ..config import Config, read_config
 from ..errors import DataError, describe_os_error
 from ..limits import check_in_range
+from .csv_pick import not_text_error
 
 __all__ = ["OUTCOMES", "Dataset", "Trial", "read_dataset", "read_trials"]
 
@@ -188,7 +189,7 @@ def _read_table(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
         raise DataError(f"{path}: cannot be read ({describe_os_error(exc)})",
                         status="unreadable") from None
     if b"\x00" in raw:
-        raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+        raise not_text_error(path, raw[:2])
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
