@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pedloc.config import read_config
-from pedloc.errors import DataError
+from pedloc.config import Config, RobotConfig, read_config
+from pedloc.errors import ConfigError, DataError
 from pedloc.io import csv_pick, read_dataset, read_pick, read_trials
 from pedloc.kinematics import sensor_pose_from_joints
 
@@ -338,6 +338,35 @@ def test_whitespace_only_file_is_empty(tmp_path, config):
         read_pick(path, config)
 
 
+def test_joint_form_needs_the_arm_however_its_header_is_written(tmp_path):
+    # a quoted header (as spreadsheets write it) is still the joint form: without [robot]
+    # it is refused naming the pick, not read with an empty model name
+    path = tmp_path / "joints.csv"
+    names = csv_pick.JOINT_COLUMNS
+    row = ",".join(["0.0"] * 7 + ["0.1", "-1.2", "1.5", "-1.8", "-1.6", "0.3"])
+    path.write_text(",".join(f'"{n}"' for n in names) + "\n" + row + "\n")
+    with pytest.raises(ConfigError, match=r"^dataset\.toml: \[robot\]: missing; \S*joints\.csv "
+                                          r"\(a joint-form pick\) needs the arm's model"):
+        read_pick(path, Config())
+    with pytest.raises(ConfigError, match=r"^dataset\.toml: \[robot\] model: unknown robot model "
+                                          r"'ur7': .*\(\S*joints\.csv is a joint-form pick\)$"):
+        read_pick(path, Config(robot=RobotConfig(model="ur7")))
+
+
+@pytest.mark.parametrize("rows", [40, 70000])  # one block, and two (of pyarrow and of the csv module)
+def test_joint_angles_in_degrees_are_refused(tmp_path, config, rows):
+    t = np.arange(rows) / 500.0
+    q = np.tile([0.4, -2.2, -1.8, -0.75, -1.5, 1.9], (rows, 1))
+    q[rows - 5:, :5] = np.degrees(q[rows - 5:, :5])  # a logger switching to the pendant's units
+    data = np.column_stack([t, np.zeros((rows, 6)), q])
+    path = tmp_path / "joints.csv"
+    np.savetxt(path, data, delimiter=",", header="t,fx,fy,fz,tx,ty,tz,q1,q2,q3,q4,q5,q6",
+               comments="", fmt="%.9g")
+    with pytest.raises(DataError, match=rf"joints\.csv: row {rows - 3}: column q1: expected an angle "
+                                        r"within ±2π rad \(joint angles are radians\), found 22\.9183$"):
+        read_pick(path, config)
+
+
 def test_joint_form_reads_through_forward_kinematics(tmp_path, config):
     n = 50
     t = np.arange(n) / 500.0
@@ -416,3 +445,55 @@ def test_a_clean_file_is_read_by_pyarrow_alone(tmp_path, config, monkeypatch):
     lines = _lines(path)
     _assert_same_pick(read_pick(_write_lines(path, ["", lines[0], "", *lines[1:]], "\r\n"), config),
                       reference)
+
+
+def test_a_link_inside_the_dataset_is_followed_but_dotdot_may_not_leave_it(tiny_dataset, tmp_path):
+    # picks/ kept on a data disk, linked into the dataset: its picks are inside the dataset
+    store = tmp_path / "disk"
+    (tiny_dataset / "picks").rename(store)
+    (tiny_dataset / "picks").symlink_to(store)
+    ds = read_dataset(tiny_dataset)
+    assert ds.pick_path(ds.trials[1]) == tiny_dataset / "picks" / "p1.csv"
+    # a ".." after the link climbs out of the disk folder, not back into the dataset
+    (tmp_path / "p1.csv").write_text("t\n")
+    text = (tiny_dataset / "trials.csv").read_text().replace("picks/p1.csv", "picks/../p1.csv")
+    (tiny_dataset / "trials.csv").write_text(text)
+    ds = read_dataset(tiny_dataset)
+    with pytest.raises(DataError, match=r"row 3: file: 'picks/\.\./p1\.csv' points outside") as info:
+        ds.pick_path(ds.trials[1])
+    assert info.value.status == "outside_dataset"
+
+
+@pytest.mark.parametrize(
+    ("file", "match", "status"),
+    [("picks\\p1.csv", None, None),
+     ("picks\\..\\..\\outside.csv", "points outside the dataset folder", "outside_dataset"),
+     ("C:\\data\\p1.csv", "is an absolute path", "outside_dataset")],
+)
+def test_a_path_written_on_windows_names_its_folders(tiny_dataset, file, match, status):
+    (tiny_dataset.parent / "outside.csv").write_text("t\n")
+    text = (tiny_dataset / "trials.csv").read_text().replace("picks/p1.csv", file)
+    (tiny_dataset / "trials.csv").write_text(text)
+    ds = read_dataset(tiny_dataset)
+    if match is None:
+        assert ds.pick_path(ds.trials[1]) == tiny_dataset / "picks" / "p1.csv"
+        return
+    with pytest.raises(DataError, match=rf"trials\.csv: row 3: file: .*{match}") as info:
+        ds.pick_path(ds.trials[1])
+    assert info.value.status == status
+
+
+def test_utf16_files_are_named_as_such(tmp_path, config):
+    # Windows PowerShell's Out-File writes UTF-16 with a byte-order mark
+    pick = _good_csv(tmp_path)
+    pick.write_bytes(pick.read_text().encode("utf-16"))
+    with pytest.raises(DataError, match=r"pick\.csv: UTF-16 text, expected a UTF-8 CSV file \(save it "
+                                        r"as UTF-8\)$"):
+        read_pick(pick, config)
+    trials = tmp_path / "trials.csv"
+    trials.write_bytes("trial,file,outcome,probe_x,probe_y,probe_z\n".encode("utf-16"))
+    with pytest.raises(DataError, match=r"trials\.csv: UTF-16 text, expected a UTF-8 CSV file"):
+        read_trials(trials)
+    pick.write_bytes(b"t,fx\n\x00\x01")
+    with pytest.raises(DataError, match=r"pick\.csv: binary data, expected a CSV text file$"):
+        read_pick(pick, config)

@@ -404,6 +404,28 @@ def test_joint_states_without_arm_joints_are_skipped_and_noted(tmp_path):
     )
 
 
+def test_other_joint_states_with_an_empty_position_array_are_skipped(tmp_path):
+    # sensor_msgs/JointState lets any of its arrays be empty: a gripper driver publishing
+    # only its joints' velocity on /joint_states must not make the arm's states unreadable
+    ns = START + np.arange(20) * 2_000_000
+    order = np.argsort(UR_JOINT_NAMES)
+    msgs = [("/wrench", int(s), wrench_msg(int(s))) for s in ns]
+    for i, s in enumerate(ns):
+        q = joints_at(np.array([i * 0.002]))[0]
+        msgs.append(("/joint_states", int(s) + 1, joint_msg(int(s), sorted(UR_JOINT_NAMES), q[order])))
+        gripper = joint_msg(int(s), ["finger_joint"], [])
+        gripper.velocity = np.array([0.1])
+        msgs.append(("/joint_states", int(s) + 2, gripper))
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/joint_states": JOINTS}, msgs)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    rot, pos = sensor_pose_from_joints("ur5e", joints_at((ns - ns[0]) / 1e9), FLANGE)
+    np.testing.assert_allclose(pick.sensor2world_pos, pos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(pick.sensor2world_rot, rot, rtol=0, atol=1e-12)
+    assert pick.notes == (
+        "/joint_states: 20 messages without the arm's joints skipped (names: finger_joint)",
+    )
+
+
 def test_joint_csv_and_joint_state_bag_give_the_same_pick(tmp_path):
     d = sample_pick(n=100)
     write_joint_csv(tmp_path / "p.csv", d["t"] - d["t"][0], d["force"], d["torque"], d["q"])
@@ -607,6 +629,19 @@ def test_broken_bag_directory(tmp_path, text, match):
         read_bag_pick(path, CONFIG)
 
 
+def test_a_bag_folder_without_metadata_says_how_to_read_it(tmp_path):
+    # what a recorder killed mid-pick leaves: the storage file, no metadata.yaml
+    path = write(tmp_path / "p", sample_pick(n=20))
+    whole = read_pick(path, CONFIG)
+    (path / "metadata.yaml").unlink()
+    storage = _storage_file(path)
+    with pytest.raises(DataError, match=rf"^\S*/p: a directory without metadata\.yaml is not a ROS 2 "
+                                        rf"bag \(name its {storage.name} itself, or restore "
+                                        rf"metadata\.yaml with `ros2 bag reindex`\)$"):
+        read_pick(path, CONFIG)
+    assert_same(read_pick(storage, CONFIG), whole, atol=0)
+
+
 def test_garbage_ros1_file(tmp_path):
     (tmp_path / "p.bag").write_bytes(bytes(range(256)) * 20)
     with pytest.raises(DataError, match=r"^\S*/p\.bag: cannot be read as a ROS bag"):
@@ -696,6 +731,19 @@ def test_joint_state_with_fewer_positions_than_names(tmp_path):
         read_bag_pick(tmp_path / "p", CONFIG)
 
 
+def test_joint_states_in_degrees_are_refused(tmp_path):
+    ns = START + np.arange(5) * 2_000_000
+    msgs = [("/wrench", int(s), wrench_msg(int(s))) for s in ns]
+    q = joints_at(np.zeros(1))[0]
+    msgs += [("/joint_states", int(s), joint_msg(int(s), UR_JOINT_NAMES, np.degrees(q) if i == 3 else q))
+             for i, s in enumerate(ns)]
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/joint_states": JOINTS}, msgs)
+    with pytest.raises(DataError, match=r"^\S*/p: topic /joint_states: message 3: shoulder_pan_joint: "
+                                        r"expected an angle within ±2π rad \(joint angles are "
+                                        r"radians\), found 11\.4592$"):
+        read_bag_pick(tmp_path / "p", CONFIG)
+
+
 def test_unknown_robot_model(tmp_path):
     write(tmp_path / "p", sample_pick(n=20), pose_message="joint_state")
     cfg = replace(CONFIG, robot=RobotConfig(model="ur7"))
@@ -742,12 +790,46 @@ def test_unstamped_wrench(tmp_path):
         read_bag_pick(tmp_path / "p", CONFIG)
 
 
+def test_messages_never_stamped_are_dropped_not_taken_as_the_time_base(tmp_path):
+    # a node on sim time publishes stamp 0 until the first /clock: those messages must not
+    # become t = 0 (the rest would sit 1.7e9 s later) nor a pose sample to interpolate from
+    ns = START + np.arange(20) * 2_000_000
+    msgs = [("/wrench", int(s), wrench_msg(0 if i < 2 else int(s), fx=float(i))) for i, s in enumerate(ns)]
+    # a default ROS 1 pose is zeros: its quaternion too
+    msgs += [("/tool_pose", int(s), pose_msg(0, (0.0,) * 4) if i == 0 else pose_msg(int(s)))
+             for i, s in enumerate(ns)]
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE}, msgs)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    np.testing.assert_allclose(pick.stamp_s, (ns[2:] - ns[2]) / 1e9, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(pick.force_s[:, 0], np.arange(2, 20))
+    assert pick.notes == (
+        "/wrench: 2 messages with a zero header stamp dropped (never stamped)",
+        "/tool_pose: 1 message with a zero header stamp dropped (never stamped)",
+    )
+
+
 def test_topic_without_messages(tmp_path):
     msgs = [("/wrench", START + i, wrench_msg(START + i)) for i in range(10)]
     raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE}, msgs)
     with pytest.raises(DataError, match=r"^\S*/p: topic /tool_pose: no messages$") as info:
         read_bag_pick(tmp_path / "p", CONFIG)
     assert info.value.status == "missing_stream"
+
+
+@pytest.mark.parametrize("storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP])
+def test_a_pose_topic_without_messages_gives_way_to_the_next_pose_source(tmp_path, storage):
+    # `ros2 bag record -a` lists every topic it saw advertised: an empty /tool_pose must not
+    # hide the joint states the arm did publish
+    ns = START + np.arange(20) * 2_000_000
+    msgs = [("/wrench", int(s), wrench_msg(int(s))) for s in ns]
+    q = joints_at((ns - ns[0]) / 1e9)
+    msgs += [("/joint_states", int(s), joint_msg(int(s), UR_JOINT_NAMES, q[i])) for i, s in enumerate(ns)]
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE, "/joint_states": JOINTS}, msgs,
+             storage=storage)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    assert [s.name for s in pick.streams] == ["/wrench", "/joint_states"]
+    _, pos = sensor_pose_from_joints("ur5e", q, FLANGE)
+    np.testing.assert_allclose(pick.sensor2world_pos, pos, rtol=0, atol=1e-12)
 
 
 # --- the example recordings --------------------------------------------------------------------

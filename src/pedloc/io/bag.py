@@ -8,7 +8,8 @@ ROS 2 Humble type store.
 Streams, by ``config.ros`` topic names:
 
 - the wrench, ``geometry_msgs/msg/WrenchStamped`` on ``wrench_topic``, in {S};
-- the pose of {S} in {W}, from the first of these that the bag holds:
+- the pose of {S} in {W}, from the first of these that the bag holds messages on (a
+  recorder lists topics it saw advertised but never published to):
 
   1. ``geometry_msgs/msg/TransformStamped`` or ``PoseStamped`` on ``pose_topic``: {S} in {W};
   2. ``tf2_msgs/msg/TFMessage`` on ``tf_topic``: the transforms whose
@@ -24,7 +25,9 @@ the bag's receive time; the pose stream goes by its header stamps too, and is
 interpolated at the wrench stamps (:mod:`pedloc.io.align`). Wrench samples outside the
 pose stream's span are dropped and noted; when trailing ones were, ``Pick.pose_end_s``
 says where the pose stream ended (a window reaching past it is an error), and a pick's
-first stamp is above 0 when leading ones were. Frame names matter only on ``tf_topic``.
+first stamp is above 0 when leading ones were. A message whose header stamp is zero was
+never stamped (a node on sim time before the first ``/clock``): it is dropped and noted.
+Frame names matter only on ``tf_topic``.
 
 Messages are numbered from 0 per topic, in the bag's order, in error messages.
 """
@@ -206,14 +209,6 @@ class _JointMapper:
         if self.error is not None:
             return None
         names = tuple(str(n) for n in msg.name)
-        position = np.asarray(msg.position, dtype=float).reshape(-1)
-        if position.size != len(names):
-            self.error = DataError(
-                f"{self._path}: topic {self._topic}: message {number}: {position.size} "
-                f"positions for {len(names)} joint names",
-                status="unreadable",
-            )
-            return None
         if names not in self._cache:
             if not any(n.endswith(j) for n in names for j in self._names):
                 self._cache[names] = None
@@ -228,7 +223,17 @@ class _JointMapper:
                     return None
         index = self._cache[names]
         if index is None:
+            # another device's joints (a gripper's), whose position may be empty: JointState
+            # allows any of its arrays to be
             self.skipped += 1
+            return None
+        position = np.asarray(msg.position, dtype=float).reshape(-1)
+        if position.size != len(names):
+            self.error = DataError(
+                f"{self._path}: topic {self._topic}: message {number}: {position.size} "
+                f"positions for {len(names)} joint names",
+                status="unreadable",
+            )
             return None
         return position[index]
 
@@ -311,18 +316,23 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         )
     _check_type(path, ros.wrench_topic, types[ros.wrench_topic], (WRENCH_STAMPED,))
 
-    # The pose source, in SPEC order; a joint-state topic is read beside /tf in case /tf
-    # lacks the transform, and its problems only count if it is then needed.
+    # The pose source, in SPEC order, among the topics with messages (a recorder lists
+    # every topic it saw advertised, published to or not); a joint-state topic is read
+    # beside /tf in case /tf lacks the transform, and its problems only count if it is
+    # then needed.
+    held = {topic for topic, conns in by_topic.items() if sum(c.msgcount for c in conns)}
+    sources = {ros.pose_topic, ros.tf_topic, ros.joint_states_topic}
+    present = held if sources & held else set(by_topic)  # none has any: name the empty one
     wanted: dict[str, PoseSource] = {}
     joints_type_error: DataError | None = None
-    if ros.pose_topic in by_topic:
+    if ros.pose_topic in present:
         _check_type(path, ros.pose_topic, types[ros.pose_topic], PLAIN_POSE_TYPES)
         wanted[ros.pose_topic] = "pose"
     else:
-        if ros.tf_topic in by_topic:
+        if ros.tf_topic in present:
             _check_type(path, ros.tf_topic, types[ros.tf_topic], (TF_MESSAGE,))
             wanted[ros.tf_topic] = "tf"
-        if ros.joint_states_topic in by_topic:
+        if ros.joint_states_topic in present:
             try:
                 _check_type(path, ros.joint_states_topic, types[ros.joint_states_topic], (JOINT_STATE,))
                 wanted[ros.joint_states_topic] = "joints"
@@ -423,6 +433,16 @@ def _first_bad_row(values: Array) -> int | None:
     return int(np.flatnonzero(bad)[0]) if bad.any() else None
 
 
+def _unstamped_note(topic: str, stamps_ns: NDArray[np.int64]) -> tuple[str, ...]:
+    """The note for messages whose header stamp is zero: never stamped (a node on sim time
+    before the first /clock), so neither the time base nor the alignment may use them."""
+    n = int(np.count_nonzero(stamps_ns == 0))
+    if not n:
+        return ()
+    return (f"{topic}: {n} message{'s' if n > 1 else ''} with a zero header stamp dropped "
+            f"(never stamped)",)
+
+
 def _finish(
     path: Path, wrench: _Stream, pose: _Stream, source: PoseSource, notes: tuple[str, ...]
 ) -> BagStreams:
@@ -431,12 +451,7 @@ def _finish(
         raise DataError(f"{path}: topic {wrench.topic}: no messages", status="missing_stream")
     if pose.count == 0:
         raise DataError(f"{path}: topic {pose.topic}: no messages", status="missing_stream")
-    w = wrench.array(6)
-    if (i := _first_bad_row(w)) is not None:
-        raise DataError(
-            f"{path}: topic {wrench.topic}: message {wrench.message[i]}: wrench is not finite",
-            status="unreadable",
-        )
+    # messages never stamped go first: a node that has no data yet may publish zeros
     w_ns = wrench.stamps()
     if not w_ns.any():
         raise DataError(
@@ -444,16 +459,43 @@ def _finish(
             f"is the wrench header stamp, not the bag's receive time)",
             status="unreadable",
         )
-    message = np.asarray(pose.message, dtype=np.intp)
+    p_ns = pose.stamps()
+    if not p_ns.any():
+        raise DataError(
+            f"{path}: topic {pose.topic}: every header stamp is zero (pedloc aligns the pose "
+            f"to the wrench by header stamps)",
+            status="unreadable",
+        )
+    notes = (*notes, *_unstamped_note(wrench.topic, w_ns), *_unstamped_note(pose.topic, p_ns))
+    w = wrench.array(6)[w_ns != 0]
+    w_message = np.asarray(wrench.message, dtype=np.intp)[w_ns != 0]
+    w_ns = w_ns[w_ns != 0]
+    if (i := _first_bad_row(w)) is not None:
+        raise DataError(
+            f"{path}: topic {wrench.topic}: message {w_message[i]}: wrench is not finite",
+            status="unreadable",
+        )
     width = 6 if source == "joints" else 7
-    values = pose.array(width)
+    values = pose.array(width)[p_ns != 0]
+    message = np.asarray(pose.message, dtype=np.intp)[p_ns != 0]
+    p_ns = p_ns[p_ns != 0]
     if (i := _first_bad_row(values[:, :3] if source != "joints" else values)) is not None:
         what = "joint position" if source == "joints" else "position"
         raise DataError(
             f"{path}: topic {pose.topic}: message {message[i]}: {what} is not finite",
             status="unreadable",
         )
-    if source != "joints":
+    if source == "joints":
+        from ..kinematics import UR_JOINT_NAMES, joint_out_of_range
+
+        if (where := joint_out_of_range(values)) is not None:
+            i, j = where
+            raise DataError(
+                f"{path}: topic {pose.topic}: message {message[i]}: {UR_JOINT_NAMES[j]}: expected "
+                f"an angle within ±2π rad (joint angles are radians), found {values[i, j]:g}",
+                status="unreadable",
+            )
+    else:
         try:
             with np.errstate(over="ignore", invalid="ignore"):  # garbage from a corrupt bag
                 values[:, 3:] = normalize_quaternions(values[:, 3:])
@@ -462,13 +504,6 @@ def _finish(
                 f"{path}: topic {pose.topic}: message {message[exc.index]}: {exc.reason}",
                 status="unreadable",
             ) from None
-    p_ns = pose.stamps()
-    if not p_ns.any():
-        raise DataError(
-            f"{path}: topic {pose.topic}: every header stamp is zero (pedloc aligns the pose "
-            f"to the wrench by header stamps)",
-            status="unreadable",
-        )
     return BagStreams(
         path=path,
         wrench_topic=wrench.topic,

@@ -16,16 +16,19 @@ import io
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from ..config import Config
-from ..errors import DataError
+from ..errors import ConfigError, DataError
 from ..frames import QuaternionError, normalize_quaternions, quat_to_matrix
 from ..pick import Pick, make_pick, stream_info
 
-__all__ = ["JOINT_COLUMNS", "POSE_COLUMNS", "read_csv_pick", "read_csv_table"]
+if TYPE_CHECKING:
+    from ..kinematics import URModel
+
+__all__ = ["JOINT_COLUMNS", "POSE_COLUMNS", "not_text_error", "read_csv_pick", "read_csv_table"]
 
 WRENCH_COLUMNS = ("t", "fx", "fy", "fz", "tx", "ty", "tz")
 POSE_COLUMNS = (*WRENCH_COLUMNS, "px", "py", "pz", "qx", "qy", "qz", "qw")
@@ -48,6 +51,15 @@ def _unreadable(path: Path, exc: OSError) -> DataError:
     return DataError(f"{path}: cannot be read ({exc.strerror})", status="unreadable")
 
 
+def not_text_error(path: Path, head: bytes) -> DataError:
+    """The ``unreadable`` error for a CSV file holding NUL bytes, whose first bytes are
+    `head`: UTF-16 text (as Windows PowerShell writes it) said so, anything else binary."""
+    if head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return DataError(f"{path}: UTF-16 text, expected a UTF-8 CSV file (save it as UTF-8)",
+                         status="unreadable")
+    return DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+
+
 def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
     """Header and rows of a CSV file, with one-line errors for unreadable files.
 
@@ -61,7 +73,7 @@ def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
     except OSError as exc:
         raise _unreadable(path, exc) from None
     if b"\x00" in raw:
-        raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+        raise not_text_error(path, raw[:2])
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -103,7 +115,7 @@ def _check_text(path: Path) -> None:
             if not block:
                 break
             if b"\x00" in block:
-                raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+                raise not_text_error(path, block[:2] if offset == 0 else b"")
             if bad_byte is None and not (block.isascii() and not carry):
                 text = carry + block
                 try:
@@ -286,15 +298,30 @@ class _Arrays:
         return self.buffers.pop(key)[: self.n]
 
 
-def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Config) -> _Arrays:
-    """The pick's arrays from the blocks, each block turned into them as it comes.
+def _robot_model(path: Path, config: Config) -> URModel:
+    """The arm a joint-form pick needs, or a one-line error naming ``dataset.toml`` and `path`."""
+    from ..kinematics import get_robot_model
 
-    A bad quaternion, else the first stamp that does not increase, is raised once every
-    block has been seen (as a whole-file check would); from the block that holds it on,
-    no arrays are kept.
+    config.require_robot(f"{path} (a joint-form pick)")
+    try:
+        return get_robot_model(config.robot.model)
+    except ConfigError as exc:
+        where = config.path if config.path is not None else "dataset.toml"
+        raise ConfigError(f"{where}: [robot] model: {exc} ({path} is a joint-form pick)") from None
+
+
+def _assemble(path: Path, blocks: Iterator[Block], model: URModel | None,
+              config: Config) -> _Arrays:
+    """The pick's arrays from the blocks, each block turned into them as it comes; `model`
+    is the arm of a joint-form pick (None: pose form).
+
+    A bad quaternion or joint angle, else the first stamp that does not increase, is
+    raised once every block has been seen (as a whole-file check would); from the block
+    that holds it on, no arrays are kept.
     """
     out = _Arrays()
     bad_quat: tuple[int, str] | None = None
+    bad_joint: tuple[int, int, float] | None = None
     bad_time: tuple[int, float, float] | None = None
     last_t: float | None = None
     for values, lines, rows_hint in blocks:
@@ -309,7 +336,7 @@ def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Conf
             i = int(later[0])
             bad_time = (int(lines[i]), float(t[i]), float(prev[i]))
         last_t = float(t[-1])
-        if pose_form:
+        if model is None:
             try:
                 quats = normalize_quaternions(values[:, 10:14])
             except QuaternionError as exc:
@@ -321,16 +348,23 @@ def _assemble(path: Path, blocks: Iterator[Block], pose_form: bool, config: Conf
             rot = quat_to_matrix(quats)
             pos = values[:, 7:10]
         else:
-            if bad_time:
-                continue
-            from ..kinematics import sensor_pose_from_joints
+            from ..kinematics import joint_out_of_range, sensor_pose_from_joints
 
-            rot, pos = sensor_pose_from_joints(
-                config.robot.model, values[:, 7:13], config.robot.flange_to_sensor)
+            if bad_joint is None and (where := joint_out_of_range(values[:, 7:13])) is not None:
+                if lines is None:
+                    raise _Retry
+                bad_joint = (int(lines[where[0]]), where[1], float(values[where[0], 7 + where[1]]))
+            if bad_time or bad_joint:
+                continue
+            rot, pos = sensor_pose_from_joints(model, values[:, 7:13], config.robot.flange_to_sensor)
         out.add(rows_hint, t=t, force=values[:, 1:4], torque=values[:, 4:7], pos=pos, rot=rot)
     if bad_quat:
         raise DataError(f"{path}: row {bad_quat[0]}: columns qx,qy,qz,qw: {bad_quat[1]}",
                         status="unreadable")
+    if bad_joint:
+        line, joint, angle = bad_joint
+        raise DataError(f"{path}: row {line}: column q{joint + 1}: expected an angle within "
+                        f"±2π rad (joint angles are radians), found {angle:g}", status="unreadable")
     if bad_time:
         line, t_now, t_prev = bad_time
         raise DataError(f"{path}: row {line}: t = {t_now:.9g} s does not increase "
@@ -388,15 +422,18 @@ def read_csv_pick(path: str | Path, config: Config) -> Pick:
             f"(found: {', '.join(header)})",
             status="missing_stream",
         )
+    model: URModel | None = None
+    if not pose_form:
+        model = _robot_model(path, config)
     cols = [seen[n] for n in names]
     width = len(header)
     data = None
     if byte_offset >= 0:
         # on _Retry, read again after this block, once the first attempt's arrays are freed
         with contextlib.suppress(_Retry):
-            data = _assemble(path, _arrow_blocks(path, byte_offset, width, cols), pose_form, config)
+            data = _assemble(path, _arrow_blocks(path, byte_offset, width, cols), model, config)
     if data is None:
-        data = _assemble(path, _csv_blocks(path, width, cols, names), pose_form, config)
+        data = _assemble(path, _csv_blocks(path, width, cols, names), model, config)
     stamps = data.pop("t")
     pose_kind = "pose" if pose_form else "joints"
     streams = (stream_info("wrench", "csv", stamps), stream_info(pose_kind, "csv", stamps))

@@ -5,8 +5,9 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
 from typing import Literal
 
 import numpy as np
@@ -15,6 +16,7 @@ from numpy.typing import NDArray
 from ..config import Config, read_config
 from ..errors import DataError, describe_os_error
 from ..limits import check_in_range
+from .csv_pick import not_text_error
 
 __all__ = ["OUTCOMES", "Dataset", "Trial", "read_dataset", "read_trials"]
 
@@ -100,31 +102,50 @@ class Dataset:
 
 
 def resolve_pick_path(root: Path, trial: Trial) -> Path:
-    """Resolve ``trial.file`` against `root`, refusing anything outside it."""
+    """Resolve ``trial.file`` against `root`, refusing anything outside it.
+
+    The path as written must stay inside the folder (no absolute path, no ``..`` that
+    leaves it); a symbolic link the user put inside the folder (``picks/`` on a data disk,
+    a link to a recording kept elsewhere) is followed.
+    """
     if trial.problem is not None:
         raise DataError(trial.problem, status="invalid_trial")
     where = f"{root / 'trials.csv'}: row {trial.row}: file"
     rel = Path(trial.file)
-    if rel.is_absolute():
+    absolute = rel.is_absolute()
+    if os.sep == "/" and "\\" in trial.file and not os.path.lexists(root / rel):
+        windows = PureWindowsPath(trial.file)  # written on Windows: picks\pick_001.csv
+        absolute = bool(windows.drive or windows.root)
+        rel = Path(windows.as_posix())
+    if absolute:
         raise DataError(f"{where}: {trial.file!r} is an absolute path; it must be relative to "
                         f"the dataset folder", status="outside_dataset")
-    base = root.resolve()
-    try:
-        path = (base / rel).resolve()
-    except (RuntimeError, OSError):  # Python says "Symlink loop from ..."
-        raise DataError(f"{where}: {trial.file!r} cannot be read (a loop of symbolic links)",
-                        status="unreadable") from None
-    if path != base and base not in path.parents:
+    base = Path(os.path.abspath(root))
+    path = Path(os.path.normpath(base / rel))
+    if not _inside(path, base) or (".." in rel.parts and not _inside_resolved(base / rel, base)):
         raise DataError(f"{where}: {trial.file!r} points outside the dataset folder",
                         status="outside_dataset")
     try:
-        path.stat()
+        (base / rel).stat()
     except FileNotFoundError:
         raise DataError(f"{where}: {trial.file!r} does not exist", status="unreadable") from None
     except OSError as exc:
         raise DataError(f"{where}: {trial.file!r} cannot be read ({describe_os_error(exc)})",
                         status="unreadable") from None
     return root / rel
+
+
+def _inside(path: Path, base: Path) -> bool:
+    return path == base or base in path.parents
+
+
+def _inside_resolved(path: Path, base: Path) -> bool:
+    """Whether `path` stays inside `base` once symbolic links are followed: a ``..`` after
+    a link goes up from where the link points, not from where it sits."""
+    try:
+        return _inside(path.resolve(), base.resolve())
+    except (RuntimeError, OSError):  # a loop of links: stat() names it
+        return True
 
 
 def _optional_float(src: Path, row: int, name: str, text: str, *,
@@ -168,7 +189,7 @@ def _read_table(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
         raise DataError(f"{path}: cannot be read ({describe_os_error(exc)})",
                         status="unreadable") from None
     if b"\x00" in raw:
-        raise DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
+        raise not_text_error(path, raw[:2])
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
