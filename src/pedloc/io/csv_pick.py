@@ -5,7 +5,6 @@ columns the form needs, a block of the file at a time, and each block goes strai
 the pick's arrays. A file pyarrow refuses, or whose values fail a check, is read again
 with Python's csv module, line by line, so that the error names its file line and field
 (and so that what pedloc always accepted, such as lines of blank fields, still reads).
-``trials.csv`` and other small tables are read whole by :func:`read_csv_table`.
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ from ..pick import Pick, make_pick, stream_info
 if TYPE_CHECKING:
     from ..kinematics import URModel
 
-__all__ = ["JOINT_COLUMNS", "POSE_COLUMNS", "not_text_error", "read_csv_pick", "read_csv_table"]
+__all__ = ["JOINT_COLUMNS", "POSE_COLUMNS", "not_text_error", "read_csv_pick"]
 
 WRENCH_COLUMNS = ("t", "fx", "fy", "fz", "tx", "ty", "tz")
 POSE_COLUMNS = (*WRENCH_COLUMNS, "px", "py", "pz", "qx", "qy", "qz", "qw")
@@ -58,36 +57,6 @@ def not_text_error(path: Path, head: bytes) -> DataError:
         return DataError(f"{path}: UTF-16 text, expected a UTF-8 CSV file (save it as UTF-8)",
                          status="unreadable")
     return DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
-
-
-def read_csv_table(path: Path) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of a CSV file, with one-line errors for unreadable files.
-
-    Raises
-    ------
-    DataError
-        ``unreadable``: missing, empty, binary, or not CSV.
-    """
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise _unreadable(path, exc) from None
-    if b"\x00" in raw:
-        raise not_text_error(path, raw[:2])
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise DataError(
-            f"{path}: byte {exc.start}: not UTF-8 text, expected a CSV file", status="unreadable"
-        ) from None
-    if not text.strip():
-        raise DataError(f"{path}: empty file", status="unreadable")
-    try:
-        rows = [r for r in csv.reader(io.StringIO(text)) if r and any(c.strip() for c in r)]
-    except csv.Error as exc:
-        raise DataError(f"{path}: not a valid CSV file ({exc})", status="unreadable") from None
-    header = [h.strip() for h in rows[0]]
-    return header, rows[1:]
 
 
 def _check_text(path: Path) -> None:
