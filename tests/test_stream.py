@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 import pedloc
+from pedloc.config import Config, ModelConfig
 from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
+from pedloc.pick import make_pick
 from pedloc.simulate import SimParams, simulate_dataset
 from pedloc.stream import STOP_CONSECUTIVE, StreamEvent, StreamingLocalizer, push_pick
 from pedloc.stream.pull import SampleBuffers, WorldRows, rotation_row
@@ -545,3 +547,25 @@ def test_the_stop_radius_holds_the_last_two_spheres() -> None:
         assert rule.look(*broken) is None
         assert rule.look(est(1.0, 1.2), 2.0) is None
         assert rule.look(est(1.0, 1.2), 2.0) == pytest.approx(1.2)
+
+
+@pytest.mark.parametrize(("still_s", "speed"), [(0.0, 0.03), (0.01, 0.1), (0.04, 0.1)])
+def test_a_hand_that_moves_within_the_reference_period_gets_the_batch_answer(
+        still_s: float, speed: float) -> None:
+    """The still hand's reference is the median over the first 0.1 s; a hand that moved
+    1 mm from it within that time gets the batch's answer from the stream (here: too few
+    still samples to tare on), not one from a reference taken over fewer samples."""
+    t = np.arange(0.0, 1.5, 0.002)
+    s = speed * np.clip(t - still_s, 0.0, None)
+    pos = np.column_stack([np.full_like(t, 0.5), np.zeros_like(t), 0.4 - s])
+    force = np.column_stack([np.zeros_like(t), np.zeros_like(t), 400.0 * s]) + (0.5, -1.0, -7.0)
+    pick = make_pick(t, force, np.zeros_like(force), np.tile(np.eye(3), (t.size, 1, 1)),
+                            pos, source="synthetic.csv")
+    config = Config(model=ModelConfig(632.0, 0.08, (0.0, 0.0, 0.12)))
+    with pytest.raises(pedloc.WindowError) as info:
+        pedloc.localize(pick, config)
+    assert info.value.status == "no_still_segment"
+    loc = StreamingLocalizer(config)
+    events = push_pick(loc, pick)
+    assert (events[-1].kind, events[-1].status) == ("error", "no_still_segment")
+    assert "still sample(s) before the pull" in events[-1].message

@@ -3,8 +3,8 @@ pose noise, and the sample where the pull starts.
 
 Only the pose stream enters here: the tare and the window's end, which read the wrench,
 are :mod:`pedloc.window`'s. Nothing after the first sample the hand is clearly away from
-its still position is read, so a stream that has pushed that sample gets the answer the
-whole recording gives.
+its still position is read (nor after the reference period, :data:`REFERENCE_S`), so a
+stream that has pushed those samples gets the answer the whole recording gives.
 """
 
 from __future__ import annotations
@@ -53,9 +53,10 @@ def find_pull_start(
     still run is the stretch before the start whose smoothed position (from samples before
     the start alone) stays within twice the detection threshold of the still hand.
 
-    Nothing after the first sample `motion_threshold` away enters (the sampling interval
-    too is the median up to it), so a stream that has pushed that sample finds the start
-    the batch window finds.
+    Nothing after the first sample `motion_threshold` away enters, but for the reference
+    period's samples when the hand moved within it (the sampling interval too is the
+    median up to that sample), so a stream that has pushed both finds the start the batch
+    window finds.
 
     Returns
     -------

@@ -162,8 +162,9 @@ def pull_start_and_tare(
 ) -> PullStart:
     """The pull's start (:func:`find_pull_start`, or `pull_start_s`) and the tare before it.
 
-    The samples given may end anywhere after the hand's first clear motion: the answer
-    is the one the whole recording gives (a stream asks it as soon as the hand moved).
+    The samples given may end anywhere after the hand's first clear motion and the
+    still hand's reference period (:data:`REFERENCE_S`): the answer is the one the whole
+    recording gives (a stream asks it as soon as it has both).
 
     Parameters
     ----------

@@ -5,8 +5,8 @@
 at once when the raw force has moved half the threshold) then tests only the rows pushed
 since the last look against it, so a look's cost does not grow with a long still phase.
 On the first row ``motion_threshold`` away, :func:`pedloc.window.pull_start_and_tare`
-(the batch window's own rules, which use nothing after that row, including its
-robustness to pose noise) decides the start and the tare, once.
+(the batch window's own rules, which use nothing after that row or the reference
+period, including its robustness to pose noise) decides the start and the tare, once.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ class PullStartFinder:
         self._t0 = math.nan
         self._next = -math.inf
         self._ref: Array | None = None   # the still hand's reference position
+        self._n_ref = 0                  # the samples it was taken over
         self._checked = 0                # rows [0, _checked) are not motion_threshold away
 
     def still(self, stamp_s: float, n: int) -> bool:
@@ -78,7 +79,7 @@ class PullStartFinder:
             n_ref, ref = still_reference(stamp_s, sensor2world_pos)
             if n_ref > n or stamp_s[n - 1] < self._t0 + REFERENCE_S:
                 return None
-            self._ref = ref
+            self._ref, self._n_ref = ref, n_ref
         lo = self._checked
         rel = sensor2world_pos[lo:n] - self._ref
         moved = np.flatnonzero(np.einsum("ij,ij->i", rel, rel)
@@ -86,6 +87,9 @@ class PullStartFinder:
         if not moved.size:
             self._checked = n
             return None
-        first = lo + int(moved[0]) + 1
+        # the rows through the first one away, and at least those the reference was taken
+        # over (a hand that moved within them): the batch rules then take the reference
+        # the whole recording gives
+        first = max(lo + int(moved[0]) + 1, self._n_ref)
         return pull_start_and_tare(stamp_s[:first], force_s[:first], torque_s[:first],
                                    sensor2world_pos[:first], self._signal, where="stream")
