@@ -7,6 +7,7 @@ import pytest
 
 from pedloc.config import SignalConfig
 from pedloc.errors import DataError
+from pedloc.frames import wrench_sensor_from_world
 from pedloc.motion import find_pull_start, pose_noise, still_reference
 from pedloc.pick import make_pick
 from pedloc.window import WindowError, extract_window, pull_start_and_tare
@@ -165,3 +166,40 @@ def test_the_start_and_tare_need_nothing_after_the_first_clear_motion(pos_noise)
         pull_start_and_tare(t[:first], pick.force_s[:first], pick.torque_s[:first],
                             pick.sensor2world_pos[:first], SignalConfig(), where="stream")
     assert info.value.status == "threshold_not_reached"
+
+
+def test_window_of_a_turned_sensor_recording_the_reaction_by_hand():
+    """{S} turned 180° about z_W (R = diag(-1, -1, 1)) at p = (0.5 + s, 0, 0.4) m, the hand
+    moving along +x_W (s = 0.02 m/s × (t − 0.5 s)); the recording holds the reaction
+    (force_sign = -1): recorded F = (0.5, -1, -7) − (250 s, 0, 0) N, recorded
+    τ = (0.01, 0.02, 0) − (0, 10 s, 0) N m. By hand, at t = 1.0 s (s = 0.01 m):
+    F_S = −recorded, tared = (2.5, 0, 0) N, so F_W = R F_S = (−2.5, 0, 0) N (the stem
+    holding the hand back); τ_S tared = (0, 0.1, 0) N m, R τ_S = (0, −0.1, 0) and
+    p × F_W = (0.51, 0, 0.4) × (−2.5, 0, 0) = (0, −1.0, 0), so τ_W = (0, −1.1, 0) N m;
+    the fruit at (0.03, 0.01, 0.12) m in {S} lies at p + R r_a = (0.48, −0.01, 0.52) m,
+    and in {S0} (p0 = (0.50004, 0, 0.4), the first sample at t = 0.502 s) at
+    R^T (−0.02004, −0.01, 0.12) = (0.02004, 0.01, 0.12) m."""
+    t = np.arange(0.0, 2.0, 1.0 / RATE)
+    s = 0.02 * np.clip(t - 0.5, 0.0, None)
+    rot = np.tile(np.diag([-1.0, -1.0, 1.0]), (t.size, 1, 1))
+    pos = np.column_stack([0.5 + s, np.zeros_like(t), np.full_like(t, 0.4)])
+    zero = np.zeros_like(t)
+    force_rec = np.array([0.5, -1.0, -7.0]) - np.column_stack([250.0 * s, zero, zero])
+    torque_rec = np.array([0.01, 0.02, 0.0]) - np.column_stack([zero, 10.0 * s, zero])
+    pick = make_pick(t, force_rec, torque_rec, rot, pos, source="turned.csv", force_sign=-1)
+    w = extract_window(pick, fruit_in_sensor=[0.03, 0.01, 0.12], signal=SignalConfig())
+    np.testing.assert_allclose(w.tare_force_s, [-0.5, 1.0, 7.0], atol=1e-12)
+    np.testing.assert_allclose(w.tare_torque_s, [-0.01, -0.02, 0.0], atol=1e-12)
+    assert w.start_s == pytest.approx(0.502)
+    j = int(np.flatnonzero(np.isclose(w.stamp_s, 1.0))[0])
+    np.testing.assert_allclose(w.force_w[j], [-2.5, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(w.torque_w[j], [0.0, -1.1, 0.0], atol=1e-9)
+    np.testing.assert_allclose(w.fruit_w[j], [0.48, -0.01, 0.52], atol=1e-12)
+    np.testing.assert_allclose(w.world_to_s0(w.fruit_w[j]), [0.02004, 0.01, 0.12], atol=1e-12)
+    np.testing.assert_allclose(w.world_to_s0(w.fruit0_w), [0.03, 0.01, 0.12], atol=1e-12)
+    # round trip: back to {S} and untared, the recording times force_sign
+    f_s, tau_s = wrench_sensor_from_world(w.sensor2world_rot, w.sensor2world_pos, w.force_w,
+                                          w.torque_w)
+    sl = slice(w.start_index, w.end_index + 1)
+    np.testing.assert_allclose(-(f_s + w.tare_force_s), force_rec[sl], atol=1e-12)
+    np.testing.assert_allclose(-(tau_s + w.tare_torque_s), torque_rec[sl], atol=1e-12)
