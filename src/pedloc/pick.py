@@ -10,7 +10,11 @@ from numpy.typing import ArrayLike
 from ._typing import Array
 from .errors import DataError
 
-__all__ = ["Pick", "StreamInfo", "make_pick"]
+__all__ = ["ROTATION_TOLERANCE", "Pick", "StreamInfo", "make_pick"]
+
+#: Largest accepted entry of ``|R^T R - I|`` of a pose's rotation (the 1 % SPEC.md allows
+#: a quaternion's norm).
+ROTATION_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -120,8 +124,9 @@ def make_pick(
     Raises
     ------
     DataError
-        If there are no samples, a value is not finite, or time does not increase; the
-        message names the source, the row and the field.
+        If there are no samples, a value is not finite, a rotation is not one (not
+        orthonormal within :data:`ROTATION_TOLERANCE`, or left-handed), or time does not
+        increase; the message names the source, the row and the field.
     """
     t = np.asarray(stamp_s, dtype=float)
     f = np.asarray(force_s, dtype=float) * force_sign
@@ -136,11 +141,13 @@ def make_pick(
     for name, (arr, shape) in shapes.items():
         if arr.shape != shape:
             raise DataError(f"{source}: {name} has shape {arr.shape}, expected {shape}")
-    for name, arr in (("t", t), ("force", f), ("torque", tau), ("position", pos)):
+    for name, arr in (("t", t), ("force", f), ("torque", tau), ("position", pos),
+                      ("rotation", rot)):
         bad = ~np.isfinite(arr.reshape(n, -1)).all(axis=1)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise DataError(f"{source}: {row_label} {i + row_offset}: {name} is not finite")
+    _check_rotations(rot, source, row_label, row_offset)
     dt = np.diff(t)
     if (dt <= 0).any():
         i = int(np.flatnonzero(dt <= 0)[0]) + 1
@@ -159,3 +166,22 @@ def make_pick(
         notes=notes,
         pose_end_s=pose_end_s,
     )
+
+
+def _check_rotations(rot: Array, source: str, row_label: str, row_offset: int) -> None:
+    """Every ``rot[i]`` a right-handed rotation: orthonormal within
+    :data:`ROTATION_TOLERANCE` and of determinant +1 (a mirrored frame has -1)."""
+    gram = np.einsum("nji,njk->nik", rot, rot) - np.eye(3)
+    off = np.abs(gram).reshape(rot.shape[0], 9).max(axis=1)
+    bad = np.flatnonzero(off > ROTATION_TOLERANCE)
+    if bad.size:
+        i = int(bad[0])
+        raise DataError(f"{source}: {row_label} {i + row_offset}: rotation is not orthonormal "
+                        f"(|R^T R - I| up to {off[i]:.3g}, expected at most "
+                        f"{ROTATION_TOLERANCE:g})")
+    det = np.linalg.det(rot)
+    bad = np.flatnonzero(det < 0.0)
+    if bad.size:
+        i = int(bad[0])
+        raise DataError(f"{source}: {row_label} {i + row_offset}: rotation is left-handed "
+                        f"(det {det[i]:.3g}, expected +1: a right-handed frame)")
