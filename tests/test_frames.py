@@ -146,3 +146,13 @@ def test_slerp_midpoint_and_keys():
     rots = slerp([0.0, 1.0], keys, [0.0, 0.5, 1.0])
     np.testing.assert_allclose(rots[1], rpy_to_matrix([0, 0, np.pi / 4]), atol=1e-12)
     np.testing.assert_allclose(rots[2], quat_to_matrix(keys[1]), atol=1e-12)
+
+
+def test_slerp_takes_the_short_way_across_a_quaternion_sign_flip():
+    """q and -q are one rotation (a UR controller may report w < 0): 0° and 90° about z,
+    the second key stored as (0, 0, -s, -s), still meet at 45°, not at -135°."""
+    s = np.sqrt(0.5)
+    keys = np.array([[0, 0, 0, 1.0], [0, 0, -s, -s]])
+    rots = slerp([0.0, 1.0], keys, [0.5])
+    np.testing.assert_allclose(rots[0], rpy_to_matrix([0, 0, np.pi / 4]), atol=1e-12)
+    np.testing.assert_allclose(quat_to_matrix(keys[1]), quat_to_matrix(-keys[1]), atol=1e-15)

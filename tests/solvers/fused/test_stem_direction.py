@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -56,3 +57,25 @@ def test_direction_in_the_json_record() -> None:
     assert record["direction_radius95_deg"] == pytest.approx(est.direction_radius95_deg)
     paper = estimate_record(METHODS["paper"].fit(make_window(angle_deg=30.0), STEM))
     assert paper["direction_radius95_deg"] is None
+
+
+def test_estimate_in_s0_by_hand() -> None:
+    """{S0} turned 90° about z_W (x_S0 = y_W) at p0 = (1, 2, 3) m, the fruit at (0, 0, 0.12) m
+    in {S}, so r_a0 = (1, 2, 3.12) m. r_O = (1, 3, 3.5) m in {W} is R^T (r_O - p0) =
+    R^T (0, 1, 0.5) = (1, 0, 0.5) m in {S0}; the stem direction (0, 1, 0.38) / 1.0698 in
+    {W} is (1, 0, 0.38) / 1.0698 in {S0}'s axes."""
+    from pedloc.solvers.base import make_estimate
+
+    window = make_window(angle_deg=0.0, n=12)
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    pos = np.array([1.0, 2.0, 3.0])
+    turned = dataclasses.replace(window, sensor2world_rot=np.tile(rot, (12, 1, 1)),
+                                 sensor2world_pos=np.tile(pos, (12, 1)),
+                                 fruit_w=np.tile([1.0, 2.0, 3.12], (12, 1)))
+    est = make_estimate("paper", np.array([1.0, 3.0, 3.5]), turned, STEM, iterations=0,
+                        restarts=0, runtime_s=0.0, converged=True)
+    np.testing.assert_allclose(est.position_s0, [1.0, 0.0, 0.5], atol=1e-15)
+    norm = math.sqrt(1.0 + 0.38**2)
+    assert norm == pytest.approx(1.0698, abs=1e-4)
+    np.testing.assert_allclose(est.stem_direction_w, [0.0, 1.0 / norm, 0.38 / norm], atol=1e-15)
+    np.testing.assert_allclose(est.stem_direction_s0, [1.0 / norm, 0.0, 0.38 / norm], atol=1e-15)
