@@ -549,23 +549,42 @@ def test_the_stop_radius_holds_the_last_two_spheres() -> None:
         assert rule.look(est(1.0, 1.2), 2.0) == pytest.approx(1.2)
 
 
+#: The straight pulls below: the stem's k and l, the fruit 12 cm along z_S.
+LINE_CONFIG = Config(model=ModelConfig(632.0, 0.08, (0.0, 0.0, 0.12)))
+
+
+def _straight_pull(still_s: float = 0.5, speed: float = 0.02) -> pedloc.Pick:
+    """{S} unturned, still for `still_s`, then moving along -z_W at `speed` (m/s) for up to
+    1.5 s; the force along z grows 400 N/m with the travel, over a bias."""
+    t = np.arange(0.0, 1.5, 0.002)
+    s = speed * np.clip(t - still_s, 0.0, None)
+    pos = np.column_stack([np.full_like(t, 0.5), np.zeros_like(t), 0.4 - s])
+    force = np.column_stack([np.zeros_like(t), np.zeros_like(t), 400.0 * s]) + (0.5, -1.0, -7.0)
+    return make_pick(t, force, np.zeros_like(force), np.tile(np.eye(3), (t.size, 1, 1)), pos,
+                     source="synthetic.csv")
+
+
 @pytest.mark.parametrize(("still_s", "speed"), [(0.0, 0.03), (0.01, 0.1), (0.04, 0.1)])
 def test_a_hand_that_moves_within_the_reference_period_gets_the_batch_answer(
         still_s: float, speed: float) -> None:
     """The still hand's reference is the median over the first 0.1 s; a hand that moved
     1 mm from it within that time gets the batch's answer from the stream (here: too few
     still samples to tare on), not one from a reference taken over fewer samples."""
-    t = np.arange(0.0, 1.5, 0.002)
-    s = speed * np.clip(t - still_s, 0.0, None)
-    pos = np.column_stack([np.full_like(t, 0.5), np.zeros_like(t), 0.4 - s])
-    force = np.column_stack([np.zeros_like(t), np.zeros_like(t), 400.0 * s]) + (0.5, -1.0, -7.0)
-    pick = make_pick(t, force, np.zeros_like(force), np.tile(np.eye(3), (t.size, 1, 1)),
-                            pos, source="synthetic.csv")
-    config = Config(model=ModelConfig(632.0, 0.08, (0.0, 0.0, 0.12)))
+    pick = _straight_pull(still_s, speed)
     with pytest.raises(pedloc.WindowError) as info:
-        pedloc.localize(pick, config)
+        pedloc.localize(pick, LINE_CONFIG)
     assert info.value.status == "no_still_segment"
-    loc = StreamingLocalizer(config)
+    loc = StreamingLocalizer(LINE_CONFIG)
     events = push_pick(loc, pick)
     assert (events[-1].kind, events[-1].status) == ("error", "no_still_segment")
     assert "still sample(s) before the pull" in events[-1].message
+
+
+def test_a_sample_whose_square_overflows_is_a_spike_in_the_stream_too() -> None:
+    """1e200 N in one still sample and one pull sample: its square overflows a float (as
+    x ** 2 it raised OverflowError); the batch leaves both out, and so does the stream."""
+    pick = _straight_pull()
+    force = pick.force_s.copy()
+    force[[100, 400]] = (0.0, 1e200, 0.0)
+    spiked = dataclasses.replace(pick, force_s=force)
+    assert _same_as_batch(spiked, LINE_CONFIG).window.saturated_index == (400,)

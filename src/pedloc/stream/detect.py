@@ -59,7 +59,8 @@ class PullStartFinder:
         if not still:
             return False
         a, b, c = self._f0
-        moved = math.sqrt((fx - a) ** 2 + (fy - b) ** 2 + (fz - c) ** 2) >= self._half_threshold
+        dx, dy, dz = fx - a, fy - b, fz - c          # (x * x: a float's ** 2 raises on overflow)
+        moved = math.sqrt(dx * dx + dy * dy + dz * dz) >= self._half_threshold
         if stamp_s >= self._next or moved:
             self._next = stamp_s + self._period
             return True

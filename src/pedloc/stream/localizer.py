@@ -434,11 +434,14 @@ class StreamingLocalizer:
                  torque_s: tuple[float, float, float]) -> tuple[StreamEvent, ...]:
         rows = self._rows
         assert rows is not None
+        # x * x, not x ** 2: a float's power raises OverflowError where a garbage sample's
+        # square overflows (the product is inf, which the batch rules handle)
         a, b, c = rows.tare_f
-        force = math.sqrt((force_s[0] - a) ** 2 + (force_s[1] - b) ** 2 + (force_s[2] - c) ** 2)
+        x, y, z = force_s[0] - a, force_s[1] - b, force_s[2] - c
+        force = math.sqrt(x * x + y * y + z * z)
         a, b, c = rows.tare_tau
-        torque = math.sqrt((torque_s[0] - a) ** 2 + (torque_s[1] - b) ** 2
-                           + (torque_s[2] - c) ** 2)
+        x, y, z = torque_s[0] - a, torque_s[1] - b, torque_s[2] - c
+        torque = math.sqrt(x * x + y * y + z * z)
         self._max_f = max(self._max_f, force)
         self._max_tau = max(self._max_tau, torque)
         rise, self._last_f = abs(force - self._last_f), force
