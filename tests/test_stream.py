@@ -588,3 +588,12 @@ def test_a_sample_whose_square_overflows_is_a_spike_in_the_stream_too() -> None:
     force[[100, 400]] = (0.0, 1e200, 0.0)
     spiked = dataclasses.replace(pick, force_s=force)
     assert _same_as_batch(spiked, LINE_CONFIG).window.saturated_index == (400,)
+
+
+def test_a_run_of_spikes_is_left_out_as_the_batch_leaves_it_out() -> None:
+    """Twenty samples of 10 kN mid-pull: the stream ends on the same clean sample."""
+    pick = _straight_pull()
+    force = pick.force_s.copy()
+    force[400:420] = (0.0, 0.0, 1e4)
+    spiked = dataclasses.replace(pick, force_s=force)
+    assert _same_as_batch(spiked, LINE_CONFIG).window.saturated_index == tuple(range(400, 420))

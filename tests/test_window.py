@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,13 @@ from pedloc.errors import DataError
 from pedloc.frames import wrench_sensor_from_world
 from pedloc.motion import find_pull_start, pose_noise, still_reference
 from pedloc.pick import make_pick
-from pedloc.window import WindowError, extract_window, pull_start_and_tare
+from pedloc.window import (
+    WindowError,
+    extract_window,
+    pull_start_and_tare,
+    saturated_samples,
+    window_end,
+)
 
 RATE = 500.0
 
@@ -203,3 +211,71 @@ def test_window_of_a_turned_sensor_recording_the_reaction_by_hand():
     sl = slice(w.start_index, w.end_index + 1)
     np.testing.assert_allclose(-(f_s + w.tare_force_s), force_rec[sl], atol=1e-12)
     np.testing.assert_allclose(-(tau_s + w.tare_torque_s), torque_rec[sl], atol=1e-12)
+
+
+def test_a_run_of_spikes_neither_ends_the_window_nor_enters_it():
+    """Twenty samples of 10 kN from t = 1.2 s (the sensor glitching, no rated range): each
+    is far beyond 100 times the window's median, so the window still ends where the clean
+    tared |F| first reaches 5 N (250 N/m × 2 cm/s × 1 s: t = 1.5 s), the twenty left out.
+    (The spike test once gave up after eight passes and ended the window on a spike.)"""
+    pick = _pick()
+    force = pick.force_s.copy()
+    force[600:620] = (0.0, 0.0, 1e4)
+    w = _window(replace(pick, force_s=force))
+    assert w.end_s == pytest.approx(1.5, abs=2.5e-3)
+    assert np.linalg.norm(w.force_w[-1]) >= 5.0
+    assert w.saturated_index == tuple(range(600, 620))
+    assert np.linalg.norm(w.force_w, axis=1).max() < 5.1
+
+
+def _window_end_pass_by_pass(force, torque, signal):
+    """The rule as it reads: cut at the first clean sample reaching the threshold, test the
+    cut's clean samples for spikes, leave them out, cut again; one spike test a pass."""
+    mag = np.linalg.norm(force, axis=1)
+    saturated = np.zeros(mag.size, dtype=bool)
+    while True:
+        reached = np.flatnonzero((mag >= signal.tension_threshold) & ~saturated)
+        if not reached.size:
+            return None, saturated
+        end = int(reached[0])
+        clean = np.flatnonzero(~saturated[: end + 1])
+        spikes = saturated_samples(force[clean], torque[clean], force[clean], torque[clean],
+                                   signal)
+        if not spikes.any():
+            return end, saturated
+        saturated[clean[spikes]] = True
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_window_end_is_the_rule_pass_by_pass_and_resumes_as_from_scratch(seed):
+    """Runs of spikes in force or torque, some below the limits, some samples dipping:
+    the window's end and its spikes are the pass-by-pass rule's, and a call resumed from
+    an earlier call's spikes over a prefix (a stream's) gives the same."""
+    rng = np.random.default_rng(seed)
+    n = 400
+    force = np.zeros((n, 3))
+    force[:, 2] = np.linspace(0.0, 6.0, n) + 0.05 * rng.standard_normal(n)
+    torque = 0.01 * rng.standard_normal((n, 3))
+    for _ in range(4):
+        at, length = int(rng.integers(20, n - 30)), int(rng.integers(1, 25))
+        force[at: at + length, 2] = rng.choice([200.0, 300.0, 2e3, 1e5], size=length,
+                                               p=[0.02, 0.3, 0.3, 0.38])
+        if rng.random() < 0.5:
+            torque[at: at + length, 0] = rng.choice([0.0, 200.0], size=length)
+    signal = SignalConfig()
+    expected = _window_end_pass_by_pass(force, torque, signal)
+    end, saturated = window_end(force, torque, force, torque, signal)
+    assert end == expected[0]
+    stop = n if end is None else end + 1
+    np.testing.assert_array_equal(saturated[:stop], expected[1][:stop])
+    # resumed: the prefixes on which no end is found yet, each from the one before
+    known = np.zeros(0, dtype=bool)
+    for upto in range(1, n + 1):
+        got, marks = window_end(force[:upto], torque[:upto], force[:upto], torque[:upto],
+                                signal, known=known)
+        if got is not None:
+            break
+        known = marks
+    assert got == end
+    if end is not None:
+        np.testing.assert_array_equal(marks[: end + 1], saturated[: end + 1])

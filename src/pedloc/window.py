@@ -394,15 +394,22 @@ def saturated_samples(force_tared_s: ArrayLike, torque_tared_s: ArrayLike,
         mag = np.linalg.norm(np.asarray(force_tared_s, dtype=float), axis=1)
         tmag = np.linalg.norm(np.asarray(torque_tared_s, dtype=float), axis=1)
     stop = mag.size if end is None else end + 1
-    floor = 0.5 * signal.tension_threshold
     out = np.zeros(mag.size, dtype=bool)
-    if not stop or beyond_spike_reach(float(mag[:stop].max()), float(tmag[:stop].max()), signal):
-        return out
-    med_f = max(float(np.median(mag[:stop])), floor)
-    med_t = max(float(np.median(tmag[:stop])), floor * _LEVER_M)
-    with np.errstate(over="ignore", invalid="ignore"):
-        out[:stop] = (mag[:stop] > SPIKE_RATIO * med_f) | (tmag[:stop] > SPIKE_RATIO * med_t)
+    limits = _spike_limits(mag[:stop], tmag[:stop], signal)
+    if limits is not None:
+        with np.errstate(over="ignore", invalid="ignore"):
+            out[:stop] = (mag[:stop] > limits[0]) | (tmag[:stop] > limits[1])
     return out
+
+
+def _spike_limits(mag: Array, tmag: Array, signal: SignalConfig) -> tuple[float, float] | None:
+    """The tared |F| (N) and |τ| (N m) above which a sample of these is a spike
+    (:func:`saturated_samples`); None when none can be (no samples, or within reach)."""
+    if not mag.size or beyond_spike_reach(float(mag.max()), float(tmag.max()), signal):
+        return None
+    floor = 0.5 * signal.tension_threshold
+    return (SPIKE_RATIO * max(float(np.median(mag)), floor),
+            SPIKE_RATIO * max(float(np.median(tmag)), floor * _LEVER_M))
 
 
 def beyond_spike_reach(max_force_n: float, max_torque_nm: float, signal: SignalConfig) -> bool:
@@ -418,39 +425,77 @@ def beyond_spike_reach(max_force_n: float, max_torque_nm: float, signal: SignalC
 
 
 def window_end(force_tared_s: Array, torque_tared_s: Array, force_s: Array, torque_s: Array,
-               signal: SignalConfig) -> tuple[int | None, NDArray[np.bool_]]:
+               signal: SignalConfig, *, known: NDArray[np.bool_] | None = None
+               ) -> tuple[int | None, NDArray[np.bool_]]:
     """The window's last sample and the saturated samples, from the pull's start on.
 
     The window ends at the first sample that is not saturated and whose tared |F| reaches
     the threshold; saturated samples up to it are left out (so a lone spike neither ends
     the window nor enters the fit). Without a rated range, the spike test depends on the
-    window, so the two are found together: cut, test, and cut again without the spikes.
+    window, so the two are found together: cut, test, and cut again without the spikes,
+    until the sample the window ends on is no spike (however many come in a row).
+
+    Parameters
+    ----------
+    known : ndarray of bool, optional
+        The saturated samples an earlier call found over the first ``known.size`` of
+        these samples when it found no end (a stream's, resumed as samples come): the
+        answer is the one a call from scratch gives.
 
     Returns
     -------
     (end, saturated) : int or None, ndarray of bool, shape (n,)
-        ``end`` indexes the arrays (None: the threshold is never reached by a clean sample).
+        ``end`` indexes the arrays (None: the threshold is never reached by a clean
+        sample); ``saturated`` is the samples found saturated, through ``end``.
     """
     with np.errstate(over="ignore", invalid="ignore"):
         mag = np.linalg.norm(force_tared_s, axis=1)
+        tmag = np.linalg.norm(torque_tared_s, axis=1)
     saturated = _rated_saturation(force_s, torque_s, signal)
     rated = signal.force_range_n is not None or signal.torque_range_nm is not None
-    for _ in range(8):
-        reached = np.flatnonzero((mag >= signal.tension_threshold) & ~saturated)
+    if known is not None:
+        saturated[: known.size] |= known
+    reaching = mag >= signal.tension_threshold
+    while True:          # a pass that does not return marks a sample: at most n passes
+        reached = np.flatnonzero(reaching & ~saturated)
         if reached.size == 0:
             return None, saturated
         end = int(reached[0])
         if rated:
             return end, saturated
-        clean = ~saturated[: end + 1]
-        spikes = saturated_samples(force_tared_s[: end + 1][clean], torque_tared_s[: end + 1][clean],
-                                   force_s[: end + 1][clean], torque_s[: end + 1][clean], signal)
-        if not spikes.any():
+        clean = np.flatnonzero(~saturated[: end + 1])
+        limits = _spike_limits(mag[clean], tmag[clean], signal)
+        if limits is None:
             return end, saturated
-        idx = np.flatnonzero(clean)[spikes]
-        saturated = saturated.copy()
-        saturated[idx] = True
-    return end, saturated
+        with np.errstate(over="ignore", invalid="ignore"):
+            spikes = clean[(mag[clean] > limits[0]) | (tmag[clean] > limits[1])]
+        if not spikes.size:
+            return end, saturated
+        saturated[spikes] = True
+        if spikes.size == 1 and spikes[0] == end:
+            _mark_spike_run(saturated, reaching, mag, tmag, clean[:-1], end, limits)
+
+
+def _mark_spike_run(saturated: NDArray[np.bool_], reaching: NDArray[np.bool_], mag: Array,
+                    tmag: Array, before: NDArray[np.intp], end: int,
+                    limits: tuple[float, float]) -> None:
+    """After `end`, the lone spike of its window, was left out: the spikes right after
+    it that the next passes would leave out one by one, marked at once.
+
+    Each next sample that reaches the threshold and is not below any of the window's
+    other clean samples `before` in |F| or |τ| takes `end`'s place at the top of both
+    medians: its window's limits are `end`'s, the samples before pass them as they did,
+    so it is a spike exactly when it is beyond them; the run stops at the first sample
+    that is not all of that.
+    """
+    tail = slice(end + 1, None)
+    top_f = float(mag[before].max()) if before.size else -np.inf
+    top_t = float(tmag[before].max()) if before.size else -np.inf
+    with np.errstate(over="ignore", invalid="ignore"):
+        run = (reaching[tail] & ~saturated[tail] & (mag[tail] >= top_f) & (tmag[tail] >= top_t)
+               & ((mag[tail] > limits[0]) | (tmag[tail] > limits[1])))
+    stop = np.flatnonzero(~run)
+    saturated[end + 1: end + 1 + (int(stop[0]) if stop.size else run.size)] = True
 
 
 def robust_tare(force_s: Array, torque_s: Array, signal: SignalConfig,

@@ -180,6 +180,7 @@ class StreamingLocalizer:
         self._stop = (None if stop_radius_cm is None
                       else StopRule(stop_radius_cm, self.stop_min_force_n))
         self._saturated = np.zeros(0, dtype=bool)   # over the final window's rows
+        self._spikes = np.zeros(0, dtype=bool)      # the rows window_end left out so far
         self._aligner = PoseAligner()   # push_wrench / push_pose
 
     # ------------------------------------------------------------------ the pushes
@@ -424,8 +425,9 @@ class StreamingLocalizer:
         b = self._buf
         f, tau = self._tared(start, upto + 1)
         end, saturated = window_end(f, tau, b.force_s[start:upto + 1], b.torque_s[start:upto + 1],
-                                    self._signal)
+                                    self._signal, known=self._spikes)
         if end is None:
+            self._spikes = saturated      # the next look resumes from these
             return None
         self._saturated = saturated[: end + 1]
         return start + end
