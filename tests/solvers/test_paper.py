@@ -96,3 +96,20 @@ def test_good_options_are_accepted() -> None:
     opts = PaperOptions(initial_offset_m=(0, 0, 2e-3), relative_ftol=1e-8, target_mse=0,
                         max_restarts=np.int64(0), max_iterations=50)  # type: ignore[arg-type]
     assert opts.max_restarts == 0
+
+
+def test_reseeded_while_above_the_target_at_most_max_restarts_times() -> None:
+    """The paper: re-seed from the last result while the MSE is above 5 N², at most five
+    times. 2 N of white noise per axis leaves an MSE of about 3 × 4 = 12 N² at any point,
+    so all five re-seeds run; a target above it stops after the first run; each run's
+    path starts where the last ended (iterations add up over the runs)."""
+    window = make_window(angle_deg=30.0, force_noise_n=2.0, rng=np.random.default_rng(0))
+    est = PaperMethod().fit(window, STEM)
+    assert est.final_mse > 5.0
+    assert est.restarts == 5
+    assert est.iterations == est.path_w.shape[0] - 1
+    assert PaperMethod().fit(window, STEM, max_restarts=2).restarts == 2
+    once = PaperMethod().fit(window, STEM, target_mse=1e3)
+    assert once.restarts == 0
+    assert once.iterations < est.iterations
+    np.testing.assert_array_equal(once.path_w, est.path_w[: once.path_w.shape[0]])
