@@ -597,3 +597,26 @@ def test_a_run_of_spikes_is_left_out_as_the_batch_leaves_it_out() -> None:
     force[400:420] = (0.0, 0.0, 1e4)
     spiked = dataclasses.replace(pick, force_s=force)
     assert _same_as_batch(spiked, LINE_CONFIG).window.saturated_index == tuple(range(400, 420))
+
+
+@pytest.mark.parametrize("lag", [1, 10, 70])
+def test_a_wrench_stream_that_lags_the_pose_stream_finds_its_poses(lag: int) -> None:
+    """Each wrench sample comes `lag` pose messages after the pose of its stamp (topics
+    from two nodes): its pose is still there to interpolate (the aligner once kept the
+    last two of every 64, so a lag of 10 raised ValueError and one of 70 lost the still
+    hand)."""
+    pick = _straight_pull()
+    quats = pedloc.frames.matrix_to_quat(pick.sensor2world_rot)
+    loc = StreamingLocalizer(LINE_CONFIG)
+    n = pick.n_samples
+    for i in range(n + lag):
+        if i < n:
+            loc.push_pose(pick.stamp_s[i], pick.sensor2world_pos[i], quats[i])
+        if 0 <= i - lag < n:
+            j = i - lag
+            loc.push_wrench(pick.stamp_s[j], pick.force_s[j], pick.torque_s[j])
+        if loc.state == "done":
+            break
+    assert loc.state == "done", loc.message
+    assert loc.dropped == 0
+    _same_as_batch(pick, LINE_CONFIG, loc)

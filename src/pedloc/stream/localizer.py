@@ -281,7 +281,7 @@ class StreamingLocalizer:
 
     def _resolve(self) -> tuple[StreamEvent, ...]:
         events: list[StreamEvent] = []
-        for t, f, tau, rot, pos in self._aligner.ready(started=self._n > 0):
+        for t, f, tau, rot, pos in self._aligner.ready():
             events.extend(self._take(t, f, tau, None, pos, rot=rot))
             if self.state == "done":
                 break
