@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import pedloc
-from pedloc.config import Config, ModelConfig
+from pedloc.config import Config, ModelConfig, RobotConfig
 from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
 from pedloc.pick import make_pick
@@ -620,3 +620,35 @@ def test_a_wrench_stream_that_lags_the_pose_stream_finds_its_poses(lag: int) -> 
     assert loc.state == "done", loc.message
     assert loc.dropped == 0
     _same_as_batch(pick, LINE_CONFIG, loc)
+
+
+def test_a_malformed_push_is_named() -> None:
+    """Vectors of the wrong length or not numbers: pedloc's one-line error naming the
+    sample and the field (they raised bare unpacking errors)."""
+    loc = StreamingLocalizer(LINE_CONFIG)
+    cases: list[tuple[tuple[Any, ...], str]] = [
+        ((0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 1)),
+         r"^sample at t = 0\.0 s: quaternion: expected 4 numbers, found \(0, 0, 1\)$"),
+        ((0.0, (0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)),
+         r"^sample at t = 0\.0 s: force: expected 3 numbers, found \(0, 0\)$"),
+        ((0.0, (0, 0, 0), (0, 0, "x"), (0, 0, 0), (0, 0, 0, 1)),
+         r"^sample at t = 0\.0 s: torque: expected 3 numbers, found \(0, 0, 'x'\)$"),
+        ((0.0, (0, 0, 0), (0, 0, 0), None, (0, 0, 0, 1)),
+         r"^sample at t = 0\.0 s: position: expected 3 numbers, found None$"),
+        (("soon", (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)),
+         r"^sample: stamp: expected a number, found 'soon'$"),
+    ]
+    for args, match in cases:
+        with pytest.raises(DataError, match=match):
+            loc.push(*args)
+    assert loc.n_samples == 0
+    aligned = StreamingLocalizer(LINE_CONFIG)
+    with pytest.raises(DataError, match=r"^sample at t = 0\.0 s: force: expected 3 numbers"):
+        aligned.push_wrench(0.0, (0, 0, 0, 0), (0, 0, 0))
+    with pytest.raises(DataError, match=r"^sample at t = 0\.0 s: quaternion: expected 4 numbers"):
+        aligned.push_pose(0.0, (0, 0, 0), (0, 0, 1))
+    with pytest.raises(DataError, match=r"^sample at t = 0\.0 s: joints: expected 6 numbers"):
+        StreamingLocalizer(dataclasses.replace(LINE_CONFIG, robot=RobotConfig("ur5e", (0.0,) * 6))
+                           ).push_joints(0.0, (0, 0, 0), (0, 0, 0), (0, "a"))  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"\[robot\]: missing; push_joints needs the arm's"):
+        StreamingLocalizer(LINE_CONFIG).push_joints(0.0, (0, 0, 0), (0, 0, 0), (0,) * 6)

@@ -229,12 +229,17 @@ class StreamingLocalizer:
         """
         if self._mode != "pose":
             self._set_mode("pose")
-        q0, q1, q2, q3 = quaternion_w
-        qx, qy, qz, qw = float(q0), float(q1), float(q2), float(q3)
+        try:
+            q0, q1, q2, q3 = quaternion_w
+            qx, qy, qz, qw = float(q0), float(q1), float(q2), float(q3)
+        except (TypeError, ValueError):
+            raise _malformed(stamp_s, quaternion=(quaternion_w, 4)) from None
         norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if not abs(norm - 1.0) <= QUAT_NORM_TOLERANCE:
             raise DataError(f"sample at t = {stamp_s!r} s: quaternion norm {norm:.6g}, expected 1 "
                             f"(within {QUAT_NORM_TOLERANCE:g})")
+        if position_w is None:
+            raise _malformed(stamp_s, position=(position_w, 3))
         return self._take(stamp_s, force_s, torque_s, (qx, qy, qz, qw, 0.0, 0.0), position_w)
 
     def push_joints(self, stamp_s: float, force_s: Vector, torque_s: Vector,
@@ -247,10 +252,13 @@ class StreamingLocalizer:
         if self._robot is None:
             from ..kinematics import get_robot_model
 
-            self._robot = get_robot_model(self.config.robot.model)
+            self._robot = get_robot_model(self.config.require_robot("push_joints").model)
             self._joint_pose = JointPoses(self._robot, self._flange)
         self._set_mode("joints")
-        joints = tuple(float(v) for v in q)
+        try:
+            joints = tuple(float(v) for v in q)
+        except (TypeError, ValueError):
+            raise _malformed(stamp_s, joints=(q, 6)) from None
         if len(joints) != 6:
             raise DataError(f"sample at t = {stamp_s!r} s: {len(joints)} joint angles, expected 6")
         return self._take(stamp_s, force_s, torque_s, joints, None)
@@ -266,8 +274,13 @@ class StreamingLocalizer:
         self._set_mode("aligned")
         if self.state == "done":
             return _NO_EVENTS
-        f = tuple(float(v) for v in force_s)
-        tau = tuple(float(v) for v in torque_s)
+        try:
+            f0, f1, f2 = force_s
+            m0, m1, m2 = torque_s
+            f = (float(f0), float(f1), float(f2))
+            tau = (float(m0), float(m1), float(m2))
+        except (TypeError, ValueError):
+            raise _malformed(stamp_s, force=(force_s, 3), torque=(torque_s, 3)) from None
         return self._resolve() if self._aligner.add_wrench(stamp_s, f, tau) else _NO_EVENTS
 
     def push_pose(self, stamp_s: float, position_w: Vector,
@@ -276,7 +289,15 @@ class StreamingLocalizer:
         self._set_mode("aligned")
         if self.state == "done":
             return _NO_EVENTS
-        waiting = self._aligner.add_pose(stamp_s, position_w, quaternion_w)
+        try:
+            p0, p1, p2 = position_w
+            q0, q1, q2, q3 = quaternion_w
+            position = (float(p0), float(p1), float(p2))
+            quaternion = (float(q0), float(q1), float(q2), float(q3))
+        except (TypeError, ValueError):
+            raise _malformed(stamp_s, position=(position_w, 3),
+                             quaternion=(quaternion_w, 4)) from None
+        waiting = self._aligner.add_pose(stamp_s, position, quaternion)
         return self._resolve() if waiting else _NO_EVENTS
 
     def _resolve(self) -> tuple[StreamEvent, ...]:
@@ -298,16 +319,28 @@ class StreamingLocalizer:
               *, rot: Array | None = None) -> tuple[StreamEvent, ...]:
         if self.state == "done":
             return _NO_EVENTS
-        t = float(stamp_s)
+        try:
+            t = float(stamp_s)
+            f0, f1, f2 = force_s
+            m0, m1, m2 = torque_s
+            fx, fy, fz = float(f0), float(f1), float(f2)
+            tx, ty, tz = float(m0), float(m1), float(m2)
+            if position_w is not None:
+                p0, p1, p2 = position_w
+                pos: tuple[float, float, float] | None = (float(p0), float(p1), float(p2))
+            else:
+                pos = None
+        except (TypeError, ValueError):
+            given = {} if position_w is None else {"position": (position_w, 3)}
+            raise _malformed(stamp_s, stamp=(stamp_s, 0), force=(force_s, 3),
+                             torque=(torque_s, 3), **given) from None
         i = self._n
         if i and not t > self._last_t:
             self._dropped += 1
             return _NO_EVENTS
         sign = self._signal.force_sign
-        f0, f1, f2 = force_s
-        m0, m1, m2 = torque_s
-        fx, fy, fz = sign * float(f0), sign * float(f1), sign * float(f2)
-        tx, ty, tz = sign * float(m0), sign * float(m1), sign * float(m2)
+        fx, fy, fz = sign * fx, sign * fy, sign * fz
+        tx, ty, tz = sign * tx, sign * ty, sign * tz
         if not all(map(math.isfinite, (t, fx, fy, fz, tx, ty, tz))):
             raise DataError(f"sample at t = {stamp_s!r} s: stamp, force or torque is not finite")
         if self._correction is not None:
@@ -323,10 +356,7 @@ class StreamingLocalizer:
             b.raw[i] = raw
             if not all(map(math.isfinite, raw)):
                 raise DataError(f"sample at t = {stamp_s!r} s: pose or joint angle is not finite")
-        pos: tuple[float, float, float] | None = None
-        if position_w is not None:
-            p0, p1, p2 = position_w
-            pos = (float(p0), float(p1), float(p2))
+        if pos is not None:
             b.pos[i] = pos
             if not all(map(math.isfinite, pos)):
                 raise DataError(f"sample at t = {stamp_s!r} s: position is not finite")
@@ -589,6 +619,22 @@ class StreamingLocalizer:
         i = self._n - 1
         return (StreamEvent("error", float(self._buf.stamp_s[i]), i, status=self.status,
                             message=self.message),)
+
+
+def _malformed(stamp_s: Any, **given: tuple[Any, int]) -> DataError:
+    """The error for a push whose first malformed argument is among `given`
+    (name: (value, how many numbers; 0 for one number))."""
+    where = f"sample at t = {stamp_s!r} s" if isinstance(stamp_s, int | float) else "sample"
+    for name, (value, n) in given.items():
+        try:
+            ok = float(value) is not None if n == 0 else (
+                len(value) == n and all(float(v) is not None for v in value))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            expected = "a number" if n == 0 else f"{n} numbers"
+            return DataError(f"{where}: {name}: expected {expected}, found {value!r}")
+    return DataError(f"{where}: expected numbers")
 
 
 def push_pick(loc: StreamingLocalizer, pick: Pick) -> list[StreamEvent]:
