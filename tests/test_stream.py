@@ -642,6 +642,10 @@ def test_a_malformed_push_is_named() -> None:
         with pytest.raises(DataError, match=match):
             loc.push(*args)
     assert loc.n_samples == 0
+    loc.push(0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))
+    with pytest.raises(DataError, match=r"^sample after t = 0\.0 s: stamp is not finite$"):
+        loc.push(float("nan"), (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))   # not dropped
+    assert loc.dropped == 0
     aligned = StreamingLocalizer(LINE_CONFIG)
     with pytest.raises(DataError, match=r"^sample at t = 0\.0 s: force: expected 3 numbers"):
         aligned.push_wrench(0.0, (0, 0, 0, 0), (0, 0, 0))

@@ -336,6 +336,8 @@ class StreamingLocalizer:
                              torque=(torque_s, 3), **given) from None
         i = self._n
         if i and not t > self._last_t:
+            if math.isnan(t):           # not an earlier stamp: not a stamp at all
+                raise DataError(f"sample after t = {self._last_t!r} s: stamp is not finite")
             self._dropped += 1
             return _NO_EVENTS
         sign = self._signal.force_sign
