@@ -656,3 +656,19 @@ def test_a_malformed_push_is_named() -> None:
                            ).push_joints(0.0, (0, 0, 0), (0, 0, 0), (0, "a"))  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match=r"\[robot\]: missing; push_joints needs the arm's"):
         StreamingLocalizer(LINE_CONFIG).push_joints(0.0, (0, 0, 0), (0, 0, 0), (0,) * 6)
+
+
+def test_poses_kept_for_a_wrench_stream_that_stopped_are_bounded(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Poses newer than the last wrench sample are kept for wrench samples yet to come,
+    but not without end (here at most 100, trimmed by halves)."""
+    from pedloc.stream import align
+
+    monkeypatch.setattr(align, "_MAX_POSES", 100)
+    aligner = align.PoseAligner()
+    aligner.add_pose(0.0, (0, 0, 0), (0, 0, 0, 1))
+    aligner.add_wrench(0.0005, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    for i in range(1, 1000):
+        aligner.add_pose(i * 0.001, (0, 0, 0), (0, 0, 0, 1))
+        assert len(list(aligner.ready())) == (1 if i == 1 else 0)
+    assert len(aligner._pose_t) <= 200

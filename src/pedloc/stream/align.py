@@ -36,6 +36,8 @@ Pending = tuple[float, tuple[float, ...], tuple[float, ...]]
 #: waiting (or the newest that came) on (a later wrench sample is newer, or out of order
 #: and dropped).
 _KEEP_POSES = 64
+#: ... and never more than this many (a wrench stream that stopped while poses still come).
+_MAX_POSES = 65_536
 
 
 class PoseAligner:
@@ -92,7 +94,8 @@ class PoseAligner:
                 cut = n - _KEEP_POSES
             else:
                 oldest = self._pending[0][0] if self._pending else self._newest
-                cut = min(bisect.bisect_right(self._pose_t, oldest) - 1, n - 2)
+                cut = max(min(bisect.bisect_right(self._pose_t, oldest) - 1, n - 2),
+                          n - _MAX_POSES)
             if cut >= n // 2:                   # amortised: trims when half can go
                 del self._pose_t[:cut], self._pose_p[:cut], self._pose_q[:cut]
         return bool(self._pending)
