@@ -672,3 +672,15 @@ def test_poses_kept_for_a_wrench_stream_that_stopped_are_bounded(
         aligner.add_pose(i * 0.001, (0, 0, 0), (0, 0, 0, 1))
         assert len(list(aligner.ready())) == (1 if i == 1 else 0)
     assert len(aligner._pose_t) <= 200
+
+
+@pytest.mark.parametrize("method", ["fused", "paper"])
+def test_stem_overrides_are_checked_for_every_method(method: str) -> None:
+    """As localize checks them: the paper's method took k = -5 N/m or NaN unchecked, and
+    a k that is not a number raised a bare ValueError."""
+    for name, value, match in (("stiffness", -5.0, r"^stiffness: expected a number from 10 to "),
+                               ("stiffness", float("nan"), r"^stiffness: expected .* found nan"),
+                               ("rest_length", "x", r"^rest_length: expected a number, found 'x'")):
+        with pytest.raises(ConfigError, match=match):
+            StreamingLocalizer(LINE_CONFIG, method, **{name: value})  # type: ignore[arg-type]
+    assert StreamingLocalizer(LINE_CONFIG, method, stiffness=700).stem.stiffness == 700.0

@@ -43,11 +43,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from ..api import calibrated_options
+from ..api import calibrated_options, stem_for
 from ..config import Config
 from ..errors import ConfigError, DataError, PedlocError
 from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
-from ..model import StemModel
 from ..pick import Pick
 from ..solvers import DEFAULT_METHOD, Estimate, get_method
 from ..window import (
@@ -141,9 +140,8 @@ class StreamingLocalizer:
         self._correction = (None if config.calibration.wrench_correction is None
                             else np.asarray(config.calibration.wrench_correction,
                                             dtype=float).reshape(6, 6))
-        self.stem = StemModel(
-            stiffness=config.model.stiffness if stiffness is None else float(stiffness),
-            rest_length=config.model.rest_length if rest_length is None else float(rest_length))
+        # checked as localize checks them (every method, not only those whose fit checks)
+        self.stem = stem_for(config, stiffness=stiffness, rest_length=rest_length)
         # the fused method reads the pull's rows where they are written (pedloc.stream.fit)
         self._fit_window = WindowFit(self._method, self.options, self.stem)
         self.estimate_hz = float(estimate_hz)
