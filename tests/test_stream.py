@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 import pedloc
+from pedloc.config import Config, ModelConfig, RobotConfig
 from pedloc.errors import ConfigError, DataError
 from pedloc.io.bag import read_bag_streams
+from pedloc.pick import make_pick
 from pedloc.simulate import SimParams, simulate_dataset
 from pedloc.stream import STOP_CONSECUTIVE, StreamEvent, StreamingLocalizer, push_pick
 from pedloc.stream.pull import SampleBuffers, WorldRows, rotation_row
@@ -545,3 +547,140 @@ def test_the_stop_radius_holds_the_last_two_spheres() -> None:
         assert rule.look(*broken) is None
         assert rule.look(est(1.0, 1.2), 2.0) is None
         assert rule.look(est(1.0, 1.2), 2.0) == pytest.approx(1.2)
+
+
+#: The straight pulls below: the stem's k and l, the fruit 12 cm along z_S.
+LINE_CONFIG = Config(model=ModelConfig(632.0, 0.08, (0.0, 0.0, 0.12)))
+
+
+def _straight_pull(still_s: float = 0.5, speed: float = 0.02) -> pedloc.Pick:
+    """{S} unturned, still for `still_s`, then moving along -z_W at `speed` (m/s) for up to
+    1.5 s; the force along z grows 400 N/m with the travel, over a bias."""
+    t = np.arange(0.0, 1.5, 0.002)
+    s = speed * np.clip(t - still_s, 0.0, None)
+    pos = np.column_stack([np.full_like(t, 0.5), np.zeros_like(t), 0.4 - s])
+    force = np.column_stack([np.zeros_like(t), np.zeros_like(t), 400.0 * s]) + (0.5, -1.0, -7.0)
+    return make_pick(t, force, np.zeros_like(force), np.tile(np.eye(3), (t.size, 1, 1)), pos,
+                     source="synthetic.csv")
+
+
+@pytest.mark.parametrize(("still_s", "speed"), [(0.0, 0.03), (0.01, 0.1), (0.04, 0.1)])
+def test_a_hand_that_moves_within_the_reference_period_gets_the_batch_answer(
+        still_s: float, speed: float) -> None:
+    """The still hand's reference is the median over the first 0.1 s; a hand that moved
+    1 mm from it within that time gets the batch's answer from the stream (here: too few
+    still samples to tare on), not one from a reference taken over fewer samples."""
+    pick = _straight_pull(still_s, speed)
+    with pytest.raises(pedloc.WindowError) as info:
+        pedloc.localize(pick, LINE_CONFIG)
+    assert info.value.status == "no_still_segment"
+    loc = StreamingLocalizer(LINE_CONFIG)
+    events = push_pick(loc, pick)
+    assert (events[-1].kind, events[-1].status) == ("error", "no_still_segment")
+    assert "still sample(s) before the pull" in events[-1].message
+
+
+def test_a_sample_whose_square_overflows_is_a_spike_in_the_stream_too() -> None:
+    """1e200 N in one still sample and one pull sample: its square overflows a float (as
+    x ** 2 it raised OverflowError); the batch leaves both out, and so does the stream."""
+    pick = _straight_pull()
+    force = pick.force_s.copy()
+    force[[100, 400]] = (0.0, 1e200, 0.0)
+    spiked = dataclasses.replace(pick, force_s=force)
+    assert _same_as_batch(spiked, LINE_CONFIG).window.saturated_index == (400,)
+
+
+def test_a_run_of_spikes_is_left_out_as_the_batch_leaves_it_out() -> None:
+    """Twenty samples of 10 kN mid-pull: the stream ends on the same clean sample."""
+    pick = _straight_pull()
+    force = pick.force_s.copy()
+    force[400:420] = (0.0, 0.0, 1e4)
+    spiked = dataclasses.replace(pick, force_s=force)
+    assert _same_as_batch(spiked, LINE_CONFIG).window.saturated_index == tuple(range(400, 420))
+
+
+@pytest.mark.parametrize("lag", [1, 10, 70])
+def test_a_wrench_stream_that_lags_the_pose_stream_finds_its_poses(lag: int) -> None:
+    """Each wrench sample comes `lag` pose messages after the pose of its stamp (topics
+    from two nodes): its pose is still there to interpolate (the aligner once kept the
+    last two of every 64, so a lag of 10 raised ValueError and one of 70 lost the still
+    hand)."""
+    pick = _straight_pull()
+    quats = pedloc.frames.matrix_to_quat(pick.sensor2world_rot)
+    loc = StreamingLocalizer(LINE_CONFIG)
+    n = pick.n_samples
+    for i in range(n + lag):
+        if i < n:
+            loc.push_pose(pick.stamp_s[i], pick.sensor2world_pos[i], quats[i])
+        if 0 <= i - lag < n:
+            j = i - lag
+            loc.push_wrench(pick.stamp_s[j], pick.force_s[j], pick.torque_s[j])
+        if loc.state == "done":
+            break
+    assert loc.state == "done", loc.message
+    assert loc.dropped == 0
+    _same_as_batch(pick, LINE_CONFIG, loc)
+
+
+def test_a_malformed_push_is_named() -> None:
+    """Vectors of the wrong length or not numbers: pedloc's one-line error naming the
+    sample and the field (they raised bare unpacking errors)."""
+    loc = StreamingLocalizer(LINE_CONFIG)
+    cases: list[tuple[tuple[Any, ...], str]] = [
+        ((0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 1)),
+         r"^sample at t = 0\.0 s: quaternion: expected 4 numbers, found \(0, 0, 1\)$"),
+        ((0.0, (0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)),
+         r"^sample at t = 0\.0 s: force: expected 3 numbers, found \(0, 0\)$"),
+        ((0.0, (0, 0, 0), (0, 0, "x"), (0, 0, 0), (0, 0, 0, 1)),
+         r"^sample at t = 0\.0 s: torque: expected 3 numbers, found \(0, 0, 'x'\)$"),
+        ((0.0, (0, 0, 0), (0, 0, 0), None, (0, 0, 0, 1)),
+         r"^sample at t = 0\.0 s: position: expected 3 numbers, found None$"),
+        (("soon", (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)),
+         r"^sample: stamp: expected a number, found 'soon'$"),
+    ]
+    for args, match in cases:
+        with pytest.raises(DataError, match=match):
+            loc.push(*args)
+    assert loc.n_samples == 0
+    loc.push(0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))
+    with pytest.raises(DataError, match=r"^sample after t = 0\.0 s: stamp is not finite$"):
+        loc.push(float("nan"), (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))   # not dropped
+    assert loc.dropped == 0
+    aligned = StreamingLocalizer(LINE_CONFIG)
+    with pytest.raises(DataError, match=r"^sample at t = 0\.0 s: force: expected 3 numbers"):
+        aligned.push_wrench(0.0, (0, 0, 0, 0), (0, 0, 0))
+    with pytest.raises(DataError, match=r"^sample at t = 0\.0 s: quaternion: expected 4 numbers"):
+        aligned.push_pose(0.0, (0, 0, 0), (0, 0, 1))
+    with pytest.raises(DataError, match=r"^sample at t = 0\.0 s: joints: expected 6 numbers"):
+        StreamingLocalizer(dataclasses.replace(LINE_CONFIG, robot=RobotConfig("ur5e", (0.0,) * 6))
+                           ).push_joints(0.0, (0, 0, 0), (0, 0, 0), (0, "a"))  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"\[robot\]: missing; push_joints needs the arm's"):
+        StreamingLocalizer(LINE_CONFIG).push_joints(0.0, (0, 0, 0), (0, 0, 0), (0,) * 6)
+
+
+def test_poses_kept_for_a_wrench_stream_that_stopped_are_bounded(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Poses newer than the last wrench sample are kept for wrench samples yet to come,
+    but not without end (here at most 100, trimmed by halves)."""
+    from pedloc.stream import align
+
+    monkeypatch.setattr(align, "_MAX_POSES", 100)
+    aligner = align.PoseAligner()
+    aligner.add_pose(0.0, (0, 0, 0), (0, 0, 0, 1))
+    aligner.add_wrench(0.0005, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    for i in range(1, 1000):
+        aligner.add_pose(i * 0.001, (0, 0, 0), (0, 0, 0, 1))
+        assert len(list(aligner.ready())) == (1 if i == 1 else 0)
+    assert len(aligner._pose_t) <= 200
+
+
+@pytest.mark.parametrize("method", ["fused", "paper"])
+def test_stem_overrides_are_checked_for_every_method(method: str) -> None:
+    """As localize checks them: the paper's method took k = -5 N/m or NaN unchecked, and
+    a k that is not a number raised a bare ValueError."""
+    for name, value, match in (("stiffness", -5.0, r"^stiffness: expected a number from 10 to "),
+                               ("stiffness", float("nan"), r"^stiffness: expected .* found nan"),
+                               ("rest_length", "x", r"^rest_length: expected a number, found 'x'")):
+        with pytest.raises(ConfigError, match=match):
+            StreamingLocalizer(LINE_CONFIG, method, **{name: value})  # type: ignore[arg-type]
+    assert StreamingLocalizer(LINE_CONFIG, method, stiffness=700).stem.stiffness == 700.0

@@ -43,11 +43,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from ..api import calibrated_options
+from ..api import calibrated_options, stem_for
 from ..config import Config
 from ..errors import ConfigError, DataError, PedlocError
 from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
-from ..model import StemModel
 from ..pick import Pick
 from ..solvers import DEFAULT_METHOD, Estimate, get_method
 from ..window import (
@@ -141,9 +140,8 @@ class StreamingLocalizer:
         self._correction = (None if config.calibration.wrench_correction is None
                             else np.asarray(config.calibration.wrench_correction,
                                             dtype=float).reshape(6, 6))
-        self.stem = StemModel(
-            stiffness=config.model.stiffness if stiffness is None else float(stiffness),
-            rest_length=config.model.rest_length if rest_length is None else float(rest_length))
+        # checked as localize checks them (every method, not only those whose fit checks)
+        self.stem = stem_for(config, stiffness=stiffness, rest_length=rest_length)
         # the fused method reads the pull's rows where they are written (pedloc.stream.fit)
         self._fit_window = WindowFit(self._method, self.options, self.stem)
         self.estimate_hz = float(estimate_hz)
@@ -180,6 +178,7 @@ class StreamingLocalizer:
         self._stop = (None if stop_radius_cm is None
                       else StopRule(stop_radius_cm, self.stop_min_force_n))
         self._saturated = np.zeros(0, dtype=bool)   # over the final window's rows
+        self._spikes = np.zeros(0, dtype=bool)      # the rows window_end left out so far
         self._aligner = PoseAligner()   # push_wrench / push_pose
 
     # ------------------------------------------------------------------ the pushes
@@ -228,12 +227,17 @@ class StreamingLocalizer:
         """
         if self._mode != "pose":
             self._set_mode("pose")
-        q0, q1, q2, q3 = quaternion_w
-        qx, qy, qz, qw = float(q0), float(q1), float(q2), float(q3)
+        try:
+            q0, q1, q2, q3 = quaternion_w
+            qx, qy, qz, qw = float(q0), float(q1), float(q2), float(q3)
+        except (TypeError, ValueError):
+            raise _malformed(stamp_s, quaternion=(quaternion_w, 4)) from None
         norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if not abs(norm - 1.0) <= QUAT_NORM_TOLERANCE:
             raise DataError(f"sample at t = {stamp_s!r} s: quaternion norm {norm:.6g}, expected 1 "
                             f"(within {QUAT_NORM_TOLERANCE:g})")
+        if position_w is None:
+            raise _malformed(stamp_s, position=(position_w, 3))
         return self._take(stamp_s, force_s, torque_s, (qx, qy, qz, qw, 0.0, 0.0), position_w)
 
     def push_joints(self, stamp_s: float, force_s: Vector, torque_s: Vector,
@@ -246,10 +250,13 @@ class StreamingLocalizer:
         if self._robot is None:
             from ..kinematics import get_robot_model
 
-            self._robot = get_robot_model(self.config.robot.model)
+            self._robot = get_robot_model(self.config.require_robot("push_joints").model)
             self._joint_pose = JointPoses(self._robot, self._flange)
         self._set_mode("joints")
-        joints = tuple(float(v) for v in q)
+        try:
+            joints = tuple(float(v) for v in q)
+        except (TypeError, ValueError):
+            raise _malformed(stamp_s, joints=(q, 6)) from None
         if len(joints) != 6:
             raise DataError(f"sample at t = {stamp_s!r} s: {len(joints)} joint angles, expected 6")
         return self._take(stamp_s, force_s, torque_s, joints, None)
@@ -265,8 +272,13 @@ class StreamingLocalizer:
         self._set_mode("aligned")
         if self.state == "done":
             return _NO_EVENTS
-        f = tuple(float(v) for v in force_s)
-        tau = tuple(float(v) for v in torque_s)
+        try:
+            f0, f1, f2 = force_s
+            m0, m1, m2 = torque_s
+            f = (float(f0), float(f1), float(f2))
+            tau = (float(m0), float(m1), float(m2))
+        except (TypeError, ValueError):
+            raise _malformed(stamp_s, force=(force_s, 3), torque=(torque_s, 3)) from None
         return self._resolve() if self._aligner.add_wrench(stamp_s, f, tau) else _NO_EVENTS
 
     def push_pose(self, stamp_s: float, position_w: Vector,
@@ -275,12 +287,20 @@ class StreamingLocalizer:
         self._set_mode("aligned")
         if self.state == "done":
             return _NO_EVENTS
-        waiting = self._aligner.add_pose(stamp_s, position_w, quaternion_w)
+        try:
+            p0, p1, p2 = position_w
+            q0, q1, q2, q3 = quaternion_w
+            position = (float(p0), float(p1), float(p2))
+            quaternion = (float(q0), float(q1), float(q2), float(q3))
+        except (TypeError, ValueError):
+            raise _malformed(stamp_s, position=(position_w, 3),
+                             quaternion=(quaternion_w, 4)) from None
+        waiting = self._aligner.add_pose(stamp_s, position, quaternion)
         return self._resolve() if waiting else _NO_EVENTS
 
     def _resolve(self) -> tuple[StreamEvent, ...]:
         events: list[StreamEvent] = []
-        for t, f, tau, rot, pos in self._aligner.ready(started=self._n > 0):
+        for t, f, tau, rot, pos in self._aligner.ready():
             events.extend(self._take(t, f, tau, None, pos, rot=rot))
             if self.state == "done":
                 break
@@ -297,16 +317,30 @@ class StreamingLocalizer:
               *, rot: Array | None = None) -> tuple[StreamEvent, ...]:
         if self.state == "done":
             return _NO_EVENTS
-        t = float(stamp_s)
+        try:
+            t = float(stamp_s)
+            f0, f1, f2 = force_s
+            m0, m1, m2 = torque_s
+            fx, fy, fz = float(f0), float(f1), float(f2)
+            tx, ty, tz = float(m0), float(m1), float(m2)
+            if position_w is not None:
+                p0, p1, p2 = position_w
+                pos: tuple[float, float, float] | None = (float(p0), float(p1), float(p2))
+            else:
+                pos = None
+        except (TypeError, ValueError):
+            given = {} if position_w is None else {"position": (position_w, 3)}
+            raise _malformed(stamp_s, stamp=(stamp_s, 0), force=(force_s, 3),
+                             torque=(torque_s, 3), **given) from None
         i = self._n
         if i and not t > self._last_t:
+            if math.isnan(t):           # not an earlier stamp: not a stamp at all
+                raise DataError(f"sample after t = {self._last_t!r} s: stamp is not finite")
             self._dropped += 1
             return _NO_EVENTS
         sign = self._signal.force_sign
-        f0, f1, f2 = force_s
-        m0, m1, m2 = torque_s
-        fx, fy, fz = sign * float(f0), sign * float(f1), sign * float(f2)
-        tx, ty, tz = sign * float(m0), sign * float(m1), sign * float(m2)
+        fx, fy, fz = sign * fx, sign * fy, sign * fz
+        tx, ty, tz = sign * tx, sign * ty, sign * tz
         if not all(map(math.isfinite, (t, fx, fy, fz, tx, ty, tz))):
             raise DataError(f"sample at t = {stamp_s!r} s: stamp, force or torque is not finite")
         if self._correction is not None:
@@ -322,10 +356,7 @@ class StreamingLocalizer:
             b.raw[i] = raw
             if not all(map(math.isfinite, raw)):
                 raise DataError(f"sample at t = {stamp_s!r} s: pose or joint angle is not finite")
-        pos: tuple[float, float, float] | None = None
-        if position_w is not None:
-            p0, p1, p2 = position_w
-            pos = (float(p0), float(p1), float(p2))
+        if pos is not None:
             b.pos[i] = pos
             if not all(map(math.isfinite, pos)):
                 raise DataError(f"sample at t = {stamp_s!r} s: position is not finite")
@@ -424,8 +455,9 @@ class StreamingLocalizer:
         b = self._buf
         f, tau = self._tared(start, upto + 1)
         end, saturated = window_end(f, tau, b.force_s[start:upto + 1], b.torque_s[start:upto + 1],
-                                    self._signal)
+                                    self._signal, known=self._spikes)
         if end is None:
+            self._spikes = saturated      # the next look resumes from these
             return None
         self._saturated = saturated[: end + 1]
         return start + end
@@ -434,11 +466,14 @@ class StreamingLocalizer:
                  torque_s: tuple[float, float, float]) -> tuple[StreamEvent, ...]:
         rows = self._rows
         assert rows is not None
+        # x * x, not x ** 2: a float's power raises OverflowError where a garbage sample's
+        # square overflows (the product is inf, which the batch rules handle)
         a, b, c = rows.tare_f
-        force = math.sqrt((force_s[0] - a) ** 2 + (force_s[1] - b) ** 2 + (force_s[2] - c) ** 2)
+        x, y, z = force_s[0] - a, force_s[1] - b, force_s[2] - c
+        force = math.sqrt(x * x + y * y + z * z)
         a, b, c = rows.tare_tau
-        torque = math.sqrt((torque_s[0] - a) ** 2 + (torque_s[1] - b) ** 2
-                           + (torque_s[2] - c) ** 2)
+        x, y, z = torque_s[0] - a, torque_s[1] - b, torque_s[2] - c
+        torque = math.sqrt(x * x + y * y + z * z)
         self._max_f = max(self._max_f, force)
         self._max_tau = max(self._max_tau, torque)
         rise, self._last_f = abs(force - self._last_f), force
@@ -584,6 +619,22 @@ class StreamingLocalizer:
         i = self._n - 1
         return (StreamEvent("error", float(self._buf.stamp_s[i]), i, status=self.status,
                             message=self.message),)
+
+
+def _malformed(stamp_s: Any, **given: tuple[Any, int]) -> DataError:
+    """The error for a push whose first malformed argument is among `given`
+    (name: (value, how many numbers; 0 for one number))."""
+    where = f"sample at t = {stamp_s!r} s" if isinstance(stamp_s, int | float) else "sample"
+    for name, (value, n) in given.items():
+        try:
+            ok = float(value) is not None if n == 0 else (
+                len(value) == n and all(float(v) is not None for v in value))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            expected = "a number" if n == 0 else f"{n} numbers"
+            return DataError(f"{where}: {name}: expected {expected}, found {value!r}")
+    return DataError(f"{where}: expected numbers")
 
 
 def push_pick(loc: StreamingLocalizer, pick: Pick) -> list[StreamEvent]:
