@@ -684,3 +684,19 @@ def test_stem_overrides_are_checked_for_every_method(method: str) -> None:
         with pytest.raises(ConfigError, match=match):
             StreamingLocalizer(LINE_CONFIG, method, **{name: value})  # type: ignore[arg-type]
     assert StreamingLocalizer(LINE_CONFIG, method, stiffness=700).stem.stiffness == 700.0
+
+
+def test_a_force_along_the_motion_is_refused_as_the_batch_refuses_it() -> None:
+    """The straight pull recorded with the opposite sign: the batch window is
+    force_along_motion, and the stream ends with the same status, giving no running
+    estimate (and so no stop) on the way."""
+    pick = _straight_pull()
+    flipped = dataclasses.replace(pick, force_s=-pick.force_s, torque_s=-pick.torque_s)
+    with pytest.raises(pedloc.WindowError) as info:
+        pedloc.localize(flipped, LINE_CONFIG)
+    assert info.value.status == "force_along_motion"
+    loc = StreamingLocalizer(LINE_CONFIG, stop_radius_cm=100.0)
+    events = push_pick(loc, flipped)
+    assert (events[-1].kind, events[-1].status) == ("error", "force_along_motion")
+    assert not [e for e in events if e.kind in ("estimate", "stop")]
+    assert loc.final is None

@@ -279,3 +279,37 @@ def test_window_end_is_the_rule_pass_by_pass_and_resumes_as_from_scratch(seed):
     assert got == end
     if end is not None:
         np.testing.assert_array_equal(marks[: end + 1], saturated[: end + 1])
+
+
+def test_a_passive_pull_stores_the_energy_worked_out_by_hand():
+    """250 N/m against a hand moving along -z_W: F = +250 s z_W on the hand, so over the
+    window to 5 N (s = 0.02 m) the force does W = -1/2 * 250 * 0.02^2 = -0.05 J of work on
+    the fruit (it stores 0.05 J): passive, the window stands."""
+    w = _window(_pick())
+    mean_f = 0.5 * (w.force_w[1:] + w.force_w[:-1])
+    work = float(np.einsum("ij,ij->", mean_f, np.diff(w.fruit_w, axis=0)))
+    assert work == pytest.approx(-0.05, rel=0.02)
+
+
+def test_a_force_that_points_with_the_motion_is_refused():
+    """The same pick recorded with the opposite sign (force_sign wrong): W = +0.05 J, the
+    force straight along the motion (index +1.00), which no stem pulled from rest can do."""
+    pick = _pick()
+    flipped = replace(pick, force_s=-pick.force_s, torque_s=-pick.torque_s)
+    with pytest.raises(WindowError, match=r"synthetic\.csv: the tared force points with the "
+                       r"fruit's motion .* 0\.05 J .*\+1\.00 of \|F\| along the motion.*"
+                       r"force_sign") as info:
+        _window(flipped)
+    assert info.value.status == "force_along_motion"
+
+
+def test_a_pull_across_the_force_is_not_refused():
+    """A force at 80 degrees to the motion (mostly across it, a little with it: index
+    +0.17) is within the margin: a pull nearly across the stem is not refused on noise."""
+    pick = _pick()
+    s = np.linalg.norm(pick.sensor2world_pos - pick.sensor2world_pos[0], axis=1)
+    angle = np.radians(80.0)
+    force = np.column_stack([250.0 * s * np.sin(angle), np.zeros_like(s),
+                             -250.0 * s * np.cos(angle)]) + (0.5, -1.0, -7.0)
+    w = _window(replace(pick, force_s=force))
+    assert w.n_samples > 100

@@ -22,6 +22,7 @@ from .motion import REFERENCE_S, find_pull_start, still_reference
 from .pick import Pick
 
 __all__ = [
+    "ALONG_MOTION_INDEX",
     "MAX_SATURATED_FRACTION",
     "REFERENCE_S",
     "SPIKE_RATIO",
@@ -29,6 +30,7 @@ __all__ = [
     "Window",
     "WindowError",
     "beyond_spike_reach",
+    "check_passive",
     "extract_window",
     "find_pull_start",
     "kept_samples",
@@ -284,7 +286,8 @@ def extract_window(
     WindowError
         ``no_still_segment`` (nothing still before the pull to tare on),
         ``threshold_not_reached`` (the tared |F| never reaches the threshold),
-        ``window_too_short`` (fewer than ``min_window_samples``).
+        ``window_too_short`` (fewer than ``min_window_samples``),
+        ``force_along_motion`` (:func:`check_passive`).
     DataError
         ``missing_stream`` if the pose stream ended before the window did.
     """
@@ -319,7 +322,7 @@ def extract_window(
     pos = pick.sensor2world_pos[sl]
     force_w, torque_w = wrench_world_from_sensor(rot, pos, force_s[kept], pick.torque_s[sl] - tare_tau)
     r_a = np.asarray(fruit_in_sensor, dtype=float)
-    return Window(
+    window = Window(
         stamp_s=t[sl].copy(),
         force_w=force_w,
         torque_w=torque_w,
@@ -335,6 +338,58 @@ def extract_window(
         fruit_in_sensor=r_a.copy(),
         saturated_index=tuple(int(i) for i in start + np.flatnonzero(saturated[: end - start + 1])),
     )
+    check_passive(window, where)
+    return window
+
+
+# --- passivity: a stem pulled from rest stores energy -------------------------------
+
+#: The force's mean component along the fruit's motion, as a fraction of its magnitude,
+#: beyond which a window is ``force_along_motion`` (:func:`check_passive`).
+ALONG_MOTION_INDEX = 0.2
+
+
+def check_passive(window: Window, where: str = "pick") -> None:
+    r"""Refuse a window in which the environment does work on the hand.
+
+    The tared force in the window is what the stem (and the branch behind it) exerts on
+    the hand; gravity and the still hand's wrench are tared out. Stem and branch are
+    passive: pulled from rest they store (elastic) or dissipate (damping, friction, a
+    slipping grasp) the work the hand does, so the work the force does on the moving fruit,
+    :math:`W = \sum_i \tfrac12 (F_i + F_{i+1}) \cdot (r_{a,i+1} - r_{a,i})` (trapezoid,
+    {W}), is negative. A positive W means the recorded force points with the motion, which
+    no pull of a stem can make: the wrench's sign (``[signal] force_sign``) or its frame
+    (``flange_to_sensor``, the pose's frame) is wrong, and any fit would be confidently
+    wrong (a fused fit of a sign-flipped pick lands 12-15 cm off with a 3 cm radius).
+
+    Hand-computed case: a spring of 500 N/m pulled 10 mm along x from rest gives
+    :math:`F = -500 x`, so :math:`W = -\tfrac12 \cdot 500 \cdot 0.01^2 = -0.025` J: passive.
+
+    The index :math:`W / \sum_i |\bar F_i|\,|\Delta r_{a,i}|` is the force's mean
+    component along the motion, -1 (straight against it) to +1; the window is refused when
+    it exceeds :data:`ALONG_MOTION_INDEX`, a margin over zero so that a pull nearly across
+    the stem, whose index sits near zero, is not refused on noise (on pedloc's own
+    simulations and the example picks the index lies between -1 and -0.28).
+
+    Raises
+    ------
+    WindowError
+        ``force_along_motion``.
+    """
+    f = window.force_w
+    if f.shape[0] < 2:
+        return
+    mean_f = 0.5 * (f[1:] + f[:-1])
+    step = np.diff(window.fruit_w, axis=0)
+    work = float(np.einsum("ij,ij->", mean_f, step))
+    scale = float(np.sum(np.linalg.norm(mean_f, axis=1) * np.linalg.norm(step, axis=1)))
+    if not scale > 0.0 or not work > ALONG_MOTION_INDEX * scale:
+        return
+    raise WindowError(
+        f"{where}: the tared force points with the fruit's motion over the pull (it does "
+        f"{work:.3g} J of work on the hand, mean {work / scale:+.2f} of |F| along the motion), "
+        "which a stem pulled from rest cannot do: check [signal] force_sign and the sensor's "
+        "frame (flange_to_sensor, the pose's frame)", status="force_along_motion")
 
 
 # --- saturation: samples beyond the sensor's range, or lone spikes, are left out ---------

@@ -22,6 +22,8 @@ STATUSES: dict[str, str] = {
     "threshold_not_reached": "the tared |F| never reaches tension_threshold after the pull starts",
     "window_too_short": "the window holds fewer than min_window_samples samples",
     "no_still_segment": "too few still samples before the pull to tare on",
+    "force_along_motion": "the tared force points with the fruit's motion (force_sign or the "
+                          "sensor's frame is wrong)",
     "unreadable": "the file cannot be read or parsed",
     "missing_stream": "a topic or column is absent (or the pose stream ends too soon)",
     "outside_dataset": "trials.csv names a file outside the dataset folder",

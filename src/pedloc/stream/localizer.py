@@ -53,6 +53,7 @@ from ..window import (
     Window,
     WindowError,
     beyond_spike_reach,
+    check_passive,
     saturated_samples,
     window_end,
 )
@@ -581,6 +582,7 @@ class StreamingLocalizer:
             window = ahead[1]
         else:
             window = self._window(end, saturated)
+        check_passive(window, "stream")      # as extract_window: force_along_motion
         return self._fit_window(window, self._rows, end, self._buf, saturated)
 
     def _finish(self, end: int, force: float) -> StreamEvent:
