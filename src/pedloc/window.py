@@ -376,14 +376,17 @@ def check_passive(window: Window, where: str = "pick") -> None:
     WindowError
         ``force_along_motion``.
     """
-    f = window.force_w
+    f, r = window.force_w, window.fruit_w
     if f.shape[0] < 2:
         return
-    mean_f = 0.5 * (f[1:] + f[:-1])
-    step = np.diff(window.fruit_w, axis=0)
-    work = float(np.einsum("ij,ij->", mean_f, step))
-    scale = float(np.sum(np.linalg.norm(mean_f, axis=1) * np.linalg.norm(step, axis=1)))
-    if not scale > 0.0 or not work > ALONG_MOTION_INDEX * scale:
+    # the work first (a few µs on 500 rows: the stream checks every running estimate);
+    # the scale only when the work is positive
+    sum_f, step = f[1:] + f[:-1], r[1:] - r[:-1]
+    work = 0.5 * float(np.vdot(sum_f, step))
+    if not work > 0.0:
+        return
+    scale = 0.5 * float(np.sum(np.linalg.norm(sum_f, axis=1) * np.linalg.norm(step, axis=1)))
+    if not work > ALONG_MOTION_INDEX * scale:
         return
     raise WindowError(
         f"{where}: the tared force points with the fruit's motion over the pull (it does "
