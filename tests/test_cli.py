@@ -147,3 +147,28 @@ def test_fit_takes_the_rows_overrides_and_the_flags_over_them(capsys, tiny_datas
     evaluated = evaluate_dataset(ds, method="paper", progress=False).results[0].estimate
     assert evaluated is not None
     np.testing.assert_allclose(evaluated.position_w, row.position_w, atol=1e-9)
+
+
+class _ClosedPipe:
+    """A stdout whose reader went away after the first line (``pedloc ... | head -1``)."""
+
+    def __init__(self) -> None:
+        self.lines = 0
+
+    def write(self, text: str) -> int:
+        if self.lines >= 1:
+            raise BrokenPipeError(32, "Broken pipe")
+        self.lines += text.count("\n")
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_a_closed_pipe_ends_the_command_quietly(capsys, monkeypatch):
+    """`pedloc replay --json | head -1`: exit 141 as a SIGPIPE'd tool does, no traceback."""
+    monkeypatch.setattr(sys, "stdout", _ClosedPipe())
+    code = main(["replay", str(EXAMPLES / "picks" / "pick_003.csv"), "--config",
+                 str(EXAMPLES / "dataset.toml"), "--json"])
+    assert code == 141
+    assert capsys.readouterr().err == ""

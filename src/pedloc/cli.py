@@ -1,7 +1,8 @@
 """The ``pedloc`` command: a function that returns an exit code, one line per problem.
 
 Exit codes: 0 success; 1 a pick or dataset could not be localised or read; 2 bad usage
-or configuration.
+or configuration; 130 / 143 interrupted (SIGINT / SIGTERM); 141 the reader of the output
+went away (``pedloc replay --json | head -1``), as for a process that SIGPIPE ends.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import argparse
 import codecs
 import contextlib
 import json
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -282,6 +284,15 @@ def _degrade_gracefully() -> None:
                 reconfigure(errors="pedloc-ascii")
 
 
+def _stdout_to_devnull() -> None:
+    """Point stdout at the null device, so that the flush at exit cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real descriptor (a test's capture)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``pedloc`` command; returns the exit code."""
     _degrade_gracefully()
@@ -293,7 +304,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         with handle_interrupts():
-            return int(args.func(args))
+            code = int(args.func(args))
+            sys.stdout.flush()  # a closed pipe shows here, not in the flush at exit
+            return code
+    except BrokenPipeError:  # `pedloc ... | head`: the reader had enough; no traceback
+        _stdout_to_devnull()
+        return 141
     except ConfigError as exc:
         _error(str(exc))
         return 2
