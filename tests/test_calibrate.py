@@ -624,3 +624,34 @@ def test_the_rest_block_is_measured_from_the_calibrated_centre() -> None:
     np.testing.assert_allclose(grad[:, R_O], [[0.0, 0.0, -0.01]] * m, atol=1e-15)
     np.testing.assert_allclose(grad[:, REST_LENGTH], 0.01, atol=1e-15)
     np.testing.assert_allclose(g_t, 0.0, atol=1e-15)
+
+
+def test_calibrate_says_why_each_row_was_left_out(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """A probe that is NaN is a bad row (as `evaluate` reports it), not a missing probe;
+    and the reasons are printed even when too few picks are left to calibrate on."""
+    from .conftest import EXAMPLES
+
+    root = tmp_path / "ds"
+    root.mkdir()
+    (root / "dataset.toml").write_text((EXAMPLES / "dataset.toml").read_text())
+    (root / "picks").mkdir()
+    with (EXAMPLES / "trials.csv").open(newline="") as fh:
+        csv_rows = [r for r in csv.DictReader(fh) if r["file"].endswith(".csv")][:2]
+    for row in csv_rows:
+        (root / row["file"]).write_bytes((EXAMPLES / row["file"]).read_bytes())
+    csv_rows[0]["probe_x"] = "nan"
+    csv_rows[1]["probe_x"] = csv_rows[1]["probe_y"] = csv_rows[1]["probe_z"] = ""
+    with (root / "trials.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(csv_rows[0]))
+        writer.writeheader()
+        writer.writerows(csv_rows)
+    out = tmp_path / "cal.toml"
+    assert main(["calibrate", str(root), "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    first, second = csv_rows[0]["trial"], csv_rows[1]["trial"]
+    assert (f"skipped {first}: invalid_trial: {root / 'trials.csv'}: row 2: column probe_x: "
+            "expected a finite number, found 'nan'") in captured.out
+    assert f"skipped {second}: no probe" in captured.out
+    assert "0 probed pick(s) could be windowed, need at least 3" in captured.err
+    assert not out.exists()

@@ -10,7 +10,7 @@ from ..cli_args import positive_float
 from ..config import read_config
 from ..io import read_dataset
 from .fit import CalibrationOptions
-from .run import calibrate_dataset
+from .run import calibrate_dataset, probed_picks
 from .write import calibrated_toml, check_calibrated_target, moved_table, write_calibrated
 
 __all__ = ["add_arguments", "run"]
@@ -38,9 +38,10 @@ def run(args: argparse.Namespace) -> int:
                     if p is not None)
     check_calibrated_target(out, protect=protect)
     options = CalibrationOptions(probe_sigma_m=args.probe_sigma_mm / 1000.0)
-    cal, probed = calibrate_dataset(dataset, options=options)
-    for name, why in probed.skipped:
+    probed = probed_picks(dataset)
+    for name, why in probed.skipped:  # before the fit, which refuses too few picks
         print(f"skipped {name}: {why}")
+    cal, _ = calibrate_dataset(dataset, options=options, probed=probed)
     write_calibrated(calibrated_toml(dataset.config, cal, source=str(dataset.root)), out,
                      protect=protect)
     print(f"calibrated on {len(cal.picks)} probed pick(s) in {cal.elapsed_s:.2f} s "

@@ -31,7 +31,8 @@ class ProbedPicks:
     windows : tuple of Window
         Their windows under the configuration they were read with.
     skipped : tuple of (str, str)
-        (trial, why) for the rows left out: no probe, or no window.
+        (trial, why) for the rows left out: an invalid row of ``trials.csv``, no probe, or
+        no window.
     """
 
     trials: tuple[Trial, ...]
@@ -54,6 +55,9 @@ def probed_picks(dataset: Dataset, config: Config | None = None) -> ProbedPicks:
     config = dataset.config if config is None else config
     trials, picks, windows, skipped = [], [], [], []
     for trial in dataset.trials:
+        if trial.problem is not None:  # a bad row of trials.csv (a probe that is NaN, ...)
+            skipped.append((trial.name, f"invalid_trial: {trial.problem}"))
+            continue
         if trial.probe_w is None:
             skipped.append((trial.name, "no probe"))
             continue
