@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -172,3 +173,30 @@ def test_a_closed_pipe_ends_the_command_quietly(capsys, monkeypatch):
                  str(EXAMPLES / "dataset.toml"), "--json"])
     assert code == 141
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(("change", "flags", "match"), [
+    ("tension_threshold = 5.0", (), r"\[signal\] tension_threshold: expected a number"),
+    ("stiffness = 632.0", (), r"\[model\] stiffness: missing \(required\)"),
+    (None, ("--stiffness", "-5"), r"--stiffness: expected a number"),
+])
+def test_fit_json_prints_one_object_for_a_bad_config(capsys, tmp_path, tiny_dataset,
+                                                     change, flags, match):
+    """A script reading `fit --json` gets its object, with the status, for a bad
+    dataset.toml or option too (exit 2, the one-line error on stderr)."""
+    text = (tiny_dataset / "dataset.toml").read_text()
+    if change is not None:
+        assert change in text
+        text = text.replace(change, 'tension_threshold = "5"' if "tension" in change else "")
+    (tmp_path / "bad.toml").write_text(text)
+    code = main(["fit", str(tiny_dataset / "picks" / "p0.csv"), "--config",
+                 str(tmp_path / "bad.toml"), "--json", *flags])
+    captured = capsys.readouterr()
+    assert code == 2
+    rec = json.loads(captured.out)
+    assert rec.keys() >= SPEC_KEYS
+    assert rec["status"] == "bad_config"
+    assert rec["x"] is None
+    assert re.search(match, rec["message"])
+    assert captured.err.count("\n") == 1
+    assert re.search(match, captured.err)

@@ -137,14 +137,26 @@ def _with_provenance(record: dict[str, Any], method: str, config: Config,
                                                config=replace(config, model=model))}
 
 
+def _failure_record(exc: PedlocError) -> dict[str, Any]:
+    """What ``fit --json`` prints for a pick that has no estimate: the status and why."""
+    return {"status": exc.status, "message": str(exc), "x": None, "y": None, "z": None,
+            "final_mse": None, "runtime_s": None, "n_samples": None, "iterations": None,
+            "converged": None}
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     from .api import localize, trial_overrides
 
-    config = config_with_topics(read_config(args.config), args)
+    try:
+        config = config_with_topics(read_config(args.config), args)
+        for flag, name in (("--stiffness", "stiffness"), ("--rest-length", "rest_length")):
+            if getattr(args, name) is not None:
+                check_in_range(flag, name, getattr(args, name))
+    except ConfigError as exc:  # --json still prints its one object (no config to hash)
+        if args.json:
+            print(json.dumps({**_failure_record(exc), "provenance": None}, allow_nan=False))
+        raise
     pick_path = Path(args.pick)
-    for flag, name in (("--stiffness", "stiffness"), ("--rest-length", "rest_length")):
-        if getattr(args, name) is not None:
-            check_in_range(flag, name, getattr(args, name))
     # the command line over the pick's row of trials.csv (if any) over dataset.toml
     overrides = trial_overrides(_trial_for(pick_path, Path(args.config)))
     for name, value in (("pull_start_s", args.pull_start), ("stiffness", args.stiffness),
@@ -156,11 +168,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
         est = localize(pick_path, config, method=args.method, **overrides)
     except PedlocError as exc:
         if args.json:
-            print(json.dumps(_with_provenance(
-                {"status": exc.status, "message": str(exc), "x": None, "y": None,
-                 "z": None, "final_mse": None, "runtime_s": None,
-                 "n_samples": None, "iterations": None, "converged": None},
-                args.method, config, stiffness, rest_length), allow_nan=False))
+            print(json.dumps(_with_provenance(_failure_record(exc), args.method, config,
+                                              stiffness, rest_length), allow_nan=False))
         _error(str(exc))
         return 2 if isinstance(exc, ConfigError) else 1
     if args.json:
