@@ -32,6 +32,8 @@ def test_example_config_reads():
          r"\[signal\] tension_threshold: expected a number from 0.1 to 200 N"),
         (("rest_length = 0.08\n", ""), r"\[model\] rest_length: missing \(required\)"),
         (("[signal]", "[signal"), "not valid TOML"),
+        (('model = "ur5e"', 'model = "ur7"'),
+         r"\[robot\] model: unknown robot model 'ur7', expected one of ur3e, ur5e, ur10e, ur16e$"),
     ],
 )
 def test_bad_config_one_line(tmp_path, replace, match):
@@ -41,6 +43,12 @@ def test_bad_config_one_line(tmp_path, replace, match):
         read_config(path)
     assert str(path) in str(info.value)
     assert "\n" not in str(info.value)
+
+
+def test_the_robot_model_is_its_name_whatever_the_case_and_spaces(tmp_path):
+    path = tmp_path / "dataset.toml"
+    path.write_text(DATASET_TOML.replace('model = "ur5e"', 'model = " UR10e "'))
+    assert read_config(path).robot.model == "ur10e"
 
 
 def test_missing_config(tmp_path):

@@ -295,7 +295,13 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
         case ("robot", "model"):
             if not isinstance(value, str) or not value.strip():
                 raise ConfigError(f"{where}: expected a robot model name, found {value!r}")
-            return value.lower()
+            from .kinematics.forward import UR_MODELS  # lazily: kinematics loads numpy, scipy
+
+            name = value.strip().lower()
+            if name not in UR_MODELS:  # else a joint-form CSV's error named no file or key
+                raise ConfigError(f"{where}: unknown robot model {value!r}, expected one of "
+                                  f"{', '.join(UR_MODELS)}")
+            return name
         case ("robot", "flange_to_sensor"):
             return _vector(where, value, 6)
         case ("calibration", "wrench_correction"):
