@@ -77,6 +77,13 @@ def test_ideal_flag(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("argv", "message"), [
     (["--fruit-mass-kg", "0.3", "0.2"], "--fruit-mass-kg: low 0.3 is above high 0.2"),
     (["--success", "-2"], "--success: expected a non-negative integer, found -2"),
+    (["--success", "1", "--failed", "0", "--palm-azimuth-deg", "0", "inf"],
+     "--palm-azimuth-deg: expected finite numbers, found 0 inf (inf means rigid only for the "
+     "branch, grasp and slip options)"),
+    (["--tree-x-m", "0.5", "inf"], "--tree-x-m: expected finite numbers, found 0.5 inf (inf "
+     "means rigid only for the branch, grasp and slip options)"),
+    (["--pull-distance-m", "inf"], "--pull-distance-m: expected finite numbers, found inf "
+     "(inf means rigid only for the branch, grasp and slip options)"),
 ])
 def test_bad_options_exit_2_with_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], message: str

@@ -21,11 +21,18 @@ from ..errors import ConfigError
 from .formats import FORMATS
 from .params import DEFAULTS, PRESETS, SimParams, option_name, preset_params
 
-__all__ = ["MAX_PICK_SAMPLES", "add_arguments", "check_bounded", "longest_pick_s",
+__all__ = ["MAX_PICK_SAMPLES", "RIGID_WHEN_INF", "add_arguments", "check_bounded", "longest_pick_s",
            "params_from_args", "run"]
 
 #: The most samples one simulated pick may hold (options asking for more are refused).
 MAX_PICK_SAMPLES = 1_000_000
+
+#: The options in which ``inf`` stands for a rigid element (those ``--ideal`` makes rigid);
+#: every other option takes finite numbers.
+RIGID_WHEN_INF = frozenset({
+    "branch_stiffness_n_m", "grasp_stiffness_success_n_m", "grasp_stiffness_failed_n_m",
+    "grasp_rot_stiffness_success_nm_rad", "grasp_rot_stiffness_failed_nm_rad",
+    "slip_threshold_success_n", "slip_threshold_failed_n"})
 
 
 def _describe(default: Any, unit: str) -> str:
@@ -103,7 +110,16 @@ def params_from_args(args: argparse.Namespace) -> SimParams:
         value = getattr(args, f.name, None)
         if value is None:
             continue
-        overrides[f.name] = tuple(float(v) for v in value) if isinstance(value, list) else value
+        if isinstance(value, list):
+            value = tuple(float(v) for v in value)
+        numbers = value if isinstance(value, tuple) else (value,)
+        if (f.name not in RIGID_WHEN_INF and not isinstance(value, bool)
+                and not all(math.isfinite(v) for v in numbers)):
+            # an inf elsewhere sent the sampler into an endless loop or a math error
+            raise ConfigError(f"--{option_name(f.name)}: expected finite numbers, found "
+                              f"{' '.join(f'{v:g}' for v in numbers)} (inf means rigid only "
+                              f"for the branch, grasp and slip options)")
+        overrides[f.name] = value
     preset = getattr(args, "preset", None)
     if preset is not None:
         return preset_params(preset, **overrides)
