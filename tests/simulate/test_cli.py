@@ -82,6 +82,10 @@ def test_ideal_flag(tmp_path: Path) -> None:
      "branch, grasp and slip options)"),
     (["--tree-x-m", "0.5", "inf"], "--tree-x-m: expected finite numbers, found 0.5 inf (inf "
      "means rigid only for the branch, grasp and slip options)"),
+    (["--nominal-rest-length-m", "0.6"], "--nominal-rest-length-m: expected a number from "
+     "0.005 to 0.5 m, found 0.6"),
+    (["--nominal-fruit-in-sensor-m", "0", "0", "0.6"], "--nominal-fruit-in-sensor-m: expected a "
+     "point within 0.5 m of the sensor, found [0.0, 0.0, 0.6] (0.6 m away)"),
     (["--pull-distance-m", "inf"], "--pull-distance-m: expected finite numbers, found inf "
      "(inf means rigid only for the branch, grasp and slip options)"),
 ])

@@ -18,10 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
+from ..limits import FRUIT_IN_SENSOR_MAX_M, check_in_range, check_vector_norm
 from .formats import FORMATS
 from .params import DEFAULTS, PRESETS, SimParams, option_name, preset_params
 
-__all__ = ["MAX_PICK_SAMPLES", "RIGID_WHEN_INF", "add_arguments", "check_bounded", "longest_pick_s",
+__all__ = ["MAX_PICK_SAMPLES", "RIGID_WHEN_INF", "add_arguments", "check_bounded",
+           "check_readable_config", "longest_pick_s",
            "params_from_args", "run"]
 
 #: The most samples one simulated pick may hold (options asking for more are refused).
@@ -161,6 +163,24 @@ def check_bounded(params: SimParams) -> None:
             f"{MAX_PICK_SAMPLES:.0e} are allowed")
 
 
+def check_readable_config(params: SimParams) -> None:
+    """Refuse nominal values that the dataset.toml written from them could not be read
+    with (``[model]``, ``[signal] tension_threshold``: :mod:`pedloc.limits`' ranges).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the option, the range and the value.
+    """
+    for option, key, value in (
+            ("--nominal-stiffness-n-m", "stiffness", params.nominal_stiffness_n_m),
+            ("--nominal-rest-length-m", "rest_length", params.nominal_rest_length_m),
+            ("--tension-threshold-n", "tension_threshold", params.tension_threshold_n)):
+        check_in_range(option, key, value)
+    check_vector_norm("--nominal-fruit-in-sensor-m", params.nominal_fruit_in_sensor_m,
+                      FRUIT_IN_SENSOR_MAX_M, "m")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``pedloc simulate``; returns the exit code (0 on success).
 
@@ -171,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
     from .generate import simulate_dataset
 
     params = params_from_args(args)
+    check_readable_config(params)
     check_bounded(params.idealised() if args.ideal else params)
     try:
         result = simulate_dataset(
