@@ -129,5 +129,31 @@ def test_an_existing_output_is_refused(sim: pedloc.Dataset, tmp_path: Path,
     path = sim.pick_path(sim.trials[0])
     assert main(["replay", str(path), "--config", str(sim.root / "dataset.toml"),
                  "--out", str(out)]) == 2
-    assert "exists and is not an empty folder; refusing to replace it" in capsys.readouterr().err
+    assert ("is not empty and is not a pedloc output (first: mine.txt); refusing to replace it"
+            in capsys.readouterr().err)
     assert [p.name for p in out.iterdir()] == ["mine.txt"]
+
+
+def test_replay_out_replaces_its_own_bag_and_nothing_else(
+        sim: pedloc.Dataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Run twice, the second replay replaces the first's bag (as evaluate --out does); a
+    file, the recording replayed or a folder inside it is refused with one line and left
+    as it was."""
+    path = sim.pick_path(sim.trials[1])
+    config = str(sim.root / "dataset.toml")
+    out = tmp_path / "viz"
+    assert main(["replay", str(path), "--config", config, "--out", str(out)]) == 0
+    assert main(["replay", str(path), "--config", config, "--out", str(out)]) == 0
+    assert pedloc.read_pick(out, sim.config).n_samples == pedloc.read_pick(path, sim.config).n_samples
+    capsys.readouterr()
+    (tmp_path / "notes.txt").write_text("keep me")
+    assert main(["replay", str(path), "--config", config, "--out",
+                 str(tmp_path / "notes.txt")]) == 2
+    assert "exists and is not a folder; refusing to replace it" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "keep me"
+    assert main(["replay", str(out), "--config", config, "--out", str(out)]) == 2
+    assert "which it contains" in capsys.readouterr().err
+    assert main(["replay", str(out), "--config", config, "--out", str(out / "inner")]) == 2
+    assert "lies inside" in capsys.readouterr().err
+    assert not (out / "inner").exists()
+    assert list(out.glob("*.mcap"))

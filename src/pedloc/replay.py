@@ -18,7 +18,7 @@ import argparse
 import json
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,9 +27,9 @@ import numpy as np
 
 from .cli_args import add_topic_args, config_with_topics, positive_float
 from .config import Config, read_config
-from .errors import ConfigError
 from .frames import matrix_to_quat
 from .io import read_pick
+from .io.atomic import atomic_folder, check_output_folder
 from .pick import Pick
 from .solvers import DEFAULT_METHOD, METHODS
 from .stream import StreamEvent, StreamingLocalizer
@@ -210,13 +210,8 @@ class _Store:
         self.types = types
 
 
-def _check_out(out: Path) -> None:
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise ConfigError(f"--out {out}: exists and is not an empty folder; refusing to replace it")
-
-
 def write_annotated_bag(out: str | Path, pick: Pick, events: list[StreamEvent], config: Config,
-                        *, base_ns: int = 0) -> Path:
+                        *, base_ns: int = 0, protect: Sequence[str | Path] = ()) -> Path:
     """Write a ROS 2 bag (mcap) of the recording's wrench and pose and the running estimates.
 
     ``config.ros.wrench_topic`` carries ``WrenchStamped`` (in {S}, untared, in the
@@ -227,25 +222,27 @@ def write_annotated_bag(out: str | Path, pick: Pick, events: list[StreamEvent], 
     the final; all stamped ``base_ns`` plus the pick's time and framed in the world frame
     (``[ros] tf_parent``, ``base`` by default).
 
+    The folder is written whole or not at all, and replaces an existing `out` only if
+    that is empty or an earlier output of pedloc (:func:`pedloc.io.atomic.atomic_folder`);
+    it may not be, hold or lie inside a `protect`ed path (the recording replayed).
+
     Raises
     ------
     ConfigError
-        When `out` exists and is not an empty folder.
+        When `out` may not be written or replaced.
     """
     from rosbags.typesys import Stores, get_typestore
 
-    from .io.atomic import atomic_folder
     from .io.bag import POSE_STAMPED, WRENCH_STAMPED
     from .io.bag_writer import BagMessage, write_ros2_messages
 
-    out = Path(out)
-    _check_out(out)
+    out = check_output_folder(out, protect=protect)
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     msgtypes = {config.ros.wrench_topic: WRENCH_STAMPED, config.ros.pose_topic: POSE_STAMPED,
                 ESTIMATE_TOPIC: POINT_STAMPED, RADIUS_TOPIC: MARKER}
     messages = [BagMessage(receive_ns=ns, topic=topic, msg=msg)
                 for topic, ns, msg in _messages(pick, events, config, base_ns, typestore.types)]
-    with atomic_folder(out) as tmp:
+    with atomic_folder(out, protect=protect) as tmp:
         bag = tmp / out.name
         write_ros2_messages(bag, typestore, msgtypes, messages, storage="mcap", compress=False, version=9)
         for item in bag.iterdir():
@@ -280,7 +277,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the last two estimates' 95 %% spheres has a radius below R (cm)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per event")
     parser.add_argument("--out", metavar="BAGDIR",
-                        help="write a ROS 2 bag (mcap) of the recording with the estimates")
+                        help="write a ROS 2 bag (mcap) of the recording with the estimates "
+                             "(an earlier replay's bag there is replaced, nothing else)")
     add_topic_args(parser)
 
 
@@ -288,8 +286,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``pedloc replay``; returns the exit code."""
     config = config_with_topics(read_config(args.config), args)
     path = Path(args.pick)
-    if args.out:
-        _check_out(Path(args.out))
+    if args.out:  # refused before the replay, not after it
+        check_output_folder(args.out, protect=(path,))
     pick = read_pick(path, config)
 
     def show(event: StreamEvent) -> None:
@@ -308,7 +306,7 @@ def run(args: argparse.Namespace) -> int:
               f"(recording {pick.stamp_s[-1] - pick.stamp_s[0]:.3f} s)")
     if args.out:
         written = write_annotated_bag(args.out, pick, result.events, config,
-                                      base_ns=_base_ns(path, config))
+                                      base_ns=_base_ns(path, config), protect=(path,))
         if not args.json:
             print(f"bag: {written}")
     return 0 if loc.final is not None else 1
