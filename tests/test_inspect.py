@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from pedloc.cli import main
 from pedloc.config import read_config
 from pedloc.inspect import describe_pick, format_report
@@ -48,3 +50,18 @@ def test_inspect_describes_every_example_kind(capsys):
                             "sensor_msgs/msg/JointState"}
             assert " Hz " in text
     assert forms == {"csv", "ros2 bag", "ros1 bag"}
+
+
+def test_the_default_figure_is_named_after_the_pick_also_when_it_is_the_working_folder(
+        tmp_path, monkeypatch):
+    """`pedloc inspect .` inside a bag folder names the figure after that folder, not a
+    hidden `.inspect.png`."""
+    from pedloc.inspect import figure_path
+
+    bag = tmp_path / "pick_001"
+    bag.mkdir()
+    monkeypatch.chdir(bag)
+    assert figure_path(None, ".") == Path("pick_001.inspect.png")
+    (bag / "sub").mkdir()
+    monkeypatch.chdir(bag / "sub")
+    assert figure_path(None, "..") == Path("pick_001.inspect.png")

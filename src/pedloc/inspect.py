@@ -167,7 +167,7 @@ def figure_path(requested: str | Path | None, pick: str | Path) -> Path:
     """
     from matplotlib.backend_bases import FigureCanvasBase
 
-    default = f"{Path(pick).name}.inspect.png"
+    default = f"{Path(os.path.abspath(pick)).name}.inspect.png"  # `.` is its folder's name
     if requested is None:
         return Path(default)
     out = Path(requested)
