@@ -551,6 +551,20 @@ def test_cv_needs_two_folds(known_errors: Path, tmp_path: Path,
     assert "--cv: expected a number of folds of at least 2, found 1" in capsys.readouterr().err
 
 
+def test_cv_refuses_folds_that_would_hold_out_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Folds are dealt per outcome: with 6 successes and 3 failures a 7th fold would be
+    empty (calibrated on everything, scoring nothing, yet counted in the curve)."""
+    from .conftest import EXAMPLES
+
+    out = tmp_path / "o"
+    assert main(["evaluate", str(EXAMPLES), "--cv", "7", "--out", str(out), "--no-figures",
+                 "--no-progress"]) == 2
+    assert ("--cv 7: more folds than the trials of any one outcome (3 failed, 6 success); "
+            "some folds would hold out nothing") in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_the_rest_block_is_measured_from_the_calibrated_centre() -> None:
     # the calibration's rest residual |r_O - R0 Δa| - l (r_a0 the origin) in place of the
     # fused |r_O| - l: the terms it adds against the residual's finite differences

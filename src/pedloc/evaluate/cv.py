@@ -14,6 +14,7 @@ like for like with the curve, per fold (mean and spread over the folds).
 from __future__ import annotations
 
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import MappingProxyType
@@ -122,7 +123,8 @@ def evaluate_cv(
     Raises
     ------
     ConfigError
-        If `k` < 2, or a fold's other folds hold too few probed picks to calibrate on.
+        If `k` < 2 or above the trials of the largest outcome (a fold would be empty), or
+        a fold's other folds hold too few probed picks to calibrate on.
     """
     started = time.perf_counter()
     if not isinstance(dataset, Dataset):
@@ -132,6 +134,11 @@ def evaluate_cv(
     calibration = calibration or CalibrationOptions()
     config = dataset.config
     trials = dataset.trials
+    per_outcome = Counter(t.outcome for t in trials)
+    if k > max(per_outcome.values(), default=0):  # else a fold holds out no trial at all
+        counts = ", ".join(f"{n} {o}" for o, n in sorted(per_outcome.items()))
+        raise ConfigError(f"--cv {k}: more folds than the trials of any one outcome "
+                          f"({counts or 'no trials'}); some folds would hold out nothing")
     folds = cv_folds(trials, k)
     fold_of = {t.name: f for t, f in zip(trials, folds, strict=True)}
     probed = probed_picks(dataset, config)
