@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import shutil
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -669,3 +670,27 @@ def test_calibrate_says_why_each_row_was_left_out(tmp_path: Path,
     assert f"skipped {second}: no probe" in captured.out
     assert "0 probed pick(s) could be windowed, need at least 3" in captured.err
     assert not out.exists()
+
+
+def test_calibrate_keeps_what_other_software_wrote_into_dataset_toml(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Keys and sections pedloc ignores (with a warning) are copied into the calibrated
+    file as they were, whatever their TOML type: a date, a sub-table, a quoted key."""
+    from .conftest import EXAMPLES
+
+    root = tmp_path / "ds"
+    root.mkdir()
+    (root / "trials.csv").write_bytes((EXAMPLES / "trials.csv").read_bytes())
+    shutil.copytree(EXAMPLES / "picks", root / "picks")
+    extra = ('recorded = 2024-05-01T10:00:00Z\nnote = "row 3 \\u007f \U0001f600"\n'
+             '[ros.rig]\narm = {id = 7, tags = ["a", "b"]}\n'
+             '[logger]\n"a.b" = 1.5\nstart = 07:32:00\n')
+    (root / "dataset.toml").write_text('schema = 2\n' + (EXAMPLES / "dataset.toml").read_text()
+                                       + extra, encoding="utf-8")
+    out = tmp_path / "cal.toml"
+    assert main(["calibrate", str(root), "--out", str(out)]) == 0
+    assert "[logger]: unknown section, ignored" in capsys.readouterr().err
+    before = tomllib.loads((root / "dataset.toml").read_text(encoding="utf-8"))
+    after = tomllib.loads(out.read_text(encoding="utf-8"))
+    for key in ("schema", "signal", "robot", "ros", "logger"):
+        assert after[key] == before[key], key

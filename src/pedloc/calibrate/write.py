@@ -10,9 +10,11 @@ replaced.
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import math
 import os
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -30,15 +32,30 @@ __all__ = ["MARKER", "calibrated_toml", "moved_table", "write_calibrated"]
 MARKER = "# written by pedloc calibrate"
 
 
+def _key(k: str) -> str:
+    """A TOML key: bare when it can be, else quoted."""
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _string(k)
+
+
+def _string(v: str) -> str:
+    # JSON's escapes are TOML's; TOML also wants DEL escaped, and no surrogate pairs
+    return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def _value(v: Any) -> str:
+    """`v`, any value :mod:`tomllib` reads, as TOML (a table inline)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int | float):
         return repr(float(v)) if isinstance(v, float) else str(v)
     if isinstance(v, str):
-        return json.dumps(v)
+        return _string(v)
+    if isinstance(v, dt.date | dt.time):  # datetime is a date
+        return v.isoformat()
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_key(str(k))} = {_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {v!r} to TOML")  # pragma: no cover
 
 
@@ -46,25 +63,28 @@ def _num(x: float, digits: int = 6) -> float:
     return float(f"{x:.{digits}g}")
 
 
-def _original_tables(config: Config) -> dict[str, dict[str, Any]]:
-    """The sections of the file `config` was read from, as written there."""
+def _original(config: Config) -> dict[str, Any]:
+    """The file `config` was read from, as written there (parsed)."""
     if config.path is None:
         return {}
     try:
-        data = tomllib.loads(Path(config.path).read_text(encoding="utf-8"))
+        return tomllib.loads(Path(config.path).read_text(encoding="utf-8"))
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
         return {}
-    return {k: dict(v) for k, v in data.items() if isinstance(v, dict)}
 
 
 def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
     """The text of the calibrated ``dataset.toml``."""
-    tables = _original_tables(config)
+    original = _original(config)
+    tables = {k: dict(v) for k, v in original.items() if isinstance(v, dict)}
     mm = 1000.0
     old_fruit = [float(v) for v in config.model.fruit_in_sensor]
     lines = [f"{MARKER} {__version__} from {source}: {len(cal.picks)} probed pick(s)",
              "# Calibrated values carry their standard error (se) and former value in a comment.",
-             "", "[model]",
+             ""]
+    # keys and sections pedloc does not read are kept, as other software may read them
+    top = [f"{_key(k)} = {_value(v)}" for k, v in original.items() if k not in tables]
+    lines += [*top, *([""] if top else []), "[model]",
              f"stiffness = {_num(cal.stiffness)}  # N/m; se {cal.stiffness_se:.3g}; was "
              f"{config.model.stiffness:g}",
              f"rest_length = {_num(cal.rest_length)}  # m; se {cal.rest_length_se * mm:.3g} mm; "
@@ -74,11 +94,12 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
              f"{_value(old_fruit)}"]
     for key, value in tables.get("model", {}).items():
         if key not in ("stiffness", "rest_length", "fruit_in_sensor"):
-            lines.append(f"{key} = {_value(value)}")
-    for section in ("signal", "robot", "ros"):
+            lines.append(f"{_key(key)} = {_value(value)}")
+    known = ("model", "signal", "robot", "ros", "calibration")
+    for section in ("signal", "robot", "ros", *(t for t in tables if t not in known)):
         if section in tables:
-            lines += ["", f"[{section}]"]
-            lines += [f"{k} = {_value(v)}" for k, v in tables[section].items()]
+            lines += ["", f"[{_key(section)}]"]
+            lines += [f"{_key(k)} = {_value(v)}" for k, v in tables[section].items()]
     c = cal.wrench_correction
     se = cal.wrench_correction_se
     lines += ["", "[calibration]",
