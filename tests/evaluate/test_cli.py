@@ -45,6 +45,9 @@ def test_topic_overrides_are_accepted(good_dataset, tmp_path):
     (lambda root: (root / "dataset.toml").write_text("[model\n"), 2, "dataset.toml"),
     (lambda root: (root / "trials.csv").write_text("trial,file\nx,y\n"), 1,
      "missing columns outcome"),
+    (lambda root: (root / "trials.csv").write_text(
+        "trial,file,outcome,probe_x,probe_y,probe_z\n"), 1,
+     "trials.csv: no trials (a header and no rows)"),
 ])
 def test_unusable_dataset_exits_non_zero_with_one_line(capsys, good_dataset, tmp_path,
                                                        break_it, code, message):

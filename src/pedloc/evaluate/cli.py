@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..cli_args import add_method_arg, add_topic_args, config_with_topics, positive_float
 from ..config import read_config
-from ..errors import ConfigError
+from ..errors import ConfigError, DataError
 from ..io import read_dataset
 from .report import format_table, summarize
 from .run import PickResult, check_output_dir, evaluate_dataset, write_evaluation
@@ -58,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``pedloc evaluate``; returns the exit code (0 once the dataset was read)."""
 
     dataset = read_dataset(args.dataset, strict=False)
+    if not dataset.trials:  # else an empty Table I, and figures of nothing, exit 0
+        raise DataError(f"{dataset.root / 'trials.csv'}: no trials (a header and no rows)")
     config = dataset.config if args.config is None else read_config(args.config)
     dataset = dataclasses.replace(dataset, config=config_with_topics(config, args))
     out = check_output_dir(Path(args.out), protect=(dataset.root,))
