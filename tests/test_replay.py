@@ -157,3 +157,20 @@ def test_replay_out_replaces_its_own_bag_and_nothing_else(
     assert "lies inside" in capsys.readouterr().err
     assert not (out / "inner").exists()
     assert list(out.glob("*.mcap"))
+
+
+def test_json_ends_on_an_error_event_when_the_pick_cannot_be_read(
+        sim: pedloc.Dataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A consumer of `replay --json` learns why there is no timeline from the stream
+    itself, as it does for a pick whose threshold is never reached."""
+    bad = tmp_path / "cut.csv"
+    bad.write_text(sim.pick_path(sim.trials[0]).read_text()[:3000])
+    assert main(["replay", str(bad), "--config", str(sim.root / "dataset.toml"),
+                 "--json"]) == 1
+    captured = capsys.readouterr()
+    records = [_strict(line) for line in captured.out.splitlines()]
+    assert len(records) == 1
+    assert records[0]["event"] == "error"
+    assert records[0]["status"] == "unreadable"
+    assert records[0]["message"].startswith(f"{bad}: row ")
+    assert captured.err.startswith(f"pedloc: error: {bad}: row ")

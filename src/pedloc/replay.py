@@ -27,6 +27,7 @@ import numpy as np
 
 from .cli_args import add_topic_args, config_with_topics, positive_float
 from .config import Config, read_config
+from .errors import PedlocError
 from .frames import matrix_to_quat
 from .io import read_pick
 from .io.atomic import atomic_folder, check_output_folder
@@ -284,11 +285,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``pedloc replay``; returns the exit code."""
-    config = config_with_topics(read_config(args.config), args)
     path = Path(args.pick)
-    if args.out:  # refused before the replay, not after it
-        check_output_folder(args.out, protect=(path,))
-    pick = read_pick(path, config)
+    try:
+        config = config_with_topics(read_config(args.config), args)
+        if args.out:  # refused before the replay, not after it
+            check_output_folder(args.out, protect=(path,))
+        pick = read_pick(path, config)
+    except PedlocError as exc:  # --json: the stream still says why it ends (an error event)
+        if args.json:
+            print(json.dumps({"event": "error", "t": None, "index": None, "force_n": None,
+                              "status": exc.status, "message": str(exc)}, allow_nan=False))
+        raise
 
     def show(event: StreamEvent) -> None:
         if args.json:
