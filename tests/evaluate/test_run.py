@@ -295,3 +295,35 @@ def test_bad_trial_row_gets_its_status_and_the_rest_run(good_dataset, tmp_path, 
     assert rows[0]["status"] == "invalid_trial"
     assert rows[0]["x"] == ""
     assert all(r["status"] == "ok" for r in rows[1:])
+
+
+@pytest.mark.parametrize("mode", ["batch", "stream", "cv"])
+def test_bad_rows_of_trials_csv_are_invalid_trial_in_every_mode(tmp_path: Path, mode: str) -> None:
+    """A repeated trial name and an unknown outcome are `invalid_trial` rows, whatever the
+    mode, and the good row whose name is repeated keeps its own result (`--cv` keyed its
+    results by name, so one row overwrote the other; `--stream` called them unreadable)."""
+    import shutil
+
+    from pedloc.evaluate.cv import evaluate_cv
+    from pedloc.evaluate.stream import evaluate_stream
+    from pedloc.io import read_dataset
+
+    root = tmp_path / "ds"
+    shutil.copytree(EXAMPLES, root)
+    with (root / "trials.csv").open("a") as fh:
+        fh.write("pick_003,picks/pick_008.csv,success,0.5,0.0,0.5\n"
+                 "odd,picks/pick_008.csv,maybe,,,\n")
+    ds = read_dataset(root, strict=False)
+    if mode == "batch":
+        ev = evaluate_dataset(ds, progress=False)
+    elif mode == "stream":
+        ev = evaluate_stream(ds)
+    else:
+        ev = evaluate_cv(ds, 2, learning_curve=False)
+    assert [r.trial.row for r in ev.results] == [t.row for t in ds.trials]
+    assert [r.status for r in ev.results] == ["ok"] * 9 + ["invalid_trial"] * 2
+    assert "repeats row" in ev.results[9].message
+    assert "unknown label 'maybe'" in ev.results[10].message
+    original = next(r for r in ev.results if r.trial.name == "pick_003")
+    assert original.estimate is not None
+    assert original.trial.file == "picks/pick_003.csv"

@@ -68,9 +68,10 @@ def _localise(dataset: Dataset, config: Config, trials: Sequence[Trial], method:
     pending = []
     for i, trial in enumerate(trials):
         try:
+            path = dataset.pick_path(trial)  # an invalid row is refused here, cached or not
             pick = cache.get(trial.name)
             if pick is None:
-                pick = cache[trial.name] = read_pick(dataset.pick_path(trial), config)
+                pick = cache[trial.name] = read_pick(path, config)
             window = window_for(pick, config, pull_start_s=trial.pull_start_s)
             stem = stem_for(config, stiffness=trial.stiffness, rest_length=trial.rest_length)
         except Exception as exc:  # one bad pick must not stop the others
@@ -140,22 +141,26 @@ def evaluate_cv(
         raise ConfigError(f"--cv {k}: more folds than the trials of any one outcome "
                           f"({counts or 'no trials'}); some folds would hold out nothing")
     folds = cv_folds(trials, k)
-    fold_of = {t.name: f for t, f in zip(trials, folds, strict=True)}
+    fold_of: dict[str, int] = {}  # by name; a repeated name (an invalid row) keeps the first's
+    for t, f in zip(trials, folds, strict=True):
+        fold_of.setdefault(t.name, f)
     probed = probed_picks(dataset, config)
     cache: dict[str, Any] = {t.name: p for t, p in zip(probed.trials, probed.picks, strict=True)}
-    results: dict[str, PickResult] = {}
+    results: dict[int, PickResult] = {}  # by row: names repeat in a bad trials.csv
     per_fold: list[dict[str, Any]] = []
     curve: dict[str, list[list[float]]] = {"success": [], "failed": [], "n": []}
     for fold in range(k):
         check_interrupted()
         train = [t for t in probed.trials if fold_of[t.name] != fold]
-        test = [t for t in trials if fold_of[t.name] == fold]
+        held = [i for i, f in enumerate(folds) if f == fold]
+        test = [trials[i] for i in held]
         try:
             calibrated = _calibrate(probed, [t.name for t in train], config, calibration)
         except PedlocError as exc:
             raise ConfigError(f"--cv {k}: fold {fold + 1}: {exc}") from None
-        for r in _localise(dataset, calibrated, test, method, options, cache):
-            results[r.trial.name] = r
+        for i, r in zip(held, _localise(dataset, calibrated, test, method, options, cache),
+                        strict=True):
+            results[i] = r
         per_fold.append({"fold": fold, "calibrated_on": len(train),
                          "fruit_in_sensor": list(calibrated.model.fruit_in_sensor),
                          "rest_length": calibrated.model.rest_length,
@@ -168,7 +173,7 @@ def evaluate_cv(
         row: dict[str, list[float]] = {"success": [], "failed": [], "n": []}
         for n in sizes:
             if n == len(order):
-                fold_results = [results[t.name] for t in test]
+                fold_results = [results[i] for i in held]
             else:
                 try:
                     cfg_n = _calibrate(probed, order[:n], config, calibration)
@@ -182,7 +187,7 @@ def evaluate_cv(
             row["failed"].append(med["failed"])
         for key in curve:
             curve[key].append(row[key])
-    done = tuple(results[t.name] for t in trials)
+    done = tuple(results[i] for i in range(len(trials)))
     if on_problem is not None:
         for r in done:
             if not r.ok:
@@ -194,7 +199,7 @@ def evaluate_cv(
         uncalibrated = _medians(raw)
         # each fold's own uncalibrated medians, like for like with the curve's points
         # (a mean of fold medians is not the median of all picks)
-        per_fold_raw = [_medians([r for r in raw if fold_of[r.trial.name] == f])
+        per_fold_raw = [_medians([r for r, g in zip(raw, folds, strict=True) if g == f])
                         for f in range(k)]
         cv["learning_curve"] = _curve_summary(curve, uncalibrated, per_fold_raw)
     return Evaluation(dataset=dataset, method=method, results=done,

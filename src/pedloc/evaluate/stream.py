@@ -104,9 +104,7 @@ def evaluate_stream(
     started = time.perf_counter()
     results: list[PickResult] = []
     for trial in dataset.trials:
-        try:
-            if trial.problem is not None:
-                raise ValueError(trial.problem)
+        try:  # an invalid row is refused by pick_path, with its status
             loc, stats = _stream_one(dataset, trial, method, stop_radius_cm)
         except Exception as exc:  # one bad pick must not stop the others
             result = failed_result(trial, method, exc, stage="read")
