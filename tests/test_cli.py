@@ -200,3 +200,35 @@ def test_fit_json_prints_one_object_for_a_bad_config(capsys, tmp_path, tiny_data
     assert re.search(match, rec["message"])
     assert captured.err.count("\n") == 1
     assert re.search(match, captured.err)
+
+
+def test_fit_takes_its_row_even_when_another_row_of_trials_csv_is_bad(capsys, tiny_dataset):
+    """A NaN probe on another row made `fit` drop this pick's pull_start silently (the
+    strict read of trials.csv failed as a whole), so fit and evaluate disagreed."""
+    csv = tiny_dataset / "trials.csv"
+    lines = csv.read_text().splitlines()
+    first = lines[1].split(",")
+    first[3] = "nan"
+    csv.write_text("\n".join([lines[0] + ",pull_start", ",".join(first) + ",",
+                              lines[2] + ",0.3", *(line + "," for line in lines[3:])]) + "\n")
+    pick = tiny_dataset / lines[2].split(",")[1]
+    _, rec = _fit_json(capsys, pick, tiny_dataset / "dataset.toml", "--method", "paper")
+    assert rec["window"]["pull_start_given"] is True
+    assert rec["window"]["start_s"] == pytest.approx(0.3, abs=0.01)
+
+
+def test_fit_says_when_its_own_row_of_trials_csv_is_bad(capsys, tiny_dataset):
+    csv = tiny_dataset / "trials.csv"
+    lines = csv.read_text().splitlines()
+    first = lines[1].split(",")
+    first[3] = "nan"
+    csv.write_text("\n".join([lines[0] + ",pull_start", ",".join(first) + ",0.3",
+                              *(line + "," for line in lines[2:])]) + "\n")
+    code = main(["fit", str(tiny_dataset / first[1]), "--config",
+                 str(tiny_dataset / "dataset.toml"), "--json", "--method", "paper"])
+    captured = capsys.readouterr()
+    assert code == 0
+    assert json.loads(captured.out)["window"]["pull_start_given"] is False
+    assert captured.err == (f"pedloc: warning: {csv}: row 2: column probe_x: expected a finite "
+                            "number, found 'nan': the row's pull_start, stiffness and "
+                            "rest_length are not used\n")

@@ -47,15 +47,18 @@ def _trial_for(pick_path: Path, config_path: Path) -> Trial | None:
     trials_path = config_path.parent / "trials.csv"
     if not trials_path.exists():
         return None
-    try:
-        trials = read_trials(trials_path)
+    try:  # not strict: a bad row elsewhere must not hide this pick's row
+        trials = read_trials(trials_path, strict=False)
     except PedlocError:
         return None
     try:
         target = pick_path.resolve()
         for trial in trials:
             if (config_path.parent / trial.file).resolve() == target:
-                return trial
+                if trial.problem is None:
+                    return trial
+                warnings.warn(f"{trial.problem}: the row's pull_start, stiffness and "
+                              f"rest_length are not used", stacklevel=2)
     except (RuntimeError, OSError):  # a symlink loop: the reader says so in one line
         return None
     return None
