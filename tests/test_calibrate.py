@@ -694,3 +694,33 @@ def test_calibrate_keeps_what_other_software_wrote_into_dataset_toml(
     after = tomllib.loads(out.read_text(encoding="utf-8"))
     for key in ("schema", "signal", "robot", "ros", "logger"):
         assert after[key] == before[key], key
+
+
+def test_calibrate_refuses_an_out_it_cannot_write_before_calibrating(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An --out under a file is one line, before any pick is read (it was a traceback of
+    the clean-up's own NotADirectoryError, after the calibration)."""
+    import pedloc.calibrate.cli as calibrate_cli
+
+    from .conftest import EXAMPLES
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("calibrated although --out cannot be written")
+
+    monkeypatch.setattr(calibrate_cli, "probed_picks", never)
+    (tmp_path / "notes.txt").write_text("keep")
+    out = tmp_path / "notes.txt" / "cal.toml"
+    assert main(["calibrate", str(EXAMPLES), "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (f"pedloc: error: --out: cannot write {out}: "
+                                       f"{tmp_path / 'notes.txt'} is not a folder\n")
+    assert (tmp_path / "notes.txt").read_text() == "keep"
+
+
+def test_a_failed_write_leaves_no_temporary_file(tmp_path: Path) -> None:
+    from pedloc.calibrate.write import write_calibrated
+
+    (tmp_path / "notes.txt").write_text("keep")
+    with pytest.raises(ConfigError, match=r"^--out: cannot write .*cal\.toml: .* is not a folder$"):
+        write_calibrated("x = 1\n", tmp_path / "notes.txt" / "cal.toml")
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]

@@ -10,6 +10,7 @@ replaced.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 import math
@@ -179,6 +180,13 @@ def check_calibrated_target(out: Path, *, protect: tuple[Path, ...] = ()) -> Non
             continue
     if out.is_dir():
         raise ConfigError(f"--out: {out} is a directory, expected a .toml file to write")
+    base = out.absolute().parent  # refused before the calibration runs, not after it
+    while not os.path.lexists(base) and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise ConfigError(f"--out: cannot write {out}: {base} is not a folder")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out: cannot write {out}: permission denied in {base}")
     if out.exists():
         try:
             with open(out, encoding="utf-8") as fh:
@@ -188,6 +196,12 @@ def check_calibrated_target(out: Path, *, protect: tuple[Path, ...] = ()) -> Non
         if not first.startswith(MARKER):
             raise ConfigError(f"--out: {out} exists and was not written by pedloc calibrate; "
                               f"refusing to replace it")
+
+
+def _remove(path: Path) -> None:
+    """Remove a temporary file if it is there (a path that cannot hold one is fine)."""
+    with contextlib.suppress(OSError):
+        path.unlink(missing_ok=True)
 
 
 def write_calibrated(text: str, out: str | Path, *, protect: tuple[Path, ...] = ()) -> Path:
@@ -209,9 +223,9 @@ def write_calibrated(text: str, out: str | Path, *, protect: tuple[Path, ...] = 
             os.fsync(fh.fileno())
         os.replace(tmp, out)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
+        _remove(tmp)
         raise ConfigError(f"--out: cannot write {out} ({describe_os_error(exc)})") from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        _remove(tmp)
         raise
     return out
