@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from pedloc.cli import main
 from pedloc.config import read_config
 from pedloc.inspect import describe_pick, format_report
@@ -65,3 +67,14 @@ def test_the_default_figure_is_named_after_the_pick_also_when_it_is_the_working_
     (bag / "sub").mkdir()
     monkeypatch.chdir(bag / "sub")
     assert figure_path(None, "..") == Path("pick_001.inspect.png")
+
+
+def test_a_figure_under_a_file_is_refused_as_such(tmp_path):
+    from pedloc.errors import ConfigError
+    from pedloc.inspect import figure_path
+
+    (tmp_path / "notes.txt").write_text("keep")
+    with pytest.raises(ConfigError, match=r"^--figure .*: .*notes\.txt is not a folder$"):
+        figure_path(str(tmp_path / "notes.txt" / "f.png"), "pick.csv")
+    with pytest.raises(ConfigError, match=r"^--figure .*: folder .*nowhere does not exist$"):
+        figure_path(str(tmp_path / "nowhere" / "f.png"), "pick.csv")

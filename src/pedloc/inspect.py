@@ -175,7 +175,8 @@ def figure_path(requested: str | Path | None, pick: str | Path) -> Path:
         out = out / default
     where = f"--figure {requested}"
     if not out.parent.is_dir():
-        raise ConfigError(f"{where}: folder {out.parent} does not exist")
+        raise ConfigError(f"{where}: {out.parent} is not a folder" if out.parent.exists()
+                          else f"{where}: folder {out.parent} does not exist")
     if out.exists() and not out.is_file():
         raise ConfigError(f"{where}: {out} exists and is not a file")
     formats = FigureCanvasBase.get_supported_filetypes()
