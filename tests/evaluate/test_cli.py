@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -79,3 +80,28 @@ def test_unknown_method_is_a_usage_error(capsys, good_dataset, tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["evaluate", str(good_dataset), "--out", str(tmp_path / "r"), "--method", "nope"])
     assert exc.value.code == 2
+
+
+def test_stream_figure_is_part_of_the_output_so_a_rerun_replaces_it(
+        capsys, good_dataset, tmp_path, monkeypatch):
+    """`--stream` drew stream_stop.png into DIR after its manifest was written, so the
+    next `evaluate --out DIR` refused DIR as holding a file pedloc did not write."""
+    import pedloc.evaluate.stream as stream
+
+    drawn = []
+
+    def quick_figure(dataset, path, *, method):  # the real one sweeps R and the threshold
+        drawn.append(path)
+        Path(path).write_bytes(b"\x89PNG stand-in")
+        return Path(path)
+
+    monkeypatch.setattr(stream, "stream_figure", quick_figure)
+    out = tmp_path / "results"
+    for _ in range(2):
+        assert main(["evaluate", str(good_dataset), "--out", str(out), "--stream",
+                     "--method", "paper", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert len(drawn) == 2
+    manifest = json.loads((out / ".pedloc-manifest.json").read_text())
+    assert "stream_stop.png" in manifest["files"]
+    assert "stream_stop.png" in json.loads((out / "summary.json").read_text())["figures"]

@@ -85,12 +85,17 @@ def run(args: argparse.Namespace) -> int:
     if streamed:                         # the streaming figures follow SPEC.md's columns
         from .stream import STREAM_COLUMNS, stream_row
 
+        def stop_figure(folder: Path) -> dict[str, str]:  # drawn into the output being written
+            stream_figure(dataset, folder / "stream_stop.png", method=args.method)
+            return {"stream_stop.png": "median localization error and stop time against the "
+                                       "stop radius R, and median error against the tension "
+                                       "threshold"}
+
         write_evaluation(evaluation, out, figures=not args.no_figures,
-                         extra_columns=STREAM_COLUMNS, extra_cells=stream_row)
+                         extra_columns=STREAM_COLUMNS, extra_cells=stream_row,
+                         extra_figures=stop_figure)
     else:
         write_evaluation(evaluation, out, figures=not args.no_figures)
-    if args.stream and not args.no_figures:
-        stream_figure(dataset, out / "stream_stop.png", method=args.method)
     print(format_table(summarize(evaluation)))
     print(f"\nwrote {out}/: estimates.csv, summary.json"
           + ("" if args.no_figures else ", figures (*.png)"))

@@ -236,6 +236,7 @@ def check_output_dir(out_dir: str | Path, *, protect: tuple[Path, ...] = ()) -> 
 def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
                      figures: bool = True, extra_columns: Sequence[str] = (),
                      extra_cells: Callable[[PickResult], Mapping[str, str]] | None = None,
+                     extra_figures: Callable[[Path], Mapping[str, str]] | None = None,
                      ) -> Path:
     """Write ``estimates.csv``, ``summary.json`` and the figures into `out_dir`.
 
@@ -253,6 +254,10 @@ def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
     extra_columns, extra_cells
         Columns ``estimates.csv`` gains, and one result's cells in them (see
         :func:`pedloc.evaluate.report.write_estimates_csv`).
+    extra_figures : callable, optional
+        With `figures`: draws more figures into the folder being written (its argument)
+        and returns each one's file name and what it shows (``evaluate --stream`` draws
+        ``stream_stop.png`` so), so that they are part of the output and its manifest.
 
     Returns
     -------
@@ -276,6 +281,8 @@ def write_evaluation(evaluation: Evaluation, out_dir: str | Path, *,
                 drawn["learning_curve.png"] = ("held and failed median localization error "
                                                "against the labelled picks calibrated on, "
                                                "cross-validated")
+            if extra_figures is not None:
+                drawn.update(extra_figures(tmp))
         report.write_estimates_csv(evaluation, tmp / "estimates.csv",
                                    extra_columns=extra_columns, extra_cells=extra_cells)
         report.write_summary_json(evaluation, tmp / "summary.json", figures=drawn,
