@@ -232,3 +232,16 @@ def test_fit_says_when_its_own_row_of_trials_csv_is_bad(capsys, tiny_dataset):
     assert captured.err == (f"pedloc: warning: {csv}: row 2: column probe_x: expected a finite "
                             "number, found 'nan': the row's pull_start, stiffness and "
                             "rest_length are not used\n")
+
+
+@pytest.mark.parametrize("command", ["fit", "inspect"])
+@pytest.mark.parametrize("value", ["nan", "inf"])
+def test_a_pull_start_that_is_not_finite_is_a_usage_error(capsys, tiny_dataset, command, value):
+    """It was taken to the window and came back as the pick's `no_still_segment`."""
+    with pytest.raises(SystemExit) as exc:
+        main([command, str(tiny_dataset / "picks" / "p0.csv"), "--config",
+              str(tiny_dataset / "dataset.toml"), "--pull-start", value,
+              *(["--no-figure"] if command == "inspect" else [])])
+    assert exc.value.code == 2
+    assert (f"argument --pull-start: expected a finite number, got '{value}'"
+            in capsys.readouterr().err)

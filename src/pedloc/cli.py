@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
-from .cli_args import add_method_arg, add_topic_args, config_with_topics
+from .cli_args import add_method_arg, add_topic_args, config_with_topics, finite_float
 from .config import Config, read_config
 from .errors import ConfigError, PedlocError
 from .io import Trial, read_trials
@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the dataset.toml that describes the pick")
     add_method_arg(fit)
     fit.add_argument("--json", action="store_true", help="print one JSON object")
-    fit.add_argument("--pull-start", type=float, metavar="S",
+    fit.add_argument("--pull-start", type=finite_float, metavar="S",
                      help="when the pull began (s, the pick's time base)")
     fit.add_argument("--stiffness", type=float, metavar="N_PER_M", help="override k")
     fit.add_argument("--rest-length", type=float, metavar="M", help="override l")
@@ -227,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("pick", metavar="PICK", help="a pick: CSV, ROS 2 bag folder or ROS 1 .bag")
     ins.add_argument("--config", required=True, metavar="DATASET_TOML",
                      help="the dataset.toml that describes the pick")
-    ins.add_argument("--pull-start", type=float, metavar="S",
+    ins.add_argument("--pull-start", type=finite_float, metavar="S",
                      help="when the pull began (s, the pick's time base)")
     ins.add_argument("--figure", metavar="PNG",
                      help="where to write the figure: a file (.png, .pdf, .svg, ...) or a "

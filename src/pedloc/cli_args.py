@@ -12,7 +12,8 @@ import math
 from .config import Config
 from .solvers import DEFAULT_METHOD, METHODS
 
-__all__ = ["add_method_arg", "add_topic_args", "config_with_topics", "positive_float"]
+__all__ = ["add_method_arg", "add_topic_args", "config_with_topics", "finite_float",
+           "positive_float"]
 
 
 def add_method_arg(parser: argparse.ArgumentParser) -> None:
@@ -43,6 +44,17 @@ def config_with_topics(config: Config, args: argparse.Namespace) -> Config:
         tf_parent=getattr(args, "tf_parent", None),
         tf_child=getattr(args, "tf_child", None),
     )
+
+
+def finite_float(text: str) -> float:
+    """An argparse type: a finite number (``nan`` and ``inf`` are refused)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
 
 
 def positive_float(text: str) -> float:
