@@ -685,12 +685,13 @@ def test_calibrate_keeps_what_other_software_wrote_into_dataset_toml(
     extra = ('recorded = 2024-05-01T10:00:00Z\nnote = "row 3 \\u007f \U0001f600"\n'
              '[ros.rig]\narm = {id = 7, tags = ["a", "b"]}\n'
              '[logger]\n"a.b" = 1.5\nstart = 07:32:00\n')
-    (root / "dataset.toml").write_text('schema = 2\n' + (EXAMPLES / "dataset.toml").read_text()
-                                       + extra, encoding="utf-8")
+    (root / "dataset.toml").write_text('\ufeffschema = 2\n'  # and a BOM, as Notepad writes
+                                       + (EXAMPLES / "dataset.toml").read_text() + extra,
+                                       encoding="utf-8")
     out = tmp_path / "cal.toml"
     assert main(["calibrate", str(root), "--out", str(out)]) == 0
     assert "[logger]: unknown section, ignored" in capsys.readouterr().err
-    before = tomllib.loads((root / "dataset.toml").read_text(encoding="utf-8"))
+    before = tomllib.loads((root / "dataset.toml").read_text(encoding="utf-8-sig"))
     after = tomllib.loads(out.read_text(encoding="utf-8"))
     for key in ("schema", "signal", "robot", "ros", "logger"):
         assert after[key] == before[key], key

@@ -75,3 +75,14 @@ def test_calibration_spread_of_the_stem_end_is_a_fused_prior():
                                           r"expected a number from 0 to 0.1 m"):
         config_from_mapping({"model": model, "calibration": {"fruit_offset_sigma_m": 0.5}},
                             source="d.toml")
+
+
+def test_a_byte_order_mark_is_no_error(tmp_path):
+    """Windows editors start UTF-8 files with a BOM; tomllib alone calls it an invalid
+    statement at line 1."""
+    from dataclasses import replace
+
+    bom, plain = tmp_path / "bom.toml", tmp_path / "plain.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + DATASET_TOML.encode("utf-8"))
+    plain.write_text(DATASET_TOML, encoding="utf-8")
+    assert replace(read_config(bom), path=None) == replace(read_config(plain), path=None)

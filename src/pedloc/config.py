@@ -362,7 +362,7 @@ def read_config(path: str | Path) -> Config:
             raise ConfigError(f"{path}: is a directory, expected dataset.toml")
         if path.exists() and not path.is_file():  # a FIFO or a device would block or never end
             raise ConfigError(f"{path}: not a regular file, expected dataset.toml")
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")  # a BOM (Windows editors) is no error
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
     except IsADirectoryError:

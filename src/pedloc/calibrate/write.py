@@ -69,7 +69,7 @@ def _original(config: Config) -> dict[str, Any]:
     if config.path is None:
         return {}
     try:
-        return tomllib.loads(Path(config.path).read_text(encoding="utf-8"))
+        return tomllib.loads(Path(config.path).read_text(encoding="utf-8-sig"))
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
         return {}
 
