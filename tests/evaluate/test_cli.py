@@ -105,3 +105,25 @@ def test_stream_figure_is_part_of_the_output_so_a_rerun_replaces_it(
     manifest = json.loads((out / ".pedloc-manifest.json").read_text())
     assert "stream_stop.png" in manifest["files"]
     assert "stream_stop.png" in json.loads((out / "summary.json").read_text())["figures"]
+
+
+def test_an_output_never_replaces_a_simulated_dataset(capsys, good_dataset, tmp_path):
+    """A dataset pedloc simulated is pedloc's own output by its manifest, and
+    `evaluate --out` (or replay's) replaced it, the dataset gone; only `simulate
+    --overwrite` may."""
+    from pedloc.simulate import simulate_dataset
+
+    sim = tmp_path / "sim"
+    simulate_dataset(sim, n_success=1, n_failed=0, seed=0, progress=False)
+    before = sorted(p.relative_to(sim) for p in sim.rglob("*"))
+    assert main(["evaluate", str(good_dataset), "--out", str(sim), "--no-figures"]) == 2
+    assert capsys.readouterr().err == (f"pedloc: error: --out {sim}: is a dataset (pedloc "
+                                       "simulate wrote it); refusing to replace it: choose "
+                                       "another --out\n")
+    pick = next((good_dataset / "picks").iterdir())
+    assert main(["replay", str(pick), "--config", str(good_dataset / "dataset.toml"),
+                 "--out", str(sim)]) == 2
+    assert "is a dataset" in capsys.readouterr().err
+    assert sorted(p.relative_to(sim) for p in sim.rglob("*")) == before
+    assert main(["simulate", "--out", str(sim), "--overwrite", "--success", "1", "--failed",
+                 "0", "--seed", "1", "--no-progress"]) == 0

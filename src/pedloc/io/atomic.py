@@ -222,7 +222,7 @@ def _check_writable(out: Path, option: str) -> None:
 
 
 def check_output_folder(out_dir: str | Path, *, protect: Sequence[str | Path] = (),
-                        option: str = "--out") -> Path:
+                        option: str = "--out", replace_dataset: bool = False) -> Path:
     """Check that `out_dir` may be written: created, or replaced as pedloc's own output.
 
     `out_dir` may be missing (it is created, and its parents), an empty folder, or a
@@ -239,6 +239,10 @@ def check_output_folder(out_dir: str | Path, *, protect: Sequence[str | Path] = 
         Folders the output must neither replace nor be written into.
     option : str
         The option named in messages.
+    replace_dataset : bool
+        Whether a dataset pedloc wrote (``pedloc simulate``: its ``dataset.toml`` at the
+        top) may be replaced; only ``simulate --overwrite`` may, so that a slip of
+        ``evaluate --out`` or ``replay --out`` cannot delete a dataset.
 
     Returns
     -------
@@ -285,17 +289,21 @@ def check_output_folder(out_dir: str | Path, *, protect: Sequence[str | Path] = 
             if foreign is not None:
                 raise ConfigError(f"{where}: holds {foreign}, which pedloc did not write; "
                                   f"refusing to replace it")
+            if not replace_dataset and (out / "dataset.toml").is_file():
+                raise ConfigError(f"{where}: is a dataset (pedloc simulate wrote it); refusing "
+                                  f"to replace it: choose another {option}")
     _check_writable(out, option)
     return out
 
 
 @contextmanager
 def atomic_folder(out_dir: str | Path, *, protect: Sequence[str | Path] = (),
-                  option: str = "--out") -> Iterator[Path]:
+                  option: str = "--out", replace_dataset: bool = False) -> Iterator[Path]:
     """Write a folder atomically: yield a temporary sibling that replaces `out_dir` on exit.
 
     `out_dir` is checked first (:func:`check_output_folder`: it must be missing, empty
-    or pedloc's own output) and again just before the swap. Everything is written into
+    or pedloc's own output, a dataset only with `replace_dataset`) and again just before
+    the swap. Everything is written into
     a hidden sibling; when the ``with`` block ends normally a manifest of its files is
     added and it is renamed into place (an existing `out_dir` is swapped out only then,
     and restored if the swap fails). On any exception, ``KeyboardInterrupt`` and
@@ -312,7 +320,8 @@ def atomic_folder(out_dir: str | Path, *, protect: Sequence[str | Path] = (),
     ConfigError
         If `out_dir` may not be written or replaced.
     """
-    out = check_output_folder(out_dir, protect=protect, option=option)
+    out = check_output_folder(out_dir, protect=protect, option=option,
+                              replace_dataset=replace_dataset)
     parent = out.absolute().parent
     _state["defer"] += 1  # no signal between creating the sibling and owning it
     try:
@@ -325,7 +334,8 @@ def atomic_folder(out_dir: str | Path, *, protect: Sequence[str | Path] = (),
         yield tmp
         check_interrupted()
         write_manifest(tmp)
-        check_output_folder(out, protect=protect, option=option)
+        check_output_folder(out, protect=protect, option=option,
+                            replace_dataset=replace_dataset)
         _state["defer"] += 1  # the swap and the clean-up run to the end
         try:
             _swap(tmp, out, parent)

@@ -45,7 +45,7 @@ def check_target(out_dir: Path, *, overwrite: bool) -> None:
     if (out_dir.is_dir() and not out_dir.is_symlink() and any(out_dir.iterdir())
             and not overwrite):
         raise ConfigError(f"--out: {out_dir} already exists (use --overwrite to replace it)")
-    check_output_folder(out_dir)
+    check_output_folder(out_dir, replace_dataset=True)
 
 
 def _fmt(value: Any) -> str:
@@ -179,6 +179,6 @@ def write_dataset(result: SimResult, out_dir: str | Path, *, overwrite: bool = F
     """
     out = Path(out_dir)
     check_target(out, overwrite=overwrite)
-    with atomic_folder(out) as tmp:
+    with atomic_folder(out, replace_dataset=True) as tmp:
         _write_into(result, tmp, formats, pose_every)
     return out
