@@ -174,3 +174,13 @@ def test_json_ends_on_an_error_event_when_the_pick_cannot_be_read(
     assert records[0]["status"] == "unreadable"
     assert records[0]["message"].startswith(f"{bad}: row ")
     assert captured.err.startswith(f"pedloc: error: {bad}: row ")
+
+
+def test_a_stop_radius_with_the_papers_method_is_refused(
+        sim: pedloc.Dataset, capsys: pytest.CaptureFixture[str]) -> None:
+    """It gives no running estimate to stop on, so the option silently did nothing."""
+    path = sim.pick_path(sim.trials[0])
+    assert main(["replay", str(path), "--config", str(sim.root / "dataset.toml"), "--method",
+                 "paper", "--stop-radius-cm", "5"]) == 2
+    assert capsys.readouterr().err.startswith(
+        "pedloc: error: --stop-radius-cm: the paper's method gives no running estimate")

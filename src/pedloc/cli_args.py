@@ -10,10 +10,11 @@ import argparse
 import math
 
 from .config import Config
+from .errors import ConfigError
 from .solvers import DEFAULT_METHOD, METHODS
 
-__all__ = ["add_method_arg", "add_topic_args", "config_with_topics", "finite_float",
-           "positive_float"]
+__all__ = ["add_method_arg", "add_topic_args", "check_stop_radius", "config_with_topics",
+           "finite_float", "positive_float"]
 
 
 def add_method_arg(parser: argparse.ArgumentParser) -> None:
@@ -66,3 +67,21 @@ def positive_float(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return value
+
+
+def check_stop_radius(args: argparse.Namespace) -> None:
+    """Refuse ``--stop-radius-cm`` with a method that gives no running estimates to stop on.
+
+    The paper's method fits at the threshold only and rates no estimate with a 95 %
+    radius (:attr:`pedloc.StreamingLocalizer.rates_estimate`), so the option would do
+    nothing.
+
+    Raises
+    ------
+    ConfigError
+        Naming the option and the method.
+    """
+    if getattr(args, "stop_radius_cm", None) is not None and args.method == "paper":
+        raise ConfigError("--stop-radius-cm: the paper's method gives no running estimate "
+                          "with a 95 % radius to stop on (it fits at the threshold only); "
+                          "use --method fused")

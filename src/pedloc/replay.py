@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .cli_args import add_topic_args, config_with_topics, positive_float
+from .cli_args import add_topic_args, check_stop_radius, config_with_topics, positive_float
 from .config import Config, read_config
 from .errors import PedlocError
 from .frames import matrix_to_quat
@@ -285,6 +285,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``pedloc replay``; returns the exit code."""
+    check_stop_radius(args)
     path = Path(args.pick)
     try:
         config = config_with_topics(read_config(args.config), args)

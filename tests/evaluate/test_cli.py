@@ -127,3 +127,12 @@ def test_an_output_never_replaces_a_simulated_dataset(capsys, good_dataset, tmp_
     assert sorted(p.relative_to(sim) for p in sim.rglob("*")) == before
     assert main(["simulate", "--out", str(sim), "--overwrite", "--success", "1", "--failed",
                  "0", "--seed", "1", "--no-progress"]) == 0
+
+
+def test_stream_refuses_a_stop_radius_with_the_papers_method(capsys, good_dataset, tmp_path):
+    out = tmp_path / "r"
+    assert main(["evaluate", str(good_dataset), "--out", str(out), "--stream", "--method",
+                 "paper", "--stop-radius-cm", "5", "--no-figures"]) == 2
+    assert "--stop-radius-cm: the paper's method gives no running estimate" in (
+        capsys.readouterr().err)
+    assert not out.exists()

@@ -7,7 +7,13 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from ..cli_args import add_method_arg, add_topic_args, config_with_topics, positive_float
+from ..cli_args import (
+    add_method_arg,
+    add_topic_args,
+    check_stop_radius,
+    config_with_topics,
+    positive_float,
+)
 from ..config import read_config
 from ..errors import ConfigError, DataError
 from ..io import read_dataset
@@ -65,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(Path(args.out), protect=(dataset.root,))
     if args.stream and args.cv is not None:
         raise ConfigError("--cv: cannot be combined with --stream")
+    check_stop_radius(args)
     if args.stream:
         from .stream import evaluate_stream, stream_figure
 
