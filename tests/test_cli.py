@@ -245,3 +245,22 @@ def test_a_pull_start_that_is_not_finite_is_a_usage_error(capsys, tiny_dataset, 
     assert exc.value.code == 2
     assert (f"argument --pull-start: expected a finite number, got '{value}'"
             in capsys.readouterr().err)
+
+
+def test_fit_with_a_config_elsewhere_takes_the_picks_row_from_its_dataset(
+        capsys, tmp_path, tiny_dataset):
+    """`fit --config calibrated.toml` (a config written outside the dataset) used no row
+    of the dataset's trials.csv, so it disagreed with `evaluate --config` on every pick
+    whose row gives pull_start, stiffness or rest_length."""
+    csv = tiny_dataset / "trials.csv"
+    lines = csv.read_text().splitlines()
+    csv.write_text("\n".join([lines[0] + ",pull_start", lines[1] + ",0.3",
+                              *(line + "," for line in lines[2:])]) + "\n")
+    elsewhere = tmp_path / "elsewhere" / "calibrated.toml"
+    elsewhere.parent.mkdir()
+    elsewhere.write_text((tiny_dataset / "dataset.toml").read_text())
+    pick = tiny_dataset / lines[1].split(",")[1]
+    _, rec = _fit_json(capsys, pick, elsewhere, "--method", "paper")
+    _, beside = _fit_json(capsys, pick, tiny_dataset / "dataset.toml", "--method", "paper")
+    assert rec["window"]["pull_start_given"] is True
+    assert rec["x"] == beside["x"]

@@ -43,24 +43,40 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
 
 
 def _trial_for(pick_path: Path, config_path: Path) -> Trial | None:
-    """The row of ``trials.csv`` beside the config that names this pick, if any."""
-    trials_path = config_path.parent / "trials.csv"
-    if not trials_path.exists():
+    """The row of ``trials.csv`` that names this pick, if any: in the ``trials.csv``
+    beside the config, else in that of the nearest folder above the pick that has one
+    (its dataset, when the config is a calibrated copy written elsewhere)."""
+    try:
+        target = pick_path.resolve()
+        config_dir = config_path.parent.resolve()
+    except (RuntimeError, OSError):  # a symlink loop: the reader says so in one line
         return None
+    if (config_dir / "trials.csv").is_file():
+        found = _row_naming(config_dir, target)
+        if found is not None:
+            return found
+    for folder in target.parents:
+        if folder != config_dir and (folder / "trials.csv").is_file():
+            return _row_naming(folder, target)
+    return None
+
+
+def _row_naming(root: Path, target: Path) -> Trial | None:
+    """The valid row of ``root/trials.csv`` whose file is `target` (a bad one is warned of)."""
     try:  # not strict: a bad row elsewhere must not hide this pick's row
-        trials = read_trials(trials_path, strict=False)
+        trials = read_trials(root / "trials.csv", strict=False)
     except PedlocError:
         return None
     try:
-        target = pick_path.resolve()
         for trial in trials:
-            if (config_path.parent / trial.file).resolve() == target:
+            if (root / trial.file).resolve() == target:
                 if trial.problem is None:
                     return trial
                 warnings.warn(f"{trial.problem}: the row's pull_start, stiffness and "
-                              f"rest_length are not used", stacklevel=2)
+                              f"rest_length are not used", stacklevel=3)
     except (RuntimeError, OSError):  # a symlink loop: the reader says so in one line
         return None
+    return None
     return None
 
 
