@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import shutil
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -551,6 +552,20 @@ def test_cv_needs_two_folds(known_errors: Path, tmp_path: Path,
     assert "--cv: expected a number of folds of at least 2, found 1" in capsys.readouterr().err
 
 
+def test_cv_refuses_folds_that_would_hold_out_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Folds are dealt per outcome: with 6 successes and 3 failures a 7th fold would be
+    empty (calibrated on everything, scoring nothing, yet counted in the curve)."""
+    from .conftest import EXAMPLES
+
+    out = tmp_path / "o"
+    assert main(["evaluate", str(EXAMPLES), "--cv", "7", "--out", str(out), "--no-figures",
+                 "--no-progress"]) == 2
+    assert ("--cv 7: more folds than the trials of any one outcome (3 failed, 6 success); "
+            "some folds would hold out nothing") in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_the_rest_block_is_measured_from_the_calibrated_centre() -> None:
     # the calibration's rest residual |r_O - R0 Δa| - l (r_a0 the origin) in place of the
     # fused |r_O| - l: the terms it adds against the residual's finite differences
@@ -624,3 +639,89 @@ def test_the_rest_block_is_measured_from_the_calibrated_centre() -> None:
     np.testing.assert_allclose(grad[:, R_O], [[0.0, 0.0, -0.01]] * m, atol=1e-15)
     np.testing.assert_allclose(grad[:, REST_LENGTH], 0.01, atol=1e-15)
     np.testing.assert_allclose(g_t, 0.0, atol=1e-15)
+
+
+def test_calibrate_says_why_each_row_was_left_out(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """A probe that is NaN is a bad row (as `evaluate` reports it), not a missing probe;
+    and the reasons are printed even when too few picks are left to calibrate on."""
+    from .conftest import EXAMPLES
+
+    root = tmp_path / "ds"
+    root.mkdir()
+    (root / "dataset.toml").write_text((EXAMPLES / "dataset.toml").read_text())
+    (root / "picks").mkdir()
+    with (EXAMPLES / "trials.csv").open(newline="") as fh:
+        csv_rows = [r for r in csv.DictReader(fh) if r["file"].endswith(".csv")][:2]
+    for row in csv_rows:
+        (root / row["file"]).write_bytes((EXAMPLES / row["file"]).read_bytes())
+    csv_rows[0]["probe_x"] = "nan"
+    csv_rows[1]["probe_x"] = csv_rows[1]["probe_y"] = csv_rows[1]["probe_z"] = ""
+    with (root / "trials.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(csv_rows[0]))
+        writer.writeheader()
+        writer.writerows(csv_rows)
+    out = tmp_path / "cal.toml"
+    assert main(["calibrate", str(root), "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    first, second = csv_rows[0]["trial"], csv_rows[1]["trial"]
+    assert (f"skipped {first}: invalid_trial: {root / 'trials.csv'}: row 2: column probe_x: "
+            "expected a finite number, found 'nan'") in captured.out
+    assert f"skipped {second}: no probe" in captured.out
+    assert "0 probed pick(s) could be windowed, need at least 3" in captured.err
+    assert not out.exists()
+
+
+def test_calibrate_keeps_what_other_software_wrote_into_dataset_toml(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Keys and sections pedloc ignores (with a warning) are copied into the calibrated
+    file as they were, whatever their TOML type: a date, a sub-table, a quoted key."""
+    from .conftest import EXAMPLES
+
+    root = tmp_path / "ds"
+    root.mkdir()
+    (root / "trials.csv").write_bytes((EXAMPLES / "trials.csv").read_bytes())
+    shutil.copytree(EXAMPLES / "picks", root / "picks")
+    extra = ('recorded = 2024-05-01T10:00:00Z\nnote = "row 3 \\u007f \U0001f600"\n'
+             '[ros.rig]\narm = {id = 7, tags = ["a", "b"]}\n'
+             '[logger]\n"a.b" = 1.5\nstart = 07:32:00\n')
+    (root / "dataset.toml").write_text('\ufeffschema = 2\n'  # and a BOM, as Notepad writes
+                                       + (EXAMPLES / "dataset.toml").read_text() + extra,
+                                       encoding="utf-8")
+    out = tmp_path / "cal.toml"
+    assert main(["calibrate", str(root), "--out", str(out)]) == 0
+    assert "[logger]: unknown section, ignored" in capsys.readouterr().err
+    before = tomllib.loads((root / "dataset.toml").read_text(encoding="utf-8-sig"))
+    after = tomllib.loads(out.read_text(encoding="utf-8"))
+    for key in ("schema", "signal", "robot", "ros", "logger"):
+        assert after[key] == before[key], key
+
+
+def test_calibrate_refuses_an_out_it_cannot_write_before_calibrating(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An --out under a file is one line, before any pick is read (it was a traceback of
+    the clean-up's own NotADirectoryError, after the calibration)."""
+    import pedloc.calibrate.cli as calibrate_cli
+
+    from .conftest import EXAMPLES
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("calibrated although --out cannot be written")
+
+    monkeypatch.setattr(calibrate_cli, "probed_picks", never)
+    (tmp_path / "notes.txt").write_text("keep")
+    out = tmp_path / "notes.txt" / "cal.toml"
+    assert main(["calibrate", str(EXAMPLES), "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (f"pedloc: error: --out: cannot write {out}: "
+                                       f"{tmp_path / 'notes.txt'} is not a folder\n")
+    assert (tmp_path / "notes.txt").read_text() == "keep"
+
+
+def test_a_failed_write_leaves_no_temporary_file(tmp_path: Path) -> None:
+    from pedloc.calibrate.write import write_calibrated
+
+    (tmp_path / "notes.txt").write_text("keep")
+    with pytest.raises(ConfigError, match=r"^--out: cannot write .*cal\.toml: .* is not a folder$"):
+        write_calibrated("x = 1\n", tmp_path / "notes.txt" / "cal.toml")
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]

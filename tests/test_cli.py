@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -147,3 +148,119 @@ def test_fit_takes_the_rows_overrides_and_the_flags_over_them(capsys, tiny_datas
     evaluated = evaluate_dataset(ds, method="paper", progress=False).results[0].estimate
     assert evaluated is not None
     np.testing.assert_allclose(evaluated.position_w, row.position_w, atol=1e-9)
+
+
+class _ClosedPipe:
+    """A stdout whose reader went away after the first line (``pedloc ... | head -1``)."""
+
+    def __init__(self) -> None:
+        self.lines = 0
+
+    def write(self, text: str) -> int:
+        if self.lines >= 1:
+            raise BrokenPipeError(32, "Broken pipe")
+        self.lines += text.count("\n")
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_a_closed_pipe_ends_the_command_quietly(capsys, monkeypatch):
+    """`pedloc replay --json | head -1`: exit 141 as a SIGPIPE'd tool does, no traceback."""
+    monkeypatch.setattr(sys, "stdout", _ClosedPipe())
+    code = main(["replay", str(EXAMPLES / "picks" / "pick_003.csv"), "--config",
+                 str(EXAMPLES / "dataset.toml"), "--json"])
+    assert code == 141
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(("change", "flags", "match"), [
+    ("tension_threshold = 5.0", (), r"\[signal\] tension_threshold: expected a number"),
+    ("stiffness = 632.0", (), r"\[model\] stiffness: missing \(required\)"),
+    (None, ("--stiffness", "-5"), r"--stiffness: expected a number"),
+])
+def test_fit_json_prints_one_object_for_a_bad_config(capsys, tmp_path, tiny_dataset,
+                                                     change, flags, match):
+    """A script reading `fit --json` gets its object, with the status, for a bad
+    dataset.toml or option too (exit 2, the one-line error on stderr)."""
+    text = (tiny_dataset / "dataset.toml").read_text()
+    if change is not None:
+        assert change in text
+        text = text.replace(change, 'tension_threshold = "5"' if "tension" in change else "")
+    (tmp_path / "bad.toml").write_text(text)
+    code = main(["fit", str(tiny_dataset / "picks" / "p0.csv"), "--config",
+                 str(tmp_path / "bad.toml"), "--json", *flags])
+    captured = capsys.readouterr()
+    assert code == 2
+    rec = json.loads(captured.out)
+    assert rec.keys() >= SPEC_KEYS
+    assert rec["status"] == "bad_config"
+    assert rec["x"] is None
+    assert re.search(match, rec["message"])
+    assert captured.err.count("\n") == 1
+    assert re.search(match, captured.err)
+
+
+def test_fit_takes_its_row_even_when_another_row_of_trials_csv_is_bad(capsys, tiny_dataset):
+    """A NaN probe on another row made `fit` drop this pick's pull_start silently (the
+    strict read of trials.csv failed as a whole), so fit and evaluate disagreed."""
+    csv = tiny_dataset / "trials.csv"
+    lines = csv.read_text().splitlines()
+    first = lines[1].split(",")
+    first[3] = "nan"
+    csv.write_text("\n".join([lines[0] + ",pull_start", ",".join(first) + ",",
+                              lines[2] + ",0.3", *(line + "," for line in lines[3:])]) + "\n")
+    pick = tiny_dataset / lines[2].split(",")[1]
+    _, rec = _fit_json(capsys, pick, tiny_dataset / "dataset.toml", "--method", "paper")
+    assert rec["window"]["pull_start_given"] is True
+    assert rec["window"]["start_s"] == pytest.approx(0.3, abs=0.01)
+
+
+def test_fit_says_when_its_own_row_of_trials_csv_is_bad(capsys, tiny_dataset):
+    csv = tiny_dataset / "trials.csv"
+    lines = csv.read_text().splitlines()
+    first = lines[1].split(",")
+    first[3] = "nan"
+    csv.write_text("\n".join([lines[0] + ",pull_start", ",".join(first) + ",0.3",
+                              *(line + "," for line in lines[2:])]) + "\n")
+    code = main(["fit", str(tiny_dataset / first[1]), "--config",
+                 str(tiny_dataset / "dataset.toml"), "--json", "--method", "paper"])
+    captured = capsys.readouterr()
+    assert code == 0
+    assert json.loads(captured.out)["window"]["pull_start_given"] is False
+    assert captured.err == (f"pedloc: warning: {csv}: row 2: column probe_x: expected a finite "
+                            "number, found 'nan': the row's pull_start, stiffness and "
+                            "rest_length are not used\n")
+
+
+@pytest.mark.parametrize("command", ["fit", "inspect"])
+@pytest.mark.parametrize("value", ["nan", "inf"])
+def test_a_pull_start_that_is_not_finite_is_a_usage_error(capsys, tiny_dataset, command, value):
+    """It was taken to the window and came back as the pick's `no_still_segment`."""
+    with pytest.raises(SystemExit) as exc:
+        main([command, str(tiny_dataset / "picks" / "p0.csv"), "--config",
+              str(tiny_dataset / "dataset.toml"), "--pull-start", value,
+              *(["--no-figure"] if command == "inspect" else [])])
+    assert exc.value.code == 2
+    assert (f"argument --pull-start: expected a finite number, got '{value}'"
+            in capsys.readouterr().err)
+
+
+def test_fit_with_a_config_elsewhere_takes_the_picks_row_from_its_dataset(
+        capsys, tmp_path, tiny_dataset):
+    """`fit --config calibrated.toml` (a config written outside the dataset) used no row
+    of the dataset's trials.csv, so it disagreed with `evaluate --config` on every pick
+    whose row gives pull_start, stiffness or rest_length."""
+    csv = tiny_dataset / "trials.csv"
+    lines = csv.read_text().splitlines()
+    csv.write_text("\n".join([lines[0] + ",pull_start", lines[1] + ",0.3",
+                              *(line + "," for line in lines[2:])]) + "\n")
+    elsewhere = tmp_path / "elsewhere" / "calibrated.toml"
+    elsewhere.parent.mkdir()
+    elsewhere.write_text((tiny_dataset / "dataset.toml").read_text())
+    pick = tiny_dataset / lines[1].split(",")[1]
+    _, rec = _fit_json(capsys, pick, elsewhere, "--method", "paper")
+    _, beside = _fit_json(capsys, pick, tiny_dataset / "dataset.toml", "--method", "paper")
+    assert rec["window"]["pull_start_given"] is True
+    assert rec["x"] == beside["x"]

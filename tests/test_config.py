@@ -51,6 +51,12 @@ def test_bad_config_one_line(tmp_path, replace, match):
     assert "\n" not in str(info.value)
 
 
+def test_the_robot_model_is_its_name_whatever_the_case_and_spaces(tmp_path):
+    path = tmp_path / "dataset.toml"
+    path.write_text(DATASET_TOML.replace('model = "ur5e"', 'model = " UR10e "'))
+    assert read_config(path).robot.model == "ur10e"
+
+
 def test_missing_config(tmp_path):
     with pytest.raises(ConfigError, match="no such file"):
         read_config(tmp_path / "dataset.toml")

@@ -129,5 +129,58 @@ def test_an_existing_output_is_refused(sim: pedloc.Dataset, tmp_path: Path,
     path = sim.pick_path(sim.trials[0])
     assert main(["replay", str(path), "--config", str(sim.root / "dataset.toml"),
                  "--out", str(out)]) == 2
-    assert "exists and is not an empty folder; refusing to replace it" in capsys.readouterr().err
+    assert ("is not empty and is not a pedloc output (first: mine.txt); refusing to replace it"
+            in capsys.readouterr().err)
     assert [p.name for p in out.iterdir()] == ["mine.txt"]
+
+
+def test_replay_out_replaces_its_own_bag_and_nothing_else(
+        sim: pedloc.Dataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Run twice, the second replay replaces the first's bag (as evaluate --out does); a
+    file, the recording replayed or a folder inside it is refused with one line and left
+    as it was."""
+    path = sim.pick_path(sim.trials[1])
+    config = str(sim.root / "dataset.toml")
+    out = tmp_path / "viz"
+    assert main(["replay", str(path), "--config", config, "--out", str(out)]) == 0
+    assert main(["replay", str(path), "--config", config, "--out", str(out)]) == 0
+    assert pedloc.read_pick(out, sim.config).n_samples == pedloc.read_pick(path, sim.config).n_samples
+    capsys.readouterr()
+    (tmp_path / "notes.txt").write_text("keep me")
+    assert main(["replay", str(path), "--config", config, "--out",
+                 str(tmp_path / "notes.txt")]) == 2
+    assert "exists and is not a folder; refusing to replace it" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "keep me"
+    assert main(["replay", str(out), "--config", config, "--out", str(out)]) == 2
+    assert "which it contains" in capsys.readouterr().err
+    assert main(["replay", str(out), "--config", config, "--out", str(out / "inner")]) == 2
+    assert "lies inside" in capsys.readouterr().err
+    assert not (out / "inner").exists()
+    assert list(out.glob("*.mcap"))
+
+
+def test_json_ends_on_an_error_event_when_the_pick_cannot_be_read(
+        sim: pedloc.Dataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A consumer of `replay --json` learns why there is no timeline from the stream
+    itself, as it does for a pick whose threshold is never reached."""
+    bad = tmp_path / "cut.csv"
+    bad.write_text(sim.pick_path(sim.trials[0]).read_text()[:3000])
+    assert main(["replay", str(bad), "--config", str(sim.root / "dataset.toml"),
+                 "--json"]) == 1
+    captured = capsys.readouterr()
+    records = [_strict(line) for line in captured.out.splitlines()]
+    assert len(records) == 1
+    assert records[0]["event"] == "error"
+    assert records[0]["status"] == "unreadable"
+    assert records[0]["message"].startswith(f"{bad}: row ")
+    assert captured.err.startswith(f"pedloc: error: {bad}: row ")
+
+
+def test_a_stop_radius_with_the_papers_method_is_refused(
+        sim: pedloc.Dataset, capsys: pytest.CaptureFixture[str]) -> None:
+    """It gives no running estimate to stop on, so the option silently did nothing."""
+    path = sim.pick_path(sim.trials[0])
+    assert main(["replay", str(path), "--config", str(sim.root / "dataset.toml"), "--method",
+                 "paper", "--stop-radius-cm", "5"]) == 2
+    assert capsys.readouterr().err.startswith(
+        "pedloc: error: --stop-radius-cm: the paper's method gives no running estimate")

@@ -1,7 +1,8 @@
 """The ``pedloc`` command: a function that returns an exit code, one line per problem.
 
 Exit codes: 0 success; 1 a pick or dataset could not be localised or read; 2 bad usage
-or configuration.
+or configuration; 130 / 143 interrupted (SIGINT / SIGTERM); 141 the reader of the output
+went away (``pedloc replay --json | head -1``), as for a process that SIGPIPE ends.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import argparse
 import codecs
 import contextlib
 import json
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -19,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
-from .cli_args import add_method_arg, add_topic_args, config_with_topics
+from .cli_args import add_method_arg, add_topic_args, config_with_topics, finite_float
 from .config import Config, read_config
 from .errors import ConfigError, PedlocError
 from .io import Trial, read_trials
@@ -41,21 +43,40 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
 
 
 def _trial_for(pick_path: Path, config_path: Path) -> Trial | None:
-    """The row of ``trials.csv`` beside the config that names this pick, if any."""
-    trials_path = config_path.parent / "trials.csv"
-    if not trials_path.exists():
-        return None
+    """The row of ``trials.csv`` that names this pick, if any: in the ``trials.csv``
+    beside the config, else in that of the nearest folder above the pick that has one
+    (its dataset, when the config is a calibrated copy written elsewhere)."""
     try:
-        trials = read_trials(trials_path)
+        target = pick_path.resolve()
+        config_dir = config_path.parent.resolve()
+    except (RuntimeError, OSError):  # a symlink loop: the reader says so in one line
+        return None
+    if (config_dir / "trials.csv").is_file():
+        found = _row_naming(config_dir, target)
+        if found is not None:
+            return found
+    for folder in target.parents:
+        if folder != config_dir and (folder / "trials.csv").is_file():
+            return _row_naming(folder, target)
+    return None
+
+
+def _row_naming(root: Path, target: Path) -> Trial | None:
+    """The valid row of ``root/trials.csv`` whose file is `target` (a bad one is warned of)."""
+    try:  # not strict: a bad row elsewhere must not hide this pick's row
+        trials = read_trials(root / "trials.csv", strict=False)
     except PedlocError:
         return None
     try:
-        target = pick_path.resolve()
         for trial in trials:
-            if (config_path.parent / trial.file).resolve() == target:
-                return trial
+            if (root / trial.file).resolve() == target:
+                if trial.problem is None:
+                    return trial
+                warnings.warn(f"{trial.problem}: the row's pull_start, stiffness and "
+                              f"rest_length are not used", stacklevel=3)
     except (RuntimeError, OSError):  # a symlink loop: the reader says so in one line
         return None
+    return None
     return None
 
 
@@ -135,14 +156,26 @@ def _with_provenance(record: dict[str, Any], method: str, config: Config,
                                                config=replace(config, model=model))}
 
 
+def _failure_record(exc: PedlocError) -> dict[str, Any]:
+    """What ``fit --json`` prints for a pick that has no estimate: the status and why."""
+    return {"status": exc.status, "message": str(exc), "x": None, "y": None, "z": None,
+            "final_mse": None, "runtime_s": None, "n_samples": None, "iterations": None,
+            "converged": None}
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     from .api import localize, trial_overrides
 
-    config = config_with_topics(read_config(args.config), args)
+    try:
+        config = config_with_topics(read_config(args.config), args)
+        for flag, name in (("--stiffness", "stiffness"), ("--rest-length", "rest_length")):
+            if getattr(args, name) is not None:
+                check_in_range(flag, name, getattr(args, name))
+    except ConfigError as exc:  # --json still prints its one object (no config to hash)
+        if args.json:
+            print(json.dumps({**_failure_record(exc), "provenance": None}, allow_nan=False))
+        raise
     pick_path = Path(args.pick)
-    for flag, name in (("--stiffness", "stiffness"), ("--rest-length", "rest_length")):
-        if getattr(args, name) is not None:
-            check_in_range(flag, name, getattr(args, name))
     # the command line over the pick's row of trials.csv (if any) over dataset.toml
     overrides = trial_overrides(_trial_for(pick_path, Path(args.config)))
     for name, value in (("pull_start_s", args.pull_start), ("stiffness", args.stiffness),
@@ -154,11 +187,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
         est = localize(pick_path, config, method=args.method, **overrides)
     except PedlocError as exc:
         if args.json:
-            print(json.dumps(_with_provenance(
-                {"status": exc.status, "message": str(exc), "x": None, "y": None,
-                 "z": None, "final_mse": None, "runtime_s": None,
-                 "n_samples": None, "iterations": None, "converged": None},
-                args.method, config, stiffness, rest_length), allow_nan=False))
+            print(json.dumps(_with_provenance(_failure_record(exc), args.method, config,
+                                              stiffness, rest_length), allow_nan=False))
         _error(str(exc))
         return 2 if isinstance(exc, ConfigError) else 1
     if args.json:
@@ -200,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the dataset.toml that describes the pick")
     add_method_arg(fit)
     fit.add_argument("--json", action="store_true", help="print one JSON object")
-    fit.add_argument("--pull-start", type=float, metavar="S",
+    fit.add_argument("--pull-start", type=finite_float, metavar="S",
                      help="when the pull began (s, the pick's time base)")
     fit.add_argument("--stiffness", type=float, metavar="N_PER_M", help="override k")
     fit.add_argument("--rest-length", type=float, metavar="M", help="override l")
@@ -213,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("pick", metavar="PICK", help="a pick: CSV, ROS 2 bag folder or ROS 1 .bag")
     ins.add_argument("--config", required=True, metavar="DATASET_TOML",
                      help="the dataset.toml that describes the pick")
-    ins.add_argument("--pull-start", type=float, metavar="S",
+    ins.add_argument("--pull-start", type=finite_float, metavar="S",
                      help="when the pull began (s, the pick's time base)")
     ins.add_argument("--figure", metavar="PNG",
                      help="where to write the figure: a file (.png, .pdf, .svg, ...) or a "
@@ -282,6 +312,15 @@ def _degrade_gracefully() -> None:
                 reconfigure(errors="pedloc-ascii")
 
 
+def _stdout_to_devnull() -> None:
+    """Point stdout at the null device, so that the flush at exit cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real descriptor (a test's capture)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``pedloc`` command; returns the exit code."""
     _degrade_gracefully()
@@ -293,7 +332,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         with handle_interrupts():
-            return int(args.func(args))
+            code = int(args.func(args))
+            sys.stdout.flush()  # a closed pipe shows here, not in the flush at exit
+            return code
+    except BrokenPipeError:  # `pedloc ... | head`: the reader had enough; no traceback
+        _stdout_to_devnull()
+        return 141
     except ConfigError as exc:
         _error(str(exc))
         return 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -45,6 +46,9 @@ def test_topic_overrides_are_accepted(good_dataset, tmp_path):
     (lambda root: (root / "dataset.toml").write_text("[model\n"), 2, "dataset.toml"),
     (lambda root: (root / "trials.csv").write_text("trial,file\nx,y\n"), 1,
      "missing columns outcome"),
+    (lambda root: (root / "trials.csv").write_text(
+        "trial,file,outcome,probe_x,probe_y,probe_z\n"), 1,
+     "trials.csv: no trials (a header and no rows)"),
 ])
 def test_unusable_dataset_exits_non_zero_with_one_line(capsys, good_dataset, tmp_path,
                                                        break_it, code, message):
@@ -76,3 +80,59 @@ def test_unknown_method_is_a_usage_error(capsys, good_dataset, tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["evaluate", str(good_dataset), "--out", str(tmp_path / "r"), "--method", "nope"])
     assert exc.value.code == 2
+
+
+def test_stream_figure_is_part_of_the_output_so_a_rerun_replaces_it(
+        capsys, good_dataset, tmp_path, monkeypatch):
+    """`--stream` drew stream_stop.png into DIR after its manifest was written, so the
+    next `evaluate --out DIR` refused DIR as holding a file pedloc did not write."""
+    import pedloc.evaluate.stream as stream
+
+    drawn = []
+
+    def quick_figure(dataset, path, *, method):  # the real one sweeps R and the threshold
+        drawn.append(path)
+        Path(path).write_bytes(b"\x89PNG stand-in")
+        return Path(path)
+
+    monkeypatch.setattr(stream, "stream_figure", quick_figure)
+    out = tmp_path / "results"
+    for _ in range(2):
+        assert main(["evaluate", str(good_dataset), "--out", str(out), "--stream",
+                     "--method", "paper", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert len(drawn) == 2
+    manifest = json.loads((out / ".pedloc-manifest.json").read_text())
+    assert "stream_stop.png" in manifest["files"]
+    assert "stream_stop.png" in json.loads((out / "summary.json").read_text())["figures"]
+
+
+def test_an_output_never_replaces_a_simulated_dataset(capsys, good_dataset, tmp_path):
+    """A dataset pedloc simulated is pedloc's own output by its manifest, and
+    `evaluate --out` (or replay's) replaced it, the dataset gone; only `simulate
+    --overwrite` may."""
+    from pedloc.simulate import simulate_dataset
+
+    sim = tmp_path / "sim"
+    simulate_dataset(sim, n_success=1, n_failed=0, seed=0, progress=False)
+    before = sorted(p.relative_to(sim) for p in sim.rglob("*"))
+    assert main(["evaluate", str(good_dataset), "--out", str(sim), "--no-figures"]) == 2
+    assert capsys.readouterr().err == (f"pedloc: error: --out {sim}: is a dataset (pedloc "
+                                       "simulate wrote it); refusing to replace it: choose "
+                                       "another --out\n")
+    pick = next((good_dataset / "picks").iterdir())
+    assert main(["replay", str(pick), "--config", str(good_dataset / "dataset.toml"),
+                 "--out", str(sim)]) == 2
+    assert "is a dataset" in capsys.readouterr().err
+    assert sorted(p.relative_to(sim) for p in sim.rglob("*")) == before
+    assert main(["simulate", "--out", str(sim), "--overwrite", "--success", "1", "--failed",
+                 "0", "--seed", "1", "--no-progress"]) == 0
+
+
+def test_stream_refuses_a_stop_radius_with_the_papers_method(capsys, good_dataset, tmp_path):
+    out = tmp_path / "r"
+    assert main(["evaluate", str(good_dataset), "--out", str(out), "--stream", "--method",
+                 "paper", "--stop-radius-cm", "5", "--no-figures"]) == 2
+    assert "--stop-radius-cm: the paper's method gives no running estimate" in (
+        capsys.readouterr().err)
+    assert not out.exists()

@@ -10,9 +10,12 @@ replaced.
 
 from __future__ import annotations
 
+import contextlib
+import datetime as dt
 import json
 import math
 import os
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -30,15 +33,30 @@ __all__ = ["MARKER", "calibrated_toml", "moved_table", "write_calibrated"]
 MARKER = "# written by pedloc calibrate"
 
 
+def _key(k: str) -> str:
+    """A TOML key: bare when it can be, else quoted."""
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _string(k)
+
+
+def _string(v: str) -> str:
+    # JSON's escapes are TOML's; TOML also wants DEL escaped, and no surrogate pairs
+    return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def _value(v: Any) -> str:
+    """`v`, any value :mod:`tomllib` reads, as TOML (a table inline)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int | float):
         return repr(float(v)) if isinstance(v, float) else str(v)
     if isinstance(v, str):
-        return json.dumps(v)
+        return _string(v)
+    if isinstance(v, dt.date | dt.time):  # datetime is a date
+        return v.isoformat()
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_key(str(k))} = {_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {v!r} to TOML")  # pragma: no cover
 
 
@@ -46,25 +64,28 @@ def _num(x: float, digits: int = 6) -> float:
     return float(f"{x:.{digits}g}")
 
 
-def _original_tables(config: Config) -> dict[str, dict[str, Any]]:
-    """The sections of the file `config` was read from, as written there."""
+def _original(config: Config) -> dict[str, Any]:
+    """The file `config` was read from, as written there (parsed)."""
     if config.path is None:
         return {}
     try:
-        data = tomllib.loads(Path(config.path).read_text(encoding="utf-8"))
+        return tomllib.loads(Path(config.path).read_text(encoding="utf-8-sig"))
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
         return {}
-    return {k: dict(v) for k, v in data.items() if isinstance(v, dict)}
 
 
 def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
     """The text of the calibrated ``dataset.toml``."""
-    tables = _original_tables(config)
+    original = _original(config)
+    tables = {k: dict(v) for k, v in original.items() if isinstance(v, dict)}
     mm = 1000.0
     old_fruit = [float(v) for v in config.model.fruit_in_sensor]
     lines = [f"{MARKER} {__version__} from {source}: {len(cal.picks)} probed pick(s)",
              "# Calibrated values carry their standard error (se) and former value in a comment.",
-             "", "[model]",
+             ""]
+    # keys and sections pedloc does not read are kept, as other software may read them
+    top = [f"{_key(k)} = {_value(v)}" for k, v in original.items() if k not in tables]
+    lines += [*top, *([""] if top else []), "[model]",
              f"stiffness = {_num(cal.stiffness)}  # N/m; se {cal.stiffness_se:.3g}; was "
              f"{config.model.stiffness:g}",
              f"rest_length = {_num(cal.rest_length)}  # m; se {cal.rest_length_se * mm:.3g} mm; "
@@ -74,11 +95,12 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
              f"{_value(old_fruit)}"]
     for key, value in tables.get("model", {}).items():
         if key not in ("stiffness", "rest_length", "fruit_in_sensor"):
-            lines.append(f"{key} = {_value(value)}")
-    for section in ("signal", "robot", "ros"):
+            lines.append(f"{_key(key)} = {_value(value)}")
+    known = ("model", "signal", "robot", "ros", "calibration")
+    for section in ("signal", "robot", "ros", *(t for t in tables if t not in known)):
         if section in tables:
-            lines += ["", f"[{section}]"]
-            lines += [f"{k} = {_value(v)}" for k, v in tables[section].items()]
+            lines += ["", f"[{_key(section)}]"]
+            lines += [f"{_key(k)} = {_value(v)}" for k, v in tables[section].items()]
     c = cal.wrench_correction
     se = cal.wrench_correction_se
     lines += ["", "[calibration]",
@@ -158,6 +180,13 @@ def check_calibrated_target(out: Path, *, protect: tuple[Path, ...] = ()) -> Non
             continue
     if out.is_dir():
         raise ConfigError(f"--out: {out} is a directory, expected a .toml file to write")
+    base = out.absolute().parent  # refused before the calibration runs, not after it
+    while not os.path.lexists(base) and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise ConfigError(f"--out: cannot write {out}: {base} is not a folder")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out: cannot write {out}: permission denied in {base}")
     if out.exists():
         try:
             with open(out, encoding="utf-8") as fh:
@@ -167,6 +196,12 @@ def check_calibrated_target(out: Path, *, protect: tuple[Path, ...] = ()) -> Non
         if not first.startswith(MARKER):
             raise ConfigError(f"--out: {out} exists and was not written by pedloc calibrate; "
                               f"refusing to replace it")
+
+
+def _remove(path: Path) -> None:
+    """Remove a temporary file if it is there (a path that cannot hold one is fine)."""
+    with contextlib.suppress(OSError):
+        path.unlink(missing_ok=True)
 
 
 def write_calibrated(text: str, out: str | Path, *, protect: tuple[Path, ...] = ()) -> Path:
@@ -188,9 +223,9 @@ def write_calibrated(text: str, out: str | Path, *, protect: tuple[Path, ...] = 
             os.fsync(fh.fileno())
         os.replace(tmp, out)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
+        _remove(tmp)
         raise ConfigError(f"--out: cannot write {out} ({describe_os_error(exc)})") from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        _remove(tmp)
         raise
     return out

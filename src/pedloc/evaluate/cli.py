@@ -7,9 +7,15 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from ..cli_args import add_method_arg, add_topic_args, config_with_topics, positive_float
+from ..cli_args import (
+    add_method_arg,
+    add_topic_args,
+    check_stop_radius,
+    config_with_topics,
+    positive_float,
+)
 from ..config import read_config
-from ..errors import ConfigError
+from ..errors import ConfigError, DataError
 from ..io import read_dataset
 from .report import format_table, summarize
 from .run import PickResult, check_output_dir, evaluate_dataset, write_evaluation
@@ -58,11 +64,14 @@ def run(args: argparse.Namespace) -> int:
     """Run ``pedloc evaluate``; returns the exit code (0 once the dataset was read)."""
 
     dataset = read_dataset(args.dataset, strict=False)
+    if not dataset.trials:  # else an empty Table I, and figures of nothing, exit 0
+        raise DataError(f"{dataset.root / 'trials.csv'}: no trials (a header and no rows)")
     config = dataset.config if args.config is None else read_config(args.config)
     dataset = dataclasses.replace(dataset, config=config_with_topics(config, args))
     out = check_output_dir(Path(args.out), protect=(dataset.root,))
     if args.stream and args.cv is not None:
         raise ConfigError("--cv: cannot be combined with --stream")
+    check_stop_radius(args)
     if args.stream:
         from .stream import evaluate_stream, stream_figure
 
@@ -83,12 +92,17 @@ def run(args: argparse.Namespace) -> int:
     if streamed:                         # the streaming figures follow SPEC.md's columns
         from .stream import STREAM_COLUMNS, stream_row
 
+        def stop_figure(folder: Path) -> dict[str, str]:  # drawn into the output being written
+            stream_figure(dataset, folder / "stream_stop.png", method=args.method)
+            return {"stream_stop.png": "median localization error and stop time against the "
+                                       "stop radius R, and median error against the tension "
+                                       "threshold"}
+
         write_evaluation(evaluation, out, figures=not args.no_figures,
-                         extra_columns=STREAM_COLUMNS, extra_cells=stream_row)
+                         extra_columns=STREAM_COLUMNS, extra_cells=stream_row,
+                         extra_figures=stop_figure)
     else:
         write_evaluation(evaluation, out, figures=not args.no_figures)
-    if args.stream and not args.no_figures:
-        stream_figure(dataset, out / "stream_stop.png", method=args.method)
     print(format_table(summarize(evaluation)))
     print(f"\nwrote {out}/: estimates.csv, summary.json"
           + ("" if args.no_figures else ", figures (*.png)"))
