@@ -264,3 +264,15 @@ def test_fit_with_a_config_elsewhere_takes_the_picks_row_from_its_dataset(
     _, beside = _fit_json(capsys, pick, tiny_dataset / "dataset.toml", "--method", "paper")
     assert rec["window"]["pull_start_given"] is True
     assert rec["x"] == beside["x"]
+
+
+@pytest.mark.parametrize("option", ["--wrench-topic", "--pose-topic", "--tf-child"])
+def test_an_empty_topic_or_frame_name_is_a_usage_error(capsys, option):
+    """`--wrench-topic ""` (an unset shell variable) was taken as the topic named "" and
+    reported as "topic : not in the bag"; it is refused as [ros] refuses it in dataset.toml."""
+    pick = EXAMPLES / "picks" / "pick_004.bag"
+    with pytest.raises(SystemExit) as info:
+        main(["fit", str(pick), "--config", str(EXAMPLES / "dataset.toml"), option, " "])
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err == f"pedloc fit: error: argument {option}: expected a topic or frame name, got ' '"

@@ -27,12 +27,21 @@ def add_method_arg(parser: argparse.ArgumentParser) -> None:
 def add_topic_args(parser: argparse.ArgumentParser) -> None:
     """The ROS topic overrides of ``dataset.toml``'s ``[ros]``."""
     group = parser.add_argument_group("ROS bags (override dataset.toml's [ros])")
-    group.add_argument("--wrench-topic", help="geometry_msgs/msg/WrenchStamped topic")
-    group.add_argument("--pose-topic", help="TransformStamped or PoseStamped topic")
-    group.add_argument("--joint-states-topic", help="sensor_msgs/msg/JointState topic")
-    group.add_argument("--tf-topic", help="tf2_msgs/msg/TFMessage topic")
-    group.add_argument("--tf-parent", help="parent frame of the transform read from /tf")
-    group.add_argument("--tf-child", help="child frame of the transform read from /tf")
+    name = _ros_name
+    group.add_argument("--wrench-topic", type=name, help="geometry_msgs/msg/WrenchStamped topic")
+    group.add_argument("--pose-topic", type=name, help="TransformStamped or PoseStamped topic")
+    group.add_argument("--joint-states-topic", type=name, help="sensor_msgs/msg/JointState topic")
+    group.add_argument("--tf-topic", type=name, help="tf2_msgs/msg/TFMessage topic")
+    group.add_argument("--tf-parent", type=name,
+                       help="parent frame of the transform read from /tf")
+    group.add_argument("--tf-child", type=name, help="child frame of the transform read from /tf")
+
+
+def _ros_name(text: str) -> str:
+    """An argparse type: a topic or frame name, not empty (as ``[ros]`` requires)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a topic or frame name, got {text!r}")
+    return text
 
 
 def config_with_topics(config: Config, args: argparse.Namespace) -> Config:
