@@ -163,6 +163,12 @@ def test_impossible_parameters_are_reported() -> None:
         ({"stem_friction_stiffness_n_m": 0.0},
          r"--stem-friction-stiffness-n-m: expected a positive number"),
         ({"min_pull_stem_cosine": 1.5}, r"--min-pull-stem-cosine: expected a value in \[-1, 1\)"),
+        # far beyond any pick: 1e300 kg overflowed the integration into NaN samples
+        ({"fruit_mass_kg": (0.0, 1e300)},
+         r"^--fruit-mass-kg: expected values within 100 kg, found \(0\.0, 1e\+300\)$"),
+        ({"branch_stiffness_n_m": (1500.0, 1e12)}, r"^--branch-stiffness-n-m: expected values "
+                                                   r"within 1e\+08 N/m"),
+        ({"sensor_crosstalk": 3.0}, r"^--sensor-crosstalk: expected values within 0\.5, found 3"),
         ({"branch_stiffness_n_m": (0.0, 10.0)}, r"--branch-stiffness-n-m: expected positive"),
         ({"stamp_jitter_sigma_s": 1e-3}, r"--stamp-jitter-sigma-s: .* too large"),
         ({"palm_elevation_deg": (0.0, 120.0)}, r"--palm-elevation-deg: expected values in"),

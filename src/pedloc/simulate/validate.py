@@ -20,6 +20,26 @@ def option_name(field_name: str) -> str:
     return field_name.replace("_", "-")
 
 
+#: The largest magnitude an option may take, by the unit its name ends in (the first
+#: match wins; finite values only: ``inf`` is a rigid element where it is allowed). Far
+#: beyond any pick of a fruit on a tree, so that what is refused is a typo or a unit slip,
+#: not physics: a fruit of 1e300 kg overflowed the integration into NaN samples.
+_CEILINGS: tuple[tuple[str, float, str], ...] = (
+    ("_hz", 1e5, "Hz"), ("_m_s2", 100.0, "m/s²"), ("_m_s", 10.0, "m/s"),
+    ("_nm_s", 10.0, "N m/s"), ("_n_s", 100.0, "N/s"), ("_nm_rad", 1e5, "N m/rad"),
+    ("_n_m", 1e8, "N/m"), ("_nm", 1e3, "N m"), ("_n", 1e5, "N"), ("_kg", 100.0, "kg"),
+    ("_deg", 360.0, "degrees"), ("_rad", 2 * math.pi, "rad"), ("_s", 3600.0, "s"),
+    ("_m", 10.0, "m"), ("_log_sigma", 5.0, "(in logs)"), ("sensor_crosstalk", 0.5, ""),
+)
+
+
+def _ceiling(name: str) -> tuple[float, str] | None:
+    for suffix, ceiling, unit in _CEILINGS:
+        if name.endswith(suffix):
+            return ceiling, unit
+    return None
+
+
 def check_params(params: Any) -> None:
     """Refuse a :class:`~pedloc.simulate.params.SimParams` with a value out of its domain.
 
@@ -45,6 +65,13 @@ def check_params(params: Any) -> None:
             continue
         if not isinstance(value, int | float) or math.isnan(value):
             raise ConfigError(f"--{option_name(f.name)}: expected a number, found {value!r}")
+    for f in fields(params):
+        value, bound = getattr(params, f.name), _ceiling(f.name)
+        values = value if isinstance(value, tuple) else (value,)
+        if bound is not None and not isinstance(value, bool) and any(
+                math.isfinite(v) and abs(v) > bound[0] for v in values):
+            raise ConfigError(f"--{option_name(f.name)}: expected values within "
+                              f"{bound[0]:g} {bound[1]}".rstrip() + f", found {value!r}")
     positive = ("sample_rate_hz", "time_to_threshold_median_s", "max_acceleration_m_s2",
                 "max_pull_speed_m_s", "pull_distance_m", "tension_threshold_n",
                 "nominal_stiffness_n_m", "nominal_rest_length_m",
