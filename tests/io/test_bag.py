@@ -878,3 +878,20 @@ def test_example_bag_storage_file_alone(tmp_path):
     bag = EXAMPLES / "picks" / "pick_007"
     shutil.copy(bag / "pick_007.mcap", tmp_path / "pick_007.mcap")
     assert_same(read_pick(tmp_path / "pick_007.mcap", config), read_pick(bag, config), atol=0)
+
+
+@pytest.mark.parametrize("pose_message", ["pose", "transform"])
+def test_poses_in_base_link_are_read_as_given_with_a_note(tmp_path, pose_message):
+    """A UR arm's {W} is `base` (base_link turned by pi about z): poses stamped in
+    base_link are read as they are (frame names are not interpreted on pose_topic) but
+    the pick says so; poses in `base` carry no note."""
+    d = sample_pick()
+    write(tmp_path / "link", d, pose_message=pose_message, world_frame="/base_link")
+    write(tmp_path / "base", d, pose_message=pose_message, world_frame="base")
+    link, base = read_bag_pick(tmp_path / "link", CONFIG), read_bag_pick(tmp_path / "base", CONFIG)
+    assert np.array_equal(link.sensor2world_pos, base.sensor2world_pos)
+    assert [n for n in link.notes if "base_link" in n] == [
+        f"{ROS.pose_topic}: poses in frame 'base_link' are taken as {{W}}; for a UR arm {{W}} "
+        "is 'base' (base_link turned by pi about z), so r_O comes out in base_link, as the "
+        "probes must be"]
+    assert not [n for n in base.notes if "base_link" in n]

@@ -354,6 +354,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
     tf_pairs: set[tuple[str, str]] = set()
     mapper = _JointMapper(path, ros.joint_states_topic) if ros.joint_states_topic in wanted else None
     selected = [c for t in (ros.wrench_topic, *wanted) for c in by_topic[t]]
+    pose_frames: set[str] = set()
     for conn, _, raw in reader.messages(connections=selected):
         msg = reader.deserialize(raw, conn.msgtype)
         if conn.topic == ros.wrench_topic:
@@ -376,6 +377,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
             stream.stamps_ns.append(_stamp_ns(msg.header))
             stream.values.append((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
             stream.message.append(number)
+            pose_frames.add(_frame(msg.header.frame_id))
         elif source == "tf":
             for tr in msg.transforms:
                 pair = (_frame(tr.header.frame_id), _frame(tr.child_frame_id))
@@ -395,6 +397,12 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
                 stream.message.append(number)
 
     notes: list[str] = []
+    if "base_link" in pose_frames:
+        # frame names are not interpreted on pose_topic, but this one is the common slip:
+        # a UR arm's {W} is `base`, which is `base_link` turned by pi about z (SPEC.md)
+        notes.append(f"{ros.pose_topic}: poses in frame 'base_link' are taken as {{W}}; for a "
+                     "UR arm {W} is 'base' (base_link turned by pi about z), so r_O comes out "
+                     "in base_link, as the probes must be")
     source_topic = next(iter(wanted))
     if wanted[source_topic] == "tf" and not streams[source_topic].stamps_ns:
         pairs = _listing([f"{a} -> {b}" for a, b in sorted(tf_pairs)])
