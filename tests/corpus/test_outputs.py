@@ -520,12 +520,15 @@ def test_interrupted_simulate_keeps_the_earlier_dataset(capsys, simulated, monke
 # --- 4. bounded work -----------------------------------------------------------------
 
 @pytest.mark.parametrize(("options", "named"), [
+    # each within its option's own ceiling (simulate.validate), the pick too long together
     (["--max-pull-speed-m-s", "1e-9"], "--pull-distance-m, --max-pull-speed-m-s"),
-    (["--still-duration-s", "1e5", "1e5"], "--still-duration-s"),
+    (["--still-duration-s", "2500", "2500"], "--still-duration-s"),
     (["--max-acceleration-m-s2", "1e-9"], "--ramp-time-s, --max-acceleration-m-s2"),
-    (["--pull-distance-m", "1e4"], "--pull-distance-m, --max-pull-speed-m-s"),
-    (["--post-threshold-s", "1e4", "1e4"], "--post-threshold-s"),
-    (["--sample-rate-hz", "5e5", "--stamp-jitter-sigma-s", "0"], "--sample-rate-hz"),
+    (["--pull-distance-m", "10", "--max-pull-speed-m-s", "1e-3"],
+     "--pull-distance-m, --max-pull-speed-m-s"),
+    (["--post-threshold-s", "2500", "2500"], "--post-threshold-s"),
+    (["--sample-rate-hz", "1e5", "--still-duration-s", "20", "20", "--stamp-jitter-sigma-s",
+      "0"], "--sample-rate-hz"),
 ])
 def test_simulate_refuses_unbounded_picks_before_drawing(capsys, tmp_path, monkeypatch,
                                                          options, named):
