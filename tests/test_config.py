@@ -94,3 +94,16 @@ def test_a_byte_order_mark_is_not_part_of_the_toml(tmp_path):
     path = tmp_path / "dataset.toml"
     path.write_bytes(b"\xef\xbb\xbf" + DATASET_TOML.replace("\n", "\r\n").encode())
     assert read_config(path).model.stiffness == 632.0
+
+
+@pytest.mark.parametrize(("value", "ok"), [('"left_"', True), ('""', True), ("5", False),
+                                           ('" left_"', False)])
+def test_the_joint_prefix_is_read_or_refused_in_one_line(tmp_path, value, ok):
+    path = tmp_path / "dataset.toml"
+    path.write_text(DATASET_TOML + f"\n[ros]\njoint_prefix = {value}\n")
+    if ok:
+        assert read_config(path).ros.joint_prefix == value.strip('"')
+    else:
+        with pytest.raises(ConfigError, match=r"\[ros\] joint_prefix: expected a joint name "
+                                              r"prefix .*, found"):
+            read_config(path)

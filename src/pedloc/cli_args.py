@@ -35,6 +35,8 @@ def add_topic_args(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--tf-parent", type=name,
                        help="parent frame of the transform read from /tf")
     group.add_argument("--tf-child", type=name, help="child frame of the transform read from /tf")
+    group.add_argument("--joint-prefix",
+                       help="prefix of the arm's joint names in the joint states (one arm of two)")
 
 
 def _ros_name(text: str) -> str:
@@ -53,6 +55,7 @@ def config_with_topics(config: Config, args: argparse.Namespace) -> Config:
         tf_topic=getattr(args, "tf_topic", None),
         tf_parent=getattr(args, "tf_parent", None),
         tf_child=getattr(args, "tf_child", None),
+        joint_prefix=getattr(args, "joint_prefix", None),
     )
 
 

@@ -118,6 +118,10 @@ class RosConfig:
         ``tf2_msgs/msg/TFMessage``.
     tf_parent, tf_child : str
         The transform read from ``tf_topic``: ``tf_child`` in ``tf_parent``.
+    joint_prefix : str
+        The arm's joints in ``joint_states_topic`` are ``joint_prefix`` + the UR joint names
+        (``"left_"`` for one arm of two); empty: the exact names, or the one prefix all six
+        share.
     """
 
     wrench_topic: str = "/force_torque_sensor_broadcaster/wrench"
@@ -126,6 +130,7 @@ class RosConfig:
     tf_topic: str = "/tf"
     tf_parent: str = "base"
     tf_child: str = "tool0_controller"
+    joint_prefix: str = ""
 
 
 @dataclass(frozen=True)
@@ -316,6 +321,11 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
         case (("calibration", "rest_length_sigma_m") | ("calibration", "stiffness_rel_sigma")
               | ("calibration", "fruit_offset_sigma_m")):
             return check_in_range(where, key, value)
+        case ("ros", "joint_prefix"):
+            if not isinstance(value, str) or value != value.strip():
+                raise ConfigError(f"{where}: expected a joint name prefix (a string without "
+                                  f"spaces at its ends), found {value!r}")
+            return value
         case ("ros", _):
             if not isinstance(value, str) or not value:
                 raise ConfigError(f"{where}: expected a non-empty string, found {value!r}")

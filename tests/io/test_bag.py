@@ -895,3 +895,28 @@ def test_poses_in_base_link_are_read_as_given_with_a_note(tmp_path, pose_message
         "is 'base' (base_link turned by pi about z), so r_O comes out in base_link, as the "
         "probes must be"]
     assert not [n for n in base.notes if "base_link" in n]
+
+
+def test_one_arm_of_two_is_chosen_by_its_joint_prefix(tmp_path):
+    """Two arms in one JointState: the exact names are missing and every UR joint matches
+    twice, so the reader asks for the arm's prefix; with [ros] joint_prefix it reads that
+    arm's joints, whatever the other arm's are."""
+    ns = START + np.arange(20) * 2_000_000
+    msgs = [("/wrench", int(s), wrench_msg(int(s))) for s in ns]
+    names = [*(f"left_{n}" for n in UR_JOINT_NAMES), *(f"right_{n}" for n in UR_JOINT_NAMES)]
+    qs = joints_at(ns * 1e-9 - ns[0] * 1e-9)
+    only_left = list(msgs)
+    for s, q in zip(ns, qs, strict=True):
+        msgs.append(("/joint_states", int(s) + 1, joint_msg(int(s), names, [*q, *(q + 0.3)])))
+        only_left.append(("/joint_states", int(s) + 1, joint_msg(int(s), names[:6], q)))
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/joint_states": JOINTS}, msgs)
+    with pytest.raises(DataError, match=r"topic /joint_states: message 0: joint "
+                                        r"'shoulder_pan_joint' is ambiguous: .*\(choose one "
+                                        r"arm by its prefix: \[ros\] joint_prefix in "
+                                        r"dataset\.toml, or --joint-prefix\)$"):
+        read_bag_pick(tmp_path / "p", CONFIG)
+    raw_ros2(tmp_path / "left", {"/wrench": WRENCH, "/joint_states": JOINTS}, only_left)
+    cfg = replace(CONFIG, ros=replace(CONFIG.ros, joint_prefix="left_"))
+    got, want = read_bag_pick(tmp_path / "p", cfg), read_bag_pick(tmp_path / "left", CONFIG)
+    np.testing.assert_array_equal(got.sensor2world_pos, want.sensor2world_pos)
+    np.testing.assert_array_equal(got.sensor2world_rot, want.sensor2world_rot)

@@ -183,11 +183,12 @@ class _JointMapper:
     whose pose comes from ``/tf`` may carry joint states pedloc cannot use).
     """
 
-    def __init__(self, path: Path, topic: str) -> None:
+    def __init__(self, path: Path, topic: str, prefix: str = "") -> None:
         from ..kinematics import UR_JOINT_NAMES, joint_indices
 
         self._path = path
         self._topic = topic
+        self._prefix = prefix or None
         self._names = UR_JOINT_NAMES
         self._indices = joint_indices
         self._cache: dict[tuple[str, ...], NDArray[np.intp] | None] = {}
@@ -214,7 +215,7 @@ class _JointMapper:
                 self._cache[names] = None
             else:
                 try:
-                    self._cache[names] = self._indices(names)
+                    self._cache[names] = self._indices(names, prefix=self._prefix)
                 except ValueError as exc:
                     self.error = DataError(
                         f"{self._path}: topic {self._topic}: message {number}: {exc}",
@@ -352,7 +353,8 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
     streams = {topic: _Stream(topic, next(iter(types[topic]))) for topic in wanted}
     parent, child = _frame(ros.tf_parent), _frame(ros.tf_child)
     tf_pairs: set[tuple[str, str]] = set()
-    mapper = _JointMapper(path, ros.joint_states_topic) if ros.joint_states_topic in wanted else None
+    mapper = (_JointMapper(path, ros.joint_states_topic, ros.joint_prefix)
+              if ros.joint_states_topic in wanted else None)
     selected = [c for t in (ros.wrench_topic, *wanted) for c in by_topic[t]]
     pose_frames: set[str] = set()
     for conn, _, raw in reader.messages(connections=selected):

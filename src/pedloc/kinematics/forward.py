@@ -303,7 +303,8 @@ def joint_indices(
             matched = [found[i] for i in hits]
             raise ValueError(
                 f"joint {joint!r} is ambiguous: it matches {matched} in the joint names "
-                f"{found} (pass prefix= to choose one arm)"
+                f"{found} (choose one arm by its prefix: [ros] joint_prefix in dataset.toml, "
+                f"or --joint-prefix)"
             )
         indices[k] = hits[0]
         prefixes.append(found[hits[0]][: -len(joint)])
