@@ -313,3 +313,14 @@ def test_a_pull_across_the_force_is_not_refused():
                              -250.0 * s * np.cos(angle)]) + (0.5, -1.0, -7.0)
     w = _window(replace(pick, force_s=force))
     assert w.n_samples > 100
+
+
+@pytest.mark.parametrize("pull_start_s", [-5.0, 0.0])
+def test_a_pull_start_before_the_recording_says_so(pull_start_s):
+    """`pull_start = -5` used to read "0 still sample(s) before the pull at t = 0 s", as if
+    the recording had said so; the message now names the value given."""
+    with pytest.raises(WindowError, match=rf"^synthetic\.csv: pull_start = {pull_start_s:g} s "
+                                          r"is at or before the recording's first sample "
+                                          r"\(0 s\): nothing still before it") as info:
+        _window(_pick(), pull_start_s=pull_start_s)
+    assert info.value.status == "no_still_segment"

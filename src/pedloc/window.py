@@ -191,6 +191,11 @@ def pull_start_and_tare(
             raise WindowError(f"{where}: pull_start {pull_start_s} is not finite",
                               status="no_still_segment")
         start = int(np.searchsorted(t, pull_start_s, side="left"))
+        if start == 0:
+            raise WindowError(
+                f"{where}: pull_start = {pull_start_s:.4g} s is at or before the recording's "
+                f"first sample ({t[0]:.4g} s): nothing still before it to tare on",
+                status="no_still_segment")
         if start >= t.size:
             raise WindowError(
                 f"{where}: pull_start = {pull_start_s:.4g} s is after the recording ends "
