@@ -120,3 +120,10 @@ def test_paper_numbers():
     assert PAPER["t_tests"]["loc_err_cm"]["p"] == 6.4e-5
     assert PAPER["t_tests"]["final_mse"]["p"] == 5.2e-5
     assert PAPER["runtime_outliers_excluded"] == 3
+
+
+def test_equal_values_have_no_spread():
+    """A batch's runtime per pick is its time / its picks, the same for every pick: the
+    mean of 70 such values rounds, and the std showed 2.4e-19 s in Table I."""
+    d = describe(np.full(70, 0.0977 / 105))
+    assert (d.std, d.iqr, d.mean, d.median) == (0.0, 0.0, 0.0977 / 105, 0.0977 / 105)

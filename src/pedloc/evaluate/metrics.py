@@ -128,11 +128,14 @@ def describe(values: ArrayLike) -> Describe:
         nan = math.nan
         return Describe(median=nan, iqr=nan, mean=nan, std=nan, n=0)
     q1, median, q3 = np.quantile(v, [0.25, 0.5, 0.75])
+    # equal values (a batch's runtime is its time / its picks) have no spread: their mean's
+    # rounding would otherwise show as a std of 1e-19
+    spread = 0.0 if v.min() == v.max() else float(v.std(ddof=1))
     return Describe(
         median=float(median),
         iqr=float(q3 - q1),
-        mean=float(v.mean()),
-        std=float(v.std(ddof=1)) if v.size > 1 else math.nan,
+        mean=float(v[0]) if spread == 0.0 else float(v.mean()),
+        std=spread if v.size > 1 else math.nan,
         n=int(v.size),
     )
 
