@@ -725,3 +725,31 @@ def test_a_failed_write_leaves_no_temporary_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"^--out: cannot write .*cal\.toml: .* is not a folder$"):
         write_calibrated("x = 1\n", tmp_path / "notes.txt" / "cal.toml")
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+
+
+def test_evaluate_cv_says_so_on_the_terminal_with_its_learning_curve(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A --cv run's Table I reads as cross-validated, not as an in-sample one, and prints
+    the learning curve that summary.json holds (held-out folds' medians per size)."""
+    from .conftest import EXAMPLES
+
+    out = tmp_path / "cv"
+    assert main(["evaluate", str(EXAMPLES), "--cv", "3", "--out", str(out), "--no-figures",
+                 "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "· 3-fold cross-validated (each pick under a calibration that never saw it)" in printed
+    curve = json.loads((out / "summary.json").read_text())["cv_detail"]["learning_curve"]
+    last = curve["points"][-1]
+    assert last["all_but_fold"] is True
+    n = last["labelled_picks"]
+    label = f"{n:.0f}" if float(n).is_integer() else f"{n:.1f}"
+    row = next(line for line in printed.splitlines() if "(all but the fold)" in line)
+    assert row.split()[0] == label
+    assert f"{last['success_median_loc_err_cm_mean']:.3g}" in row
+    assert "uncalibrated" in printed.split("Learning curve")[1]
+    plain = tmp_path / "plain"
+    assert main(["evaluate", str(EXAMPLES), "--out", str(plain), "--no-figures",
+                 "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "cross-validated" not in printed
+    assert "Learning curve" not in printed

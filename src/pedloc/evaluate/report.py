@@ -299,8 +299,11 @@ def _status_line(summary: Mapping[str, Any]) -> str:
 def format_table(summary: Mapping[str, Any]) -> str:
     """Table I of one evaluation (its :func:`summarize` output), for a terminal."""
     width = max(len(_label(m)) for m in METRICS)
-    lines = [f"Table I · method {summary['method']} · {summary['dataset']}",
-             _status_line(summary)]
+    title = f"Table I · method {summary['method']} · {summary['dataset']}"
+    if summary.get("cv") is not None:  # else a --cv run reads as an in-sample one
+        title += (f" · {summary['cv']}-fold cross-validated (each pick under a calibration "
+                  "that never saw it)")
+    lines = [title, _status_line(summary)]
     for outcome in OUTCOMES:
         o = summary[outcome]
         lines += ["", f"{_OUTCOME_TITLES[outcome]}: {o['trials']} trials, "
@@ -321,7 +324,33 @@ def format_table(summary: Mapping[str, Any]) -> str:
         t = summary["t_tests"][metric]
         lines.append(f"  {_label(metric):<{width}}  t = {_fmt(t['t'])}, p = {_p(t['p'])} "
                      f"(n = {t['n_success']} vs {t['n_failed']})")
+    curve = summary.get("cv_detail", {}).get("learning_curve")
+    if curve is not None:
+        lines += _curve_lines(curve, summary["cv"])
     return "\n".join(lines)
+
+
+def _curve_lines(curve: Mapping[str, Any], k: int) -> list[str]:
+    """``evaluate --cv K``'s learning curve: the held-out folds' median localization
+    errors, mean ± std over the folds, per number of labelled picks calibrated on (the
+    last, all but the fold, is a mean over folds of unequal sizes)."""
+    def row(label: str, values: Mapping[str, Any], key: str) -> str:
+        cells = [_fmt(values[key.format(o, "mean")]) for o in OUTCOMES]
+        cells = [c if c == "—" else f"{c} ± {_fmt(values[key.format(o, 'std')])}"
+                 for c, o in zip(cells, OUTCOMES, strict=True)]
+        return f"  {label:<24}  " + " ".join(f"{c:>17}" for c in cells)
+
+    lines = ["", f"Learning curve: the held-out folds' median localization error [cm], "
+                 f"mean ± std over {k} folds",
+             f"  {'labelled picks':<24}  {'successes':>17} {'failures':>17}"]
+    for point in curve["points"]:
+        n = float(point["labelled_picks"])
+        label = f"{n:.0f}" if n.is_integer() else f"{n:.1f}"
+        if point["all_but_fold"]:
+            label += " (all but the fold)"
+        lines.append(row(label, point, "{}_median_loc_err_cm_{}"))
+    lines.append(row("uncalibrated", curve["uncalibrated"], "{}_median_loc_err_cm_fold_{}"))
+    return lines
 
 
 def format_paper_comparison(summary: Mapping[str, Any]) -> str:
