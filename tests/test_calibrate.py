@@ -753,3 +753,67 @@ def test_evaluate_cv_says_so_on_the_terminal_with_its_learning_curve(
     printed = capsys.readouterr().out
     assert "cross-validated" not in printed
     assert "Learning curve" not in printed
+
+
+def _correction_rows(text: str) -> list[str]:
+    lines = text.splitlines()
+    start = lines.index("wrench_correction = [") + 1
+    return lines[start:lines.index("]", start)]
+
+
+def test_every_calibrated_value_is_written_with_its_se_and_former_value(
+        known_errors: Path, calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    """The spreads and the estimated entries of C carry what they were, as [model]'s do:
+    the fused method's defaults for a config without them, the config's own on a second
+    calibration; and the table shows the same befores (it showed "-")."""
+    from pedloc.calibrate.write import calibrated_toml, moved_table
+
+    cal, _ = calibrated
+    config = read_config(known_errors / "dataset.toml")
+    text = calibrated_toml(config, cal, source="known")
+    lines = {line.split(" = ")[0]: line for line in text.splitlines() if " = " in line}
+    defaults = FusedOptions()
+    for key in ("rest_length_sigma_m", "stiffness_rel_sigma", "fruit_offset_sigma_m"):
+        assert "; se " in lines[key]
+        assert f"; was {getattr(defaults, key):g} (" in lines[key]
+    rows = _correction_rows(text)
+    assert all("; was [0.0, 0.0, 0.0]" in r for r in rows[3:])
+    table = {line.split("  ")[0].strip(): line.split() for line in
+             moved_table(config, cal).splitlines()[1:-1]}
+    assert float(table["rest_length_sigma"][1]) == pytest.approx(
+        defaults.rest_length_sigma_m * 1e3)
+    assert float(table["stiffness_rel_sigma"][1]) == pytest.approx(
+        defaults.stiffness_rel_sigma * 100)
+    # calibrating again from the calibrated file: its values are the befores
+    again = config_from_mapping(tomllib.loads(text))
+    text2 = calibrated_toml(again, cal, source="known")
+    sigma = next(line for line in text2.splitlines() if line.startswith("stiffness_rel_sigma"))
+    assert f"; was {again.calibration.stiffness_rel_sigma:g} (" in sigma
+    c = again.calibration.correction_matrix
+    assert c[3:, :3].any()  # the known cross-talk: a former C that is not the identity
+    rows = _correction_rows(text2)
+    for i in range(3, 6):
+        was = ", ".join(repr(float(f"{v:.8g}")) for v in c[i, :3])
+        assert rows[i].endswith(f"; was [{was}]")
+
+
+def test_an_unmoved_value_shows_no_rounding_noise_as_its_move() -> None:
+    """k shrunk back to the config's comes back through exp and logs a few ulps off it:
+    its move was shown as 2.27e-13 N/m."""
+    from pedloc.calibrate.write import moved_table
+
+    config = config_from_mapping({"model": {"stiffness": 632.0, "rest_length": 0.08,
+                                            "fruit_in_sensor": [0.0, 0.0, 0.12]}})
+    k = 632.0000000000002   # what calibrating on 3 picks wrote into the table
+    cal = Calibration(
+        fruit_in_sensor=np.array([0.0, 0.0, 0.12]), fruit_in_sensor_se=np.full(3, 1e-3),
+        wrench_correction=np.eye(6), wrench_correction_se=np.zeros((6, 6)),
+        rest_length=0.08, rest_length_se=1e-3, stiffness=k,
+        stiffness_se=30.0, rest_length_sigma_m=0.01, rest_length_sigma_se=1e-3,
+        stiffness_rel_sigma=0.15, stiffness_rel_sigma_se=0.02, fruit_offset_sigma_m=0.012,
+        fruit_offset_sigma_se=1e-3, picks=("a",), weights=np.ones(1),
+        probe_offset_m=np.zeros(1), scales=np.ones((1, 4)), iterations=1, batch_fits=0,
+        elapsed_s=0.0)
+    row = next(line for line in moved_table(config, cal).splitlines()
+               if line.startswith("stiffness "))
+    assert row.split()[1:4] == ["632", "632", "0"]

@@ -23,8 +23,10 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..api import calibrated_options
 from ..config import Config
 from ..errors import ConfigError, describe_os_error
+from ..solvers.fused.options import FusedOptions
 from .fit import Calibration
 
 __all__ = ["MARKER", "calibrated_toml", "moved_table", "write_calibrated"]
@@ -74,9 +76,17 @@ def _original(config: Config) -> dict[str, Any]:
         return {}
 
 
+def _former_spreads(config: Config) -> FusedOptions:
+    """The fused method's spreads `config` sets (its ``[calibration]``'s, else the
+    method's own defaults): what a calibration from `config` started from."""
+    return FusedOptions(**calibrated_options(config, "fused", {}))
+
+
 def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
     """The text of the calibrated ``dataset.toml``."""
     original = _original(config)
+    former = _former_spreads(config)
+    old_c = config.calibration.correction_matrix
     tables = {k: dict(v) for k, v in original.items() if isinstance(v, dict)}
     mm = 1000.0
     old_fruit = [float(v) for v in config.model.fruit_in_sensor]
@@ -110,15 +120,20 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
               "wrench_correction = ["]
     for i in range(6):
         row = ", ".join(f"{_num(v, 8)!r}" for v in c[i])
-        lines.append(f"    {row},  # se [{', '.join(f'{s:.2g}' for s in se[i, :3])}]")
+        note = f"se [{', '.join(f'{s:.2g}' for s in se[i, :3])}]"
+        if i >= 3:  # the estimated entries, the force columns of the torque rows
+            note += f"; was {_value([_num(float(v), 8) for v in old_c[i, :3]])}"
+        lines.append(f"    {row},  # {note}")
     lines += ["]",
               f"rest_length_sigma_m = {_num(cal.rest_length_sigma_m)}  # spread of l for a new "
-              f"pick, m; se {cal.rest_length_sigma_se * mm:.2g} mm (the fused prior's sigma)",
+              f"pick, m; se {cal.rest_length_sigma_se * mm:.2g} mm; was "
+              f"{former.rest_length_sigma_m:g} (the fused prior's sigma)",
               f"stiffness_rel_sigma = {_num(cal.stiffness_rel_sigma)}  # relative spread of k "
-              f"for a new pick; se {cal.stiffness_rel_sigma_se:.2g} (the fused prior's sigma)",
+              f"for a new pick; se {cal.stiffness_rel_sigma_se:.2g}; was "
+              f"{former.stiffness_rel_sigma:g} (the fused prior's sigma)",
               f"fruit_offset_sigma_m = {_num(cal.fruit_offset_sigma_m)}  # spread of the stem "
               f"end about the fruit centre, per axis, m; se {cal.fruit_offset_sigma_se * mm:.2g} "
-              "mm (the fused prior's sigma)",
+              f"mm; was {former.fruit_offset_sigma_m:g} (the fused prior's sigma)",
               "# (the picks' spreads pooled with the former ones, the nominal's se in quadrature)",
               ""]
     return "\n".join(lines)
@@ -133,12 +148,12 @@ def moved_table(config: Config, cal: Calibration) -> str:
     rows.append(("rest_length", config.model.rest_length * 1e3, cal.rest_length * 1e3,
                  cal.rest_length_se * 1e3, "mm"))
     rows.append(("stiffness", config.model.stiffness, cal.stiffness, cal.stiffness_se, "N/m"))
-    before = config.calibration.fused_options()
-    rows.append(("rest_length_sigma", before.get("rest_length_sigma_m", math.nan) * 1e3,
+    before = _former_spreads(config)
+    rows.append(("rest_length_sigma", before.rest_length_sigma_m * 1e3,
                  cal.rest_length_sigma_m * 1e3, cal.rest_length_sigma_se * 1e3, "mm"))
-    rows.append(("stiffness_rel_sigma", before.get("stiffness_rel_sigma", math.nan) * 100,
+    rows.append(("stiffness_rel_sigma", before.stiffness_rel_sigma * 100,
                  cal.stiffness_rel_sigma * 100, cal.stiffness_rel_sigma_se * 100, "%"))
-    rows.append(("fruit_offset_sigma", before.get("fruit_offset_sigma_m", math.nan) * 1e3,
+    rows.append(("fruit_offset_sigma", before.fruit_offset_sigma_m * 1e3,
                  cal.fruit_offset_sigma_m * 1e3, cal.fruit_offset_sigma_se * 1e3, "mm"))
     c0 = config.calibration.correction_matrix
     names = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
@@ -151,6 +166,8 @@ def moved_table(config: Config, cal: Calibration) -> str:
     out = [f"{'':22s} {'before':>10s} {'after':>10s} {'moved':>10s} {'se':>8s}  unit"]
     for name, b, a, s, unit in rows:
         moved = a - b
+        if abs(moved) <= 1e-9 * max(abs(a), abs(b)):  # k back from logs is ulps off
+            moved = 0.0
         flag = "  *" if math.isfinite(moved) and abs(moved) > 3 * s else ""
         out.append(f"{name:22s} {_fmt(b):>10s} {_fmt(a):>10s} {_fmt(moved):>10s} "
                    f"{_fmt(s):>8s}  {unit}{flag}")
