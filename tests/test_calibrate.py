@@ -817,3 +817,28 @@ def test_an_unmoved_value_shows_no_rounding_noise_as_its_move() -> None:
     row = next(line for line in moved_table(config, cal).splitlines()
                if line.startswith("stiffness "))
     assert row.split()[1:4] == ["632", "632", "0"]
+
+
+def test_calibrate_takes_the_topics_fit_and_evaluate_take_and_writes_them(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Bags recorded on other topics than dataset.toml's: calibrate takes --wrench-topic
+    as fit and evaluate do (it refused the option), and the file it writes reads them."""
+    root = tmp_path / "bags"
+    simulate_dataset(root, n_success=3, n_failed=1, seed=5, params=_quiet_params(),
+                     progress=False, formats=("sqlite3-pose",))
+    toml = root / "dataset.toml"
+    text = toml.read_text()
+    toml.write_text(text.replace('wrench_topic = "/force_torque_sensor_broadcaster/wrench"',
+                                 'wrench_topic = "/ft/wrench"'))
+    assert 'wrench_topic = "/ft/wrench"' in toml.read_text()
+    out = tmp_path / "cal.toml"
+    assert main(["calibrate", str(root), "--out", str(out)]) == 2
+    assert "topic /ft/wrench: not in the bag" in capsys.readouterr().out
+    assert main(["calibrate", str(root), "--out", str(out),
+                 "--wrench-topic", "/force_torque_sensor_broadcaster/wrench"]) == 0
+    assert "calibrated on 4 probed pick(s)" in capsys.readouterr().out
+    cfg = read_config(out)
+    assert cfg.ros.wrench_topic == "/force_torque_sensor_broadcaster/wrench"
+    assert cfg.ros.pose_topic == read_config(toml).ros.pose_topic
+    pick = sorted((root / "picks").iterdir())[0]
+    assert main(["fit", str(pick), "--config", str(out)]) == 0

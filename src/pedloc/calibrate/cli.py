@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from ..cli_args import positive_float
+from ..cli_args import add_topic_args, config_with_topics, positive_float
 from ..config import read_config
 from ..io import read_dataset
 from .fit import CalibrationOptions
@@ -26,13 +26,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start from this configuration instead of the dataset's own")
     parser.add_argument("--probe-sigma-mm", type=positive_float, default=2.0, metavar="MM",
                         help="the probe's noise per axis, mm (default: 2)")
+    add_topic_args(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``pedloc calibrate``; returns the exit code."""
     dataset = read_dataset(args.dataset, strict=False)
-    if args.config is not None:
-        dataset = dataclasses.replace(dataset, config=read_config(args.config))
+    config = dataset.config if args.config is None else read_config(args.config)
+    # the topics as fit and evaluate take them; the file written keeps them
+    dataset = dataclasses.replace(dataset, config=config_with_topics(config, args))
     out = Path(args.out)
     protect = tuple(p for p in (dataset.root / "dataset.toml", dataset.config.path)
                     if p is not None)

@@ -11,6 +11,7 @@ replaced.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as dt
 import json
 import math
@@ -24,7 +25,7 @@ import numpy as np
 
 from .. import __version__
 from ..api import calibrated_options
-from ..config import Config
+from ..config import Config, RosConfig
 from ..errors import ConfigError, describe_os_error
 from ..solvers.fused.options import FusedOptions
 from .fit import Calibration
@@ -88,6 +89,12 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
     former = _former_spreads(config)
     old_c = config.calibration.correction_matrix
     tables = {k: dict(v) for k, v in original.items() if isinstance(v, dict)}
+    # [ros] names the calibration read with that the file does not give (the command
+    # line's), so that the calibrated file reads the same bags
+    for field in dataclasses.fields(RosConfig):
+        value = getattr(config.ros, field.name)
+        if value != tables.get("ros", {}).get(field.name, field.default):
+            tables.setdefault("ros", {})[field.name] = value
     mm = 1000.0
     old_fruit = [float(v) for v in config.model.fruit_in_sensor]
     lines = [f"{MARKER} {__version__} from {source}: {len(cal.picks)} probed pick(s)",
