@@ -514,7 +514,23 @@ def test_folds_are_dealt_per_outcome_and_deterministic(known_errors: Path) -> No
         outcomes = {t.outcome for t, g in zip(trials, folds, strict=True) if g == f}
         assert outcomes == {"success", "failed"}
     sizes = [folds.count(f) for f in range(3)]
-    assert max(sizes) - min(sizes) <= 2
+    assert max(sizes) - min(sizes) <= 1
+
+
+def test_folds_are_as_equal_as_each_outcomes_deal_allows() -> None:
+    """12 held and 6 failed grasps in 5 folds: each outcome's counts differ by at most
+    one, and so do the folds' (both deals began at fold 1: 5, 4, 3, 3, 3)."""
+    from pedloc.io.dataset import Trial
+
+    trials = [Trial(name=f"p{i}", file=f"p{i}.csv", outcome="failed" if i % 3 == 2
+                    else "success", probe_w=None) for i in range(18)]
+    folds = cv_folds(trials, 5)
+    for outcome in ("success", "failed"):
+        per = [sum(1 for t, g in zip(trials, folds, strict=True)
+                   if g == f and t.outcome == outcome) for f in range(5)]
+        assert max(per) - min(per) <= 1, outcome
+    assert sorted(folds.count(f) for f in range(5)) == [3, 3, 4, 4, 4]
+    assert folds == cv_folds(trials, 5)
 
 
 def test_evaluate_cv_is_cross_validated_and_beats_uncalibrated(

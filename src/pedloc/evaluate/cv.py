@@ -38,12 +38,19 @@ LEARNING_CURVE_SIZES = (5, 10, 20, 40)
 
 
 def cv_folds(trials: Sequence[Trial], k: int) -> list[int]:
-    """Each trial's fold, 0 .. k-1: dealt round-robin per outcome in the trials' order."""
+    """Each trial's fold, 0 .. k-1: dealt round-robin per outcome in the trials' order,
+    each outcome's deal going on where the one before it (in order of first appearance)
+    stopped, so that the folds' sizes, not only each outcome's, differ by at most one."""
+    counts = Counter(t.outcome for t in trials)   # in order of first appearance
+    start, total = {}, 0
+    for outcome, n in counts.items():
+        start[outcome] = total
+        total += n
     folds = [0] * len(trials)
     seen: dict[str, int] = {}
     for i, trial in enumerate(trials):
         n = seen.get(trial.outcome, 0)
-        folds[i] = n % k
+        folds[i] = (start[trial.outcome] + n) % k
         seen[trial.outcome] = n + 1
     return folds
 
