@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pedloc.api import window_for
-from pedloc.calibrate import Calibration, ProbedPicks, calibrate_dataset
+from pedloc.calibrate import Calibration, CalibrationOptions, ProbedPicks, calibrate_dataset
 from pedloc.calibrate import residuals as model
 from pedloc.cli import main
 from pedloc.config import config_from_mapping, read_config
@@ -858,3 +858,38 @@ def test_calibrate_takes_the_topics_fit_and_evaluate_take_and_writes_them(
     assert cfg.ros.pose_topic == read_config(toml).ros.pose_topic
     pick = sorted((root / "picks").iterdir())[0]
     assert main(["fit", str(pick), "--config", str(out)]) == 0
+
+
+def test_a_picks_own_rest_length_or_stiffness_in_trials_csv_is_its_own(
+        tmp_path: Path, known_errors: Path) -> None:
+    """trials.csv's rest_length and stiffness columns set one pick's l and k, in
+    calibrate as in evaluate: such a pick is centred on its own and does not inform the
+    nominal (calibrate ignored the columns, so a nominal no pick used was fitted to them)."""
+    root = tmp_path / "own"
+    shutil.copytree(known_errors, root)
+    toml = root / "dataset.toml"
+    text = toml.read_text()
+    assert "rest_length = 0.08 " in text
+    toml.write_text(text.replace("rest_length = 0.08 ", "rest_length = 0.065 "))
+    with open(root / "truth.csv", newline="") as fh:
+        truth = {r["trial"]: r for r in csv.DictReader(fh)}
+    with open(root / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+
+    def calibrate_with(columns: dict[str, str]) -> Calibration:
+        for r in rows:
+            for col, key in columns.items():
+                r[col] = truth[r["trial"]][key]
+        with open(root / "trials.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        return calibrate_dataset(read_dataset(root))[0]
+
+    plain = calibrate_with({})
+    assert plain.rest_length > 0.075   # the picks' l (about 8 cm) moves the nominal
+    own_l = calibrate_with({"rest_length": "rest_length_m"})
+    assert own_l.rest_length == pytest.approx(0.065)   # no pick follows it
+    assert own_l.rest_length_se == pytest.approx(CalibrationOptions().rest_length_sigma_m)
+    own_k = calibrate_with({"stiffness": "series_stiffness_n_m"})
+    assert own_k.stiffness == pytest.approx(read_config(toml).model.stiffness)

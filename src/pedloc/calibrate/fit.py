@@ -119,7 +119,9 @@ def _centre_compliance(state: _State, prob: ProbedProblem) -> float:
     stiffnesses. Not a least-squares centre: c's prior is one-sided (tight on the stiff
     side, weak on the soft), and its weighted centre runs to the stiffest pick's c_j,
     to c = 0 if one pick's is."""
-    log_c = np.log(np.maximum(state.x[:, COMPLIANCE], 1e-12))
+    log_c = np.log(np.maximum(state.x[np.isnan(prob.own_compliance), COMPLIANCE], 1e-12))
+    if log_c.size == 0:  # every pick's k is its own: nothing informs c0
+        return math.exp(prob.log_c_config)
     med = float(np.median(log_c))
     spread = max(1.4826 * float(np.median(np.abs(log_c - med))), _SPREAD_FLOORS[1])
     v_med, v_prior = _log_compliance_prior(prob, log_c.size, spread)
@@ -134,10 +136,10 @@ def _spreads(state: _State, prob: ProbedProblem) -> tuple[float, float, float]:
     x, theta, var = state.x, state.theta, state.hinv_diag
     c = np.maximum(x[:, COMPLIANCE], 1e-9)
     nu0 = prob.opts.spread_prior_picks
-    return (_spread(x[:, REST_LENGTH], float(theta[Theta.rest_length]), var[:, REST_LENGTH],
+    return (_spread(x[:, REST_LENGTH], prob.rest_length_centres(theta), var[:, REST_LENGTH],
                     _SPREAD_FLOORS[0], _SPREAD_CEILINGS[0],
                     (prob.fused.rest_length_sigma_m, nu0)),
-            _spread(np.log(c), math.log(float(theta[Theta.compliance])),
+            _spread(np.log(c), np.log(prob.compliance_centres(theta)),
                     var[:, COMPLIANCE] / c**2, _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1],
                     (prob.fused.stiffness_rel_sigma, nu0)),
             # δ_j: the grasp's scatter and where the stem leaves the fruit, about the
@@ -167,10 +169,16 @@ class ProbedProblem:
     """The probed picks as the fused method sees them, with their probes and θ's priors."""
 
     def __init__(self, windows: list[Window], probes_w: Array, config: Config,
-                 opts: CalibrationOptions) -> None:
+                 opts: CalibrationOptions,
+                 overrides: Sequence[tuple[float | None, float | None]] | None = None) -> None:
         self.fused = FusedOptions(**calibrated_options(config, "fused", {}))
         self.opts = opts
-        stems = [stem_for(config)] * len(windows)
+        given = list(overrides) if overrides is not None else [(None, None)] * len(windows)
+        # a pick whose trials.csv row gives its k or l is centred on it, as the fit of it
+        # is, and does not inform the nominal (NaN: the pick follows θ)
+        self.own_compliance = np.array([math.nan if k is None else 1.0 / k for k, _ in given])
+        self.own_rest_length = np.array([math.nan if r is None else r for _, r in given])
+        stems = [stem_for(config, stiffness=k, rest_length=r) for k, r in given]
         self.ctx, regressors, rot = build(windows, stems, self.fused)
         self.pieces = torque_pieces(self.ctx, regressors, rot)
         self.probe = np.asarray(probes_w, dtype=float) - self.ctx.bins.origin   # centred
@@ -197,16 +205,26 @@ class ProbedProblem:
                         stiffness_rel_sigma=spreads[1], fruit_offset_sigma_m=spreads[2])
         tpl = prior_template(fused)
         m = self.m
-        c0 = float(theta[Theta.compliance])
+        c0 = self.compliance_centres(theta)
         weight = np.repeat(tpl.weight[None], m, axis=0)
         mean = np.repeat(tpl.mean[None], m, axis=0)
         mean[:, FRUIT_OFFSET] = theta[Theta.fruit]
-        mean[:, REST_LENGTH] = theta[Theta.rest_length]
+        mean[:, REST_LENGTH] = self.rest_length_centres(theta)
         mean[:, COMPLIANCE] = c0
         one_sided = np.repeat(tpl.one_sided[None], m, axis=0)
-        one_sided[:, :2, 0] /= c0 * c0
+        one_sided[:, :2, 0] /= (c0 * c0)[:, None]
         one_sided[:, 2, 0] /= c0
         return weight, mean, one_sided
+
+    def rest_length_centres(self, theta: Array) -> Array:
+        """Each pick's prior centre of l, (m,): its own where given, else θ's l0."""
+        own = self.own_rest_length
+        return np.where(np.isnan(own), float(theta[Theta.rest_length]), own)
+
+    def compliance_centres(self, theta: Array) -> Array:
+        """Each pick's prior centre of c, (m,): its own where given, else θ's c0."""
+        own = self.own_compliance
+        return np.where(np.isnan(own), float(theta[Theta.compliance]), own)
 
 
 def shrunk(value: Array, centre: Array, se: Array) -> Array:
@@ -299,9 +317,10 @@ def _solve_pass(prob: ProbedProblem, x: Array, theta: Array, spreads: tuple[floa
         for k in range(3):
             h_xt[:, FRUIT_OFFSET.start + k, Theta.fruit.start + k] = -prior_w[:, FRUIT_OFFSET.start + k]
             h_tt[:, Theta.fruit.start + k, Theta.fruit.start + k] = prior_w[:, FRUIT_OFFSET.start + k]
-        h_xt[:, REST_LENGTH, Theta.rest_length] = -prior_w[:, REST_LENGTH]
-        h_tt[:, Theta.rest_length, Theta.rest_length] = prior_w[:, REST_LENGTH]
-        g_t[:, Theta.rest_length] = -prior_g[:, REST_LENGTH]
+        follows = np.isnan(prob.own_rest_length)   # l_j's centre is θ's l0
+        h_xt[:, REST_LENGTH, Theta.rest_length] = -prior_w[:, REST_LENGTH] * follows
+        h_tt[:, Theta.rest_length, Theta.rest_length] = prior_w[:, REST_LENGTH] * follows
+        g_t[:, Theta.rest_length] = -prior_g[:, REST_LENGTH] * follows
         # (c0 is not stepped: see _centre_compliance; its row and column stay empty)
         g_t[:, Theta.fruit] = -prior_g[:, FRUIT_OFFSET]
         h_xt[:, :, Theta.torque_block] = w_t[:, None, None] * pieces.jx_jb
@@ -344,7 +363,9 @@ def _solve_pass(prob: ProbedProblem, x: Array, theta: Array, spreads: tuple[floa
 def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
                       config: Config, *,
                       options: CalibrationOptions | None = None,
-                      groups: Sequence[str] | None = None) -> Calibration:
+                      groups: Sequence[str] | None = None,
+                      overrides: Sequence[tuple[float | None, float | None]] | None = None,
+                      ) -> Calibration:
     """Fit θ to probed picks' windows (all windowed under `config`).
 
     Parameters
@@ -363,6 +384,10 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     groups : sequence of str, optional
         Each pick's group, its outcome: the free fits' misses are weighed by their own
         group's spread (:mod:`.predict`); by default one group.
+    overrides : sequence of (float or None, float or None), optional
+        Each pick's own (stiffness N/m, rest length m) from its row of ``trials.csv``,
+        None where it has none: such a pick's l (k) is centred on its own, as the fit of
+        it is, and does not inform the nominal l0 (k0). By default none.
 
     Raises
     ------
@@ -378,7 +403,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         raise ConfigError(f"calibrate: {m} probed pick(s) could be windowed, need at least "
                           f"{opts.min_picks}")
     prob = ProbedProblem(list(windows), np.asarray(probes_w, dtype=float).reshape(m, 3), config,
-                         opts)
+                         opts, overrides)
     theta = np.zeros(N_THETA)
     theta[Theta.rest_length] = config.model.rest_length
     theta[Theta.compliance] = 1.0 / config.model.stiffness
@@ -426,6 +451,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
             rest_length_sigma_m=opts.rest_length_sigma_m,
             stiffness_log_sigma=opts.stiffness_log_sigma, probe_sigma_m=opts.probe_sigma_m,
             loss_scale=opts.loss_scale, compliance_limits=(1.0 / hi, 1.0 / lo),
+            own=(prob.own_rest_length, prob.own_compliance),
             groups=None if groups is None else np.unique(np.asarray(groups),
                                                          return_inverse=True)[1].astype(float))
         theta[Theta.rest_length], theta[Theta.compliance] = (nominal.rest_length,

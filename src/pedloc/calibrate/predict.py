@@ -102,18 +102,24 @@ def corrected_window(window: Window, fruit_shift: Array, torque_block: Array) ->
 
 
 def free_fits(windows: list[Window], fused: FusedOptions, theta: Array,
-              spreads: tuple[float, float, float]) -> Array:
+              spreads: tuple[float, float, float],
+              own: tuple[Array, Array] | None = None) -> Array:
     """r_O of the fused method's batch fit of `windows` under θ and the spreads of l, k
     and the stem end's offset (:class:`.residuals.Theta`; the fit the calibrated config
-    makes), {W}, (m, 3)."""
+    makes), {W}, (m, 3); `own`: each pick's own rest length and compliance, NaN where
+    it follows θ's (:class:`.fit.ProbedProblem`)."""
     block = np.asarray(theta[Theta.torque_block], dtype=float).reshape(3, 3)
     cut = [corrected_window(w, np.asarray(theta[Theta.fruit], dtype=float), block)
            for w in windows]
-    stem = StemModel(stiffness=1.0 / float(theta[Theta.compliance]),
-                     rest_length=float(theta[Theta.rest_length]))
+    m = len(windows)
+    rest, comp = own if own is not None else (np.full(m, np.nan), np.full(m, np.nan))
+    rest = np.where(np.isnan(rest), float(theta[Theta.rest_length]), rest)
+    comp = np.where(np.isnan(comp), float(theta[Theta.compliance]), comp)
+    stems = [StemModel(stiffness=1.0 / float(c), rest_length=float(r))
+             for r, c in zip(rest, comp, strict=True)]
     opts = replace(fused, rest_length_sigma_m=spreads[0], stiffness_rel_sigma=spreads[1],
                    fruit_offset_sigma_m=spreads[2])
-    flat = flatten(cut, [stem] * len(cut))
+    flat = flatten(cut, stems)
     noise = sample_noise(flat, opts)
     bins, means, var = bin_samples(flat, noise, opts.max_bins)
     ctx = build_context(pack(flat, bins, means, var, noise.sigma, range(len(cut))), opts)
@@ -138,9 +144,11 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
                    config_compliance: float, rest_length_sigma_m: float,
                    stiffness_log_sigma: float, probe_sigma_m: float, loss_scale: float,
                    compliance_limits: tuple[float, float],
-                   groups: Array | None = None) -> Nominal:
+                   groups: Array | None = None,
+                   own: tuple[Array, Array] | None = None) -> Nominal:
     """l0 and c0 fitted to the free fits' misses from the probes `probes_w` (see the
-    module's text), from θ's (the rest of θ held), c0 kept within `compliance_limits`."""
+    module's text), from θ's (the rest of θ held), c0 kept within `compliance_limits`;
+    `own` as :func:`free_fits` takes it."""
     m = len(windows)
     groups = np.zeros(m, dtype=int) if groups is None else np.asarray(groups)
     prior = np.array([rest_length_sigma_m ** -2, stiffness_log_sigma ** -2])
@@ -151,7 +159,7 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
         th = theta.copy()
         th[Theta.rest_length] = phi[0]
         th[Theta.compliance] = math.exp(float(phi[1]))
-        return free_fits(windows, fused, th, spreads) - probes_w
+        return free_fits(windows, fused, th, spreads, own) - probes_w
 
     def objective(phi: Array, e: Array, w: Array) -> float:
         d = phi - centre

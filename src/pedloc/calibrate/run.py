@@ -83,5 +83,6 @@ def calibrate_dataset(dataset: Dataset, *, config: Config | None = None,
     probes = np.array([t.probe_w for t in probed.trials], dtype=float).reshape(-1, 3)
     cal = calibrate_windows(list(probed.windows), probes, [t.name for t in probed.trials],
                             config, options=options,
-                            groups=[t.outcome for t in probed.trials])
+                            groups=[t.outcome for t in probed.trials],
+                            overrides=[(t.stiffness, t.rest_length) for t in probed.trials])
     return cal, probed

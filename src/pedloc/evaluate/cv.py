@@ -106,7 +106,8 @@ def _calibrate(probed: ProbedPicks, names: Sequence[str], config: Config,
     sub = probed.subset(names)
     probes = np.array([t.probe_w for t in sub.trials], dtype=float).reshape(-1, 3)
     cal = calibrate_windows(list(sub.windows), probes, list(names), config, options=options,
-                            groups=[t.outcome for t in sub.trials])
+                            groups=[t.outcome for t in sub.trials],
+                            overrides=[(t.stiffness, t.rest_length) for t in sub.trials])
     return cal.apply(config)
 
 
