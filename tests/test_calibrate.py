@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pedloc.api import window_for
-from pedloc.calibrate import Calibration, ProbedPicks, calibrate_dataset
+from pedloc.calibrate import Calibration, CalibrationOptions, ProbedPicks, calibrate_dataset
 from pedloc.calibrate import residuals as model
 from pedloc.cli import main
 from pedloc.config import config_from_mapping, read_config
@@ -514,7 +514,23 @@ def test_folds_are_dealt_per_outcome_and_deterministic(known_errors: Path) -> No
         outcomes = {t.outcome for t, g in zip(trials, folds, strict=True) if g == f}
         assert outcomes == {"success", "failed"}
     sizes = [folds.count(f) for f in range(3)]
-    assert max(sizes) - min(sizes) <= 2
+    assert max(sizes) - min(sizes) <= 1
+
+
+def test_folds_are_as_equal_as_each_outcomes_deal_allows() -> None:
+    """12 held and 6 failed grasps in 5 folds: each outcome's counts differ by at most
+    one, and so do the folds' (both deals began at fold 1: 5, 4, 3, 3, 3)."""
+    from pedloc.io.dataset import Trial
+
+    trials = [Trial(name=f"p{i}", file=f"p{i}.csv", outcome="failed" if i % 3 == 2
+                    else "success", probe_w=None) for i in range(18)]
+    folds = cv_folds(trials, 5)
+    for outcome in ("success", "failed"):
+        per = [sum(1 for t, g in zip(trials, folds, strict=True)
+                   if g == f and t.outcome == outcome) for f in range(5)]
+        assert max(per) - min(per) <= 1, outcome
+    assert sorted(folds.count(f) for f in range(5)) == [3, 3, 4, 4, 4]
+    assert folds == cv_folds(trials, 5)
 
 
 def test_evaluate_cv_is_cross_validated_and_beats_uncalibrated(
@@ -725,3 +741,155 @@ def test_a_failed_write_leaves_no_temporary_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"^--out: cannot write .*cal\.toml: .* is not a folder$"):
         write_calibrated("x = 1\n", tmp_path / "notes.txt" / "cal.toml")
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+
+
+def test_evaluate_cv_says_so_on_the_terminal_with_its_learning_curve(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A --cv run's Table I reads as cross-validated, not as an in-sample one, and prints
+    the learning curve that summary.json holds (held-out folds' medians per size)."""
+    from .conftest import EXAMPLES
+
+    out = tmp_path / "cv"
+    assert main(["evaluate", str(EXAMPLES), "--cv", "3", "--out", str(out), "--no-figures",
+                 "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "· 3-fold cross-validated (each pick under a calibration that never saw it)" in printed
+    curve = json.loads((out / "summary.json").read_text())["cv_detail"]["learning_curve"]
+    last = curve["points"][-1]
+    assert last["all_but_fold"] is True
+    n = last["labelled_picks"]
+    label = f"{n:.0f}" if float(n).is_integer() else f"{n:.1f}"
+    row = next(line for line in printed.splitlines() if "(all but the fold)" in line)
+    assert row.split()[0] == label
+    assert f"{last['success_median_loc_err_cm_mean']:.3g}" in row
+    assert "uncalibrated" in printed.split("Learning curve")[1]
+    plain = tmp_path / "plain"
+    assert main(["evaluate", str(EXAMPLES), "--out", str(plain), "--no-figures",
+                 "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "cross-validated" not in printed
+    assert "Learning curve" not in printed
+
+
+def _correction_rows(text: str) -> list[str]:
+    lines = text.splitlines()
+    start = lines.index("wrench_correction = [") + 1
+    return lines[start:lines.index("]", start)]
+
+
+def test_every_calibrated_value_is_written_with_its_se_and_former_value(
+        known_errors: Path, calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    """The spreads and the estimated entries of C carry what they were, as [model]'s do:
+    the fused method's defaults for a config without them, the config's own on a second
+    calibration; and the table shows the same befores (it showed "-")."""
+    from pedloc.calibrate.write import calibrated_toml, moved_table
+
+    cal, _ = calibrated
+    config = read_config(known_errors / "dataset.toml")
+    text = calibrated_toml(config, cal, source="known")
+    lines = {line.split(" = ")[0]: line for line in text.splitlines() if " = " in line}
+    defaults = FusedOptions()
+    for key in ("rest_length_sigma_m", "stiffness_rel_sigma", "fruit_offset_sigma_m"):
+        assert "; se " in lines[key]
+        assert f"; was {getattr(defaults, key):g} (" in lines[key]
+    rows = _correction_rows(text)
+    assert all("; was [0.0, 0.0, 0.0]" in r for r in rows[3:])
+    table = {line.split("  ")[0].strip(): line.split() for line in
+             moved_table(config, cal).splitlines()[1:-1]}
+    assert float(table["rest_length_sigma"][1]) == pytest.approx(
+        defaults.rest_length_sigma_m * 1e3)
+    assert float(table["stiffness_rel_sigma"][1]) == pytest.approx(
+        defaults.stiffness_rel_sigma * 100)
+    # calibrating again from the calibrated file: its values are the befores
+    again = config_from_mapping(tomllib.loads(text))
+    text2 = calibrated_toml(again, cal, source="known")
+    sigma = next(line for line in text2.splitlines() if line.startswith("stiffness_rel_sigma"))
+    assert f"; was {again.calibration.stiffness_rel_sigma:g} (" in sigma
+    c = again.calibration.correction_matrix
+    assert c[3:, :3].any()  # the known cross-talk: a former C that is not the identity
+    rows = _correction_rows(text2)
+    for i in range(3, 6):
+        was = ", ".join(repr(float(f"{v:.8g}")) for v in c[i, :3])
+        assert rows[i].endswith(f"; was [{was}]")
+
+
+def test_an_unmoved_value_shows_no_rounding_noise_as_its_move() -> None:
+    """k shrunk back to the config's comes back through exp and logs a few ulps off it:
+    its move was shown as 2.27e-13 N/m."""
+    from pedloc.calibrate.write import moved_table
+
+    config = config_from_mapping({"model": {"stiffness": 632.0, "rest_length": 0.08,
+                                            "fruit_in_sensor": [0.0, 0.0, 0.12]}})
+    k = 632.0000000000002   # what calibrating on 3 picks wrote into the table
+    cal = Calibration(
+        fruit_in_sensor=np.array([0.0, 0.0, 0.12]), fruit_in_sensor_se=np.full(3, 1e-3),
+        wrench_correction=np.eye(6), wrench_correction_se=np.zeros((6, 6)),
+        rest_length=0.08, rest_length_se=1e-3, stiffness=k,
+        stiffness_se=30.0, rest_length_sigma_m=0.01, rest_length_sigma_se=1e-3,
+        stiffness_rel_sigma=0.15, stiffness_rel_sigma_se=0.02, fruit_offset_sigma_m=0.012,
+        fruit_offset_sigma_se=1e-3, picks=("a",), weights=np.ones(1),
+        probe_offset_m=np.zeros(1), scales=np.ones((1, 4)), iterations=1, batch_fits=0,
+        elapsed_s=0.0)
+    row = next(line for line in moved_table(config, cal).splitlines()
+               if line.startswith("stiffness "))
+    assert row.split()[1:4] == ["632", "632", "0"]
+
+
+def test_calibrate_takes_the_topics_fit_and_evaluate_take_and_writes_them(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Bags recorded on other topics than dataset.toml's: calibrate takes --wrench-topic
+    as fit and evaluate do (it refused the option), and the file it writes reads them."""
+    root = tmp_path / "bags"
+    simulate_dataset(root, n_success=3, n_failed=1, seed=5, params=_quiet_params(),
+                     progress=False, formats=("sqlite3-pose",))
+    toml = root / "dataset.toml"
+    text = toml.read_text()
+    toml.write_text(text.replace('wrench_topic = "/force_torque_sensor_broadcaster/wrench"',
+                                 'wrench_topic = "/ft/wrench"'))
+    assert 'wrench_topic = "/ft/wrench"' in toml.read_text()
+    out = tmp_path / "cal.toml"
+    assert main(["calibrate", str(root), "--out", str(out)]) == 2
+    assert "topic /ft/wrench: not in the bag" in capsys.readouterr().out
+    assert main(["calibrate", str(root), "--out", str(out),
+                 "--wrench-topic", "/force_torque_sensor_broadcaster/wrench"]) == 0
+    assert "calibrated on 4 probed pick(s)" in capsys.readouterr().out
+    cfg = read_config(out)
+    assert cfg.ros.wrench_topic == "/force_torque_sensor_broadcaster/wrench"
+    assert cfg.ros.pose_topic == read_config(toml).ros.pose_topic
+    pick = sorted((root / "picks").iterdir())[0]
+    assert main(["fit", str(pick), "--config", str(out)]) == 0
+
+
+def test_a_picks_own_rest_length_or_stiffness_in_trials_csv_is_its_own(
+        tmp_path: Path, known_errors: Path) -> None:
+    """trials.csv's rest_length and stiffness columns set one pick's l and k, in
+    calibrate as in evaluate: such a pick is centred on its own and does not inform the
+    nominal (calibrate ignored the columns, so a nominal no pick used was fitted to them)."""
+    root = tmp_path / "own"
+    shutil.copytree(known_errors, root)
+    toml = root / "dataset.toml"
+    text = toml.read_text()
+    assert "rest_length = 0.08 " in text
+    toml.write_text(text.replace("rest_length = 0.08 ", "rest_length = 0.065 "))
+    with open(root / "truth.csv", newline="") as fh:
+        truth = {r["trial"]: r for r in csv.DictReader(fh)}
+    with open(root / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+
+    def calibrate_with(columns: dict[str, str]) -> Calibration:
+        for r in rows:
+            for col, key in columns.items():
+                r[col] = truth[r["trial"]][key]
+        with open(root / "trials.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        return calibrate_dataset(read_dataset(root))[0]
+
+    plain = calibrate_with({})
+    assert plain.rest_length > 0.075   # the picks' l (about 8 cm) moves the nominal
+    own_l = calibrate_with({"rest_length": "rest_length_m"})
+    assert own_l.rest_length == pytest.approx(0.065)   # no pick follows it
+    assert own_l.rest_length_se == pytest.approx(CalibrationOptions().rest_length_sigma_m)
+    own_k = calibrate_with({"stiffness": "series_stiffness_n_m"})
+    assert own_k.stiffness == pytest.approx(read_config(toml).model.stiffness)
