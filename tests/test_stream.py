@@ -700,3 +700,48 @@ def test_a_force_along_the_motion_is_refused_as_the_batch_refuses_it() -> None:
     assert (events[-1].kind, events[-1].status) == ("error", "force_along_motion")
     assert not [e for e in events if e.kind in ("estimate", "stop")]
     assert loc.final is None
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"estimate_hz": "20"}, r"estimate_hz = '20': expected a number"),
+    ({"estimate_hz": None}, r"estimate_hz = None: expected a number"),
+    ({"estimate_hz": True}, r"estimate_hz = True: expected a number"),
+    ({"stop_radius_cm": "2"}, r"stop_radius_cm = '2': expected a number"),
+    ({"stop_min_force_n": np.array([1.0])}, r"stop_min_force_n = array\(\[1\.\]\): expected a number"),
+    ({"detect_hz": None}, r"detect_hz = None: expected a number"),
+])
+def test_a_setting_that_is_not_a_number_is_named(kwargs: dict[str, Any], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        StreamingLocalizer(LINE_CONFIG, **kwargs)
+
+
+@pytest.mark.parametrize("config", [None, "examples/proxy_picks/dataset.toml"])
+def test_a_config_that_is_not_a_config_is_named(config: Any) -> None:
+    with pytest.raises(pedloc.UsageError, match=r"config: expected a pedloc Config"):
+        StreamingLocalizer(config)
+
+
+def test_the_paper_methods_options_are_refused_when_the_localiser_is_built() -> None:
+    with pytest.raises(ConfigError, match=r"method 'paper': unknown option 'foo'"):
+        StreamingLocalizer(LINE_CONFIG, "paper", foo=1)
+    with pytest.raises(ConfigError, match=r"paper: max_restarts = -1: expected an integer"):
+        StreamingLocalizer(LINE_CONFIG, "paper", max_restarts=-1)
+
+
+def test_finishing_a_stream_that_pushed_nothing_says_why_once() -> None:
+    loc = StreamingLocalizer(LINE_CONFIG)
+    (event,) = loc.finish()
+    assert (event.kind, event.status) == ("error", "unreadable")
+    assert (loc.state, loc.status, loc.message) == ("done", "unreadable", "no samples")
+    assert loc.finish() == ()
+
+
+def test_mixing_pushes_names_the_push_methods() -> None:
+    loc = StreamingLocalizer(LINE_CONFIG)
+    loc.push(0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))
+    with pytest.raises(DataError, match=r"push_wrench/push_pose after pose pushes \(push\)"):
+        loc.push_wrench(0.1, (0, 0, 0), (0, 0, 0))
+    loc = StreamingLocalizer(LINE_CONFIG)
+    loc.push_pose(0.0, (0, 0, 0), (0, 0, 0, 1))
+    with pytest.raises(DataError, match=r"push after aligned pushes \(push_wrench/push_pose\)"):
+        loc.push(0.1, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))

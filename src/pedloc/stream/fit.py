@@ -6,7 +6,7 @@ it fits (:mod:`pedloc.solvers.fused.signal`); :class:`~pedloc.stream.pull.WorldR
 writes each row of the pull in that layout as it comes and keeps those sums, so the fit
 at the threshold copies nothing and passes over the samples only where it must. The
 options and the stem are checked once, when the localiser is built (as the front door
-would check them at every fit), and every push's numbers were checked finite.
+would check them at every fit; for every method), and every push's numbers were checked finite.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ class WindowFit:
     Raises
     ------
     ConfigError
-        For the fused method, an unknown or bad option, or an implausible stem.
+        An unknown or bad option, or an implausible stem.
     """
 
     def __init__(self, method: Method, options: Mapping[str, Any], stem: StemModel) -> None:
@@ -53,11 +53,17 @@ class WindowFit:
         self.stem = stem
         self._fused: tuple[FusedMethod, FusedOptions] | None = None
         impl = getattr(method, "method", method)
+        # every method's options and stem are refused here, not at the threshold's fit
+        # (whose error would end the pull with an error event)
+        check_stem(stem)
+        method.fit_batch([], [], **options)       # an empty batch checks the names
         if isinstance(impl, FusedMethod):
-            check_stem(stem)
-            method.fit_batch([], [], **options)       # an empty batch checks the names
             # built once, not per fit (the fused front door builds them at every call)
             self._fused = (impl, FusedOptions(**options) if options else DEFAULT_OPTIONS)
+        else:
+            options_type = getattr(method, "options_type", None)
+            if options_type is not None:
+                options_type(**options)           # the values (PaperOptions checks them)
 
     def __call__(self, window: Window, rows: WorldRows | None, end: int,
                  samples: SampleBuffers, saturated: NDArray[np.bool_]) -> Estimate:

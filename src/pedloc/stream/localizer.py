@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from ..api import calibrated_options, stem_for
+from ..api import _check_config, calibrated_options, stem_for
 from ..config import Config
 from ..errors import ConfigError, DataError, PedlocError
 from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
@@ -67,6 +67,8 @@ from .stop import StopRule
 __all__ = ["StreamingLocalizer", "push_pick"]
 
 _NO_EVENTS: tuple[StreamEvent, ...] = ()
+#: The push methods of each way a pick is pushed, as an error names them.
+_PUSHES = {"pose": "push", "joints": "push_joints", "aligned": "push_wrench/push_pose"}
 #: The running mean |rise| per sample of the tared |F|: its gain (about 16 samples).
 _RISE_GAIN = 1.0 / 16.0
 
@@ -123,6 +125,15 @@ class StreamingLocalizer:
         rest_length: float | None = None,
         **options: Any,
     ) -> None:
+        _check_config(config)
+        numbers = {"estimate_hz": estimate_hz, "stop_min_force_n": stop_min_force_n,
+                   "detect_hz": detect_hz, "stop_radius_cm": stop_radius_cm}
+        for name, value in numbers.items():
+            # a str, None or an array is named here, not by math.isfinite's TypeError
+            if ((value is not None or name != "stop_radius_cm")
+                    and (isinstance(value, bool | np.bool_)
+                         or not isinstance(value, int | float | np.number))):
+                raise ConfigError(f"{name} = {value!r}: expected a number")
         for name, value in (("estimate_hz", estimate_hz), ("stop_min_force_n", stop_min_force_n),
                             ("detect_hz", detect_hz)):
             if not (math.isfinite(value) and value >= 0):
@@ -310,7 +321,8 @@ class StreamingLocalizer:
     def _set_mode(self, mode: str) -> None:
         if self._mode != mode:
             if self._mode is not None:
-                raise DataError(f"push_{mode} after {self._mode} pushes: a pick is pushed one way")
+                raise DataError(f"{_PUSHES[mode]} after {self._mode} pushes "
+                                f"({_PUSHES[self._mode]}): a pick is pushed one way")
             self._mode = mode
 
     def _take(self, stamp_s: float, force_s: Vector, torque_s: Vector,
@@ -607,10 +619,11 @@ class StreamingLocalizer:
         """The stream has ended: an ``error`` event if no estimate came (else nothing)."""
         if self.state == "done":
             return _NO_EVENTS
-        if self._n == 0:
-            return (StreamEvent("error", float("nan"), -1, status="unreadable",
-                                message="no samples"),)
         self.state = "done"
+        if self._n == 0:   # status and message say why, as for a stream that ran short
+            self.status, self.message = "unreadable", "no samples"
+            return (StreamEvent("error", float("nan"), -1, status=self.status,
+                                message=self.message),)
         if self.pull_start_index is None:
             self.status = "threshold_not_reached"
             self.message = (f"the hand never moves {self._signal.motion_threshold * 1000:.3g} mm: "
