@@ -745,3 +745,27 @@ def test_mixing_pushes_names_the_push_methods() -> None:
     loc.push_pose(0.0, (0, 0, 0), (0, 0, 0, 1))
     with pytest.raises(DataError, match=r"push after aligned pushes \(push_wrench/push_pose\)"):
         loc.push(0.1, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))
+
+
+def test_an_estimate_that_is_not_ok_is_neither_run_on_nor_final(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fit whose r_O lies 10 m off (diverged) or is NaN (non_finite): the stream gives
+    no running estimate or stop on it, and ends with an error event naming the status,
+    as the batch gives that status, not a threshold event a robot would move to."""
+    from pedloc.solvers.base import check_estimate
+    from pedloc.stream.fit import WindowFit
+
+    fit = WindowFit.__call__
+    pick = _straight_pull()
+    for shift, status in ((10.0, "diverged"), (float("nan"), "non_finite")):
+        def off(self: WindowFit, *args: Any, shift: float = shift) -> pedloc.Estimate:
+            est = fit(self, *args)
+            return check_estimate(dataclasses.replace(est, position_w=est.position_w + shift))
+
+        monkeypatch.setattr(WindowFit, "__call__", off)
+        loc = StreamingLocalizer(LINE_CONFIG, estimate_hz=50.0, stop_radius_cm=1e6)
+        events = push_pick(loc, pick)
+        assert [e.kind for e in events] == ["still", "pull_start", "error"]
+        assert (events[-1].status, events[-1].estimate) == (status, None)
+        assert (loc.status, loc.final, loc.estimates) == (status, None, [])
+        assert loc.message == events[-1].message

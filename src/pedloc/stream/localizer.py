@@ -103,6 +103,20 @@ class StreamingLocalizer:
     **options
         The method's own options.
 
+    Attributes
+    ----------
+    state : str
+        ``waiting``, ``still``, ``pulling``, ``done``. Once ``done`` (a stop, the
+        threshold, an error or :meth:`finish`), pushes are ignored and return no events:
+        a localiser serves one pick, and the next pick needs a new one.
+    final : Estimate or None
+        The stopping or threshold estimate (``None`` until then, and when the pick has
+        none: a fit that is ``non_finite`` or ``diverged`` ends with an ``error`` event).
+    status, message : str
+        ``ok``, or why the pick has no estimate (:data:`~pedloc.solvers.base.STATUSES`).
+    estimates : list of Estimate
+        The running estimates so far (each ``ok``).
+
     Examples
     --------
     >>> loc = StreamingLocalizer(config, stop_radius_cm=2.0)   # doctest: +SKIP
@@ -523,6 +537,8 @@ class StreamingLocalizer:
             est = self._fit(i, saturated)
         except PedlocError:
             return _NO_EVENTS
+        if est.status != "ok":   # non_finite, diverged: no running estimate to act on
+            return _NO_EVENTS
         self.estimates.append(est)
         events = [StreamEvent("estimate", t, i, force_n=force, estimate=est)]
         held = self._stop.look(est, force) if self._stop is not None else None
@@ -605,6 +621,10 @@ class StreamingLocalizer:
             est = self._fit(end, self._saturated)
         except PedlocError as exc:
             return self._fail(exc)[0]
+        if est.status != "ok":   # as the batch: no usable estimate, and the status says why
+            self.status, self.message = est.status, est.message
+            return StreamEvent("error", t, end, force_n=force, status=est.status,
+                               message=est.message)
         self.final = est
         return StreamEvent("threshold", t, end, force_n=force, estimate=est)
 
