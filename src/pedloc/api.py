@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -157,14 +157,31 @@ def calibrated_options(config: Config, method: str, options: dict[str, Any]) -> 
 
 
 def localize_many(
-    windows: Sequence[Window],
-    stems: Sequence[StemModel],
+    windows: Iterable[Window],
+    stems: Iterable[StemModel],
     *,
     method: str = DEFAULT_METHOD,
     **options: Any,
 ) -> list[Estimate]:
-    """Localise many windows at once with the method's batch path."""
-    return get_method(method).fit_batch(list(windows), list(stems), **options)
+    """Localise many windows at once with the method's batch path.
+
+    Raises
+    ------
+    UsageError
+        If `windows` or `stems` is not a sequence (a single Window or StemModel, None) or
+        their lengths differ, or an item is not a Window (StemModel).
+    """
+    return get_method(method).fit_batch(_listed(windows, "windows", Window),
+                                        _listed(stems, "stems", StemModel), **options)
+
+
+def _listed(items: Any, name: str, kind: type) -> list[Any]:
+    """`items` as a list (a generator too), refusing a single item or a non-iterable."""
+    if isinstance(items, str | bytes | Window | StemModel | Pick) or not isinstance(
+            items, Iterable):
+        raise UsageError(f"{name}: expected a sequence (list or tuple) of {kind.__name__}, "
+                         f"found {'None' if items is None else 'a ' + type(items).__name__}")
+    return list(items)
 
 
 def trial_overrides(trial: Trial | None) -> dict[str, float]:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError, describe_os_error
+from .errors import ConfigError, check_path, describe_os_error
 from .limits import (
     FLANGE_TO_SENSOR_MAX_M,
     FRUIT_IN_SENSOR_MAX_M,
@@ -372,8 +372,10 @@ def read_config(path: str | Path) -> Config:
     ------
     ConfigError
         With a one-line message naming the file, the key and the problem.
+    UsageError
+        If `path` is not a path (None, bytes, an empty string).
     """
-    path = Path(path)
+    path = Path(check_path(path, "path", "dataset.toml"))
     try:
         if path.is_dir():
             raise ConfigError(f"{path}: is a directory, expected dataset.toml")

@@ -9,7 +9,8 @@ from __future__ import annotations
 import errno
 import os
 
-__all__ = ["ConfigError", "DataError", "FitError", "PedlocError", "UsageError", "describe_os_error"]
+__all__ = ["ConfigError", "DataError", "FitError", "PedlocError", "UsageError", "check_path",
+           "describe_os_error"]
 
 
 class PedlocError(Exception):
@@ -53,6 +54,22 @@ class UsageError(PedlocError, TypeError, ValueError):
     lengths (a ``TypeError`` and a ``ValueError``, so either ``except`` catches it)."""
 
     status = "bad_input"
+
+
+def check_path(value: object, name: str, what: str) -> str | os.PathLike[str]:
+    """`value` if it is a path (a non-empty ``str`` or an ``os.PathLike``).
+
+    Raises
+    ------
+    UsageError
+        ``"{name}: expected the path of {what}, found ..."`` for None, bytes, a number or
+        an empty string (which ``Path`` would read as the working folder).
+    """
+    if isinstance(value, os.PathLike) or (isinstance(value, str) and value):
+        return value  # type: ignore[return-value]
+    found = "None" if value is None else ("an empty str" if value == "" else
+                                          f"a {type(value).__name__}")
+    raise UsageError(f"{name}: expected the path of {what}, found {found}")
 
 
 def describe_os_error(exc: OSError) -> str:

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import Config, read_config
-from ..errors import DataError, describe_os_error
+from ..errors import DataError, UsageError, check_path, describe_os_error
 from ..limits import check_in_range
 from .csv_pick import not_text_error
 
@@ -90,7 +90,13 @@ class Dataset:
         DataError
             ``outside_dataset`` if the path leaves the folder; ``unreadable`` if it does
             not exist.
+        UsageError
+            If `trial` is not a :class:`Trial` (a trial's name: :meth:`trial` finds it).
         """
+        if not isinstance(trial, Trial):
+            hint = f": dataset.trial({trial!r}) finds a trial by name" if isinstance(trial, str) else ""
+            raise UsageError(f"trial: expected a pedloc Trial (one of dataset.trials), found "
+                             f"{'None' if trial is None else 'a ' + type(trial).__name__}{hint}")
         return resolve_pick_path(self.root, trial)
 
     def trial(self, name: str) -> Trial:
@@ -321,8 +327,10 @@ def read_dataset(path: str | Path, *, strict: bool = True) -> Dataset:
     ------
     DataError, ConfigError
         If the folder, ``dataset.toml`` or ``trials.csv`` is missing or malformed.
+    UsageError
+        If `path` is not a path (None, bytes, an empty string).
     """
-    root = Path(path)
+    root = Path(check_path(path, "path", "a dataset folder"))
     if not root.is_dir():
         raise DataError(f"{root}: not a dataset folder (expected dataset.toml and trials.csv)")
     config = read_config(root / "dataset.toml")

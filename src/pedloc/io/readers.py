@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..config import Config
-from ..errors import DataError, PedlocError, describe_os_error
+from ..errors import DataError, PedlocError, UsageError, check_path, describe_os_error
 from ..pick import Pick
 from .csv_pick import read_csv_pick
 
@@ -81,8 +81,13 @@ def read_pick(path: str | Path, config: Config) -> Pick:
     DataError
         A one-line message naming the file, row or topic, and field; its ``status`` is the
         ``estimates.csv`` status (``unreadable``, ``missing_stream``).
+    UsageError
+        If `path` is not a path or `config` not a :class:`Config`.
     """
-    p = Path(path)
+    p = Path(check_path(path, "path", "a recording"))
+    if not isinstance(config, Config):
+        raise UsageError(f"config: expected a pedloc Config (pedloc.read_config(path)), found "
+                         f"{'None' if config is None else 'a ' + type(config).__name__}")
     if _kind(p) == "missing":
         raise DataError(f"{p}: no such file", status="unreadable")
     _, reader = reader_for(p)

@@ -48,5 +48,5 @@ def get_method(name: str) -> Method:
         return METHODS[name]
     except KeyError:
         raise ConfigError(
-            f"--method: unknown method {name!r}, expected one of {', '.join(sorted(METHODS))}"
+            f"method: unknown method {name!r}, expected one of {', '.join(sorted(METHODS))}"
         ) from None

@@ -1,0 +1,62 @@
+"""The Python API's front doors: a wrong type is one named line, not a traceback."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+import pedloc
+from pedloc.errors import ConfigError, UsageError
+
+from .conftest import EXAMPLES
+
+
+@pytest.fixture(scope="module")
+def ds() -> pedloc.Dataset:
+    return pedloc.read_dataset(EXAMPLES)
+
+
+@pytest.mark.parametrize(("call", "match"), [
+    (lambda: pedloc.read_config(None),  # type: ignore[arg-type]
+     r"^path: expected the path of dataset.toml, found None$"),
+    (lambda: pedloc.read_config(""), r"^path: expected the path of dataset.toml, found an empty"),
+    (lambda: pedloc.read_dataset(None),  # type: ignore[arg-type]
+     r"^path: expected the path of a dataset folder, found None"),
+    (lambda: pedloc.read_dataset(3),  # type: ignore[arg-type]
+     r"^path: expected the path of a dataset folder, found a int"),
+])
+def test_a_path_that_is_not_a_path_is_named(call: Any, match: str) -> None:
+    with pytest.raises(UsageError, match=match):
+        call()
+
+
+def test_read_pick_names_a_bad_path_or_config(ds: pedloc.Dataset) -> None:
+    path = ds.pick_path(ds.trials[2])
+    with pytest.raises(UsageError, match=r"^path: expected the path of a recording, found None$"):
+        pedloc.read_pick(None, ds.config)  # type: ignore[arg-type]
+    with pytest.raises(UsageError, match=r"^config: expected a pedloc Config .*found None$"):
+        pedloc.read_pick(path, None)  # type: ignore[arg-type]
+
+
+def test_pick_path_names_a_trial_given_by_name(ds: pedloc.Dataset) -> None:
+    with pytest.raises(UsageError, match=r"found a str: dataset.trial\('pick_003'\) finds"):
+        ds.pick_path("pick_003")  # type: ignore[arg-type]
+    assert ds.pick_path(ds.trial("pick_003")).name == "pick_003.csv"
+
+
+def test_localize_many_names_a_single_window_and_takes_a_generator(ds: pedloc.Dataset) -> None:
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[2]), ds.config)
+    window, stem = pedloc.window_for(pick, ds.config), pedloc.stem_for(ds.config)
+    with pytest.raises(UsageError, match=r"^windows: expected a sequence .* of Window, found a "
+                                         r"Window$"):
+        pedloc.localize_many(window, [stem])  # type: ignore[arg-type]
+    with pytest.raises(UsageError, match=r"^stems: expected a sequence .* found None$"):
+        pedloc.localize_many([window], None)  # type: ignore[arg-type]
+    (est,) = pedloc.localize_many((w for w in [window]), iter([stem]), method="paper")
+    assert est.status == "ok"
+
+
+def test_an_unknown_method_is_named_without_a_command_line_flag() -> None:
+    with pytest.raises(ConfigError, match=r"^method: unknown method 'nope', expected one of "):
+        pedloc.get_method("nope")
