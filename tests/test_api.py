@@ -60,3 +60,39 @@ def test_localize_many_names_a_single_window_and_takes_a_generator(ds: pedloc.Da
 def test_an_unknown_method_is_named_without_a_command_line_flag() -> None:
     with pytest.raises(ConfigError, match=r"^method: unknown method 'nope', expected one of "):
         pedloc.get_method("nope")
+
+
+def _hand_built(pick: pedloc.Pick, **changes: Any) -> pedloc.Pick:
+    arrays = {name: getattr(pick, name) for name in
+              ("stamp_s", "force_s", "torque_s", "sensor2world_rot", "sensor2world_pos")}
+    return pedloc.Pick(**{**arrays, **changes}, source="hand-built")
+
+
+def test_a_hand_built_pick_is_checked_as_a_reader_checks_it(ds: pedloc.Dataset) -> None:
+    """pedloc.Pick is public: one built with a force one row short was fitted as if the
+    rows matched, one whose time goes back fitted too, and one with no samples raised
+    IndexError; each is now named as make_pick names it."""
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[2]), ds.config)
+    t = pick.stamp_s.copy()
+    t[[100, 101]] = t[[101, 100]]
+    cases: list[tuple[dict[str, Any], str]] = [
+        ({"force_s": pick.force_s[:-1]}, r"^hand-built: force has shape \(796, 3\), expected "
+                                         r"\(797, 3\)$"),
+        ({"stamp_s": t}, r"^hand-built: sample 101: t = .* s does not increase"),
+        ({"stamp_s": pick.stamp_s[:0]}, r"^hand-built: no samples$"),
+        ({"force_s": [["x", 0, 0]] * pick.n_samples}, r"^hand-built: expected arrays of numbers"),
+    ]
+    for changes, match in cases:
+        with pytest.raises(pedloc.DataError, match=match):
+            pedloc.localize(_hand_built(pick, **changes), ds.config, method="paper")
+
+
+def test_a_hand_built_pick_of_lists_gets_the_readers_estimate(
+        ds: pedloc.Dataset) -> None:
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[2]), ds.config)
+    expected = pedloc.localize(pick, ds.config, method="paper").position_w
+    as_lists = _hand_built(pick, **{name: getattr(pick, name).tolist() for name in
+                                    ("stamp_s", "force_s", "torque_s", "sensor2world_rot",
+                                     "sensor2world_pos")})
+    assert pedloc.localize(as_lists, ds.config, method="paper").position_w == pytest.approx(
+        expected, abs=1e-12)

@@ -10,11 +10,11 @@ from typing import Any
 import numpy as np
 
 from .config import Config
-from .errors import UsageError
+from .errors import DataError, UsageError
 from .io import Dataset, Trial, read_pick
 from .limits import FRUIT_IN_SENSOR_MAX_M, check_in_range, check_vector_norm
 from .model import StemModel
-from .pick import Pick
+from .pick import Pick, make_pick
 from .solvers import DEFAULT_METHOD, Estimate, get_method
 from .window import Window, extract_window
 
@@ -78,6 +78,7 @@ def window_for(pick: Pick, config: Config, *, pull_start_s: float | None = None)
     if not isinstance(pick, Pick):
         raise UsageError(f"pick: expected a pedloc Pick (pedloc.read_pick(path, config)), found "
                          f"{'None' if pick is None else 'a ' + type(pick).__name__}")
+    pick = _checked_pick(pick)
     if pull_start_s is not None and (isinstance(pull_start_s, bool)
                                      or not isinstance(pull_start_s, int | float | np.number)):
         raise UsageError(f"pull_start_s: expected a number of seconds or None, found "
@@ -97,6 +98,23 @@ def window_for(pick: Pick, config: Config, *, pull_start_s: float | None = None)
             pull_start_s=pull_start_s,
             wrench_correction=config.calibration.wrench_correction,
         )
+
+
+def _checked_pick(pick: Pick) -> Pick:
+    """`pick` with its arrays checked as a reader checks them (:func:`pedloc.pick.make_pick`):
+    a Pick built by hand (lists, mismatched lengths, no samples, time that does not
+    increase) is named in one line instead of failing deep in the window or fitting a
+    window that mixes samples."""
+    try:
+        return make_pick(pick.stamp_s, pick.force_s, pick.torque_s, pick.sensor2world_rot,
+                         pick.sensor2world_pos, source=pick.source or "pick", row_label="sample",
+                         streams=pick.streams, notes=pick.notes, pose_end_s=pick.pose_end_s)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, DataError):
+            raise
+        raise DataError(f"{pick.source or 'pick'}: expected arrays of numbers "
+                        f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+                        ) from None
 
 
 def localize(
