@@ -96,3 +96,21 @@ def test_a_hand_built_pick_of_lists_gets_the_readers_estimate(
                                      "sensor2world_pos")})
     assert pedloc.localize(as_lists, ds.config, method="paper").position_w == pytest.approx(
         expected, abs=1e-12)
+
+
+def test_provenance_records_an_option_given_as_an_array(ds: pedloc.Dataset) -> None:
+    """summary.json's provenance of an evaluation run with gravity_w=np.array(...) raised
+    numpy's 'can only convert an array of size 1'; the array is recorded as its numbers."""
+    import json
+
+    import numpy as np
+
+    from pedloc.provenance import provenance
+
+    given = provenance(method="fused", options={"gravity_w": np.array([0.0, 0.0, -9.81])},
+                       config=ds.config)
+    as_tuple = provenance(method="fused", options={"gravity_w": (0.0, 0.0, -9.81)},
+                          config=ds.config)
+    assert given == as_tuple
+    assert json.loads(json.dumps(given, allow_nan=False))["options"] == {
+        "gravity_w": [0.0, 0.0, -9.81]}

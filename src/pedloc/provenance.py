@@ -15,6 +15,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._version import __version__
 from .config import Config
 
@@ -37,6 +39,8 @@ def _canonical(value: Any) -> Any:
         return repr(float(value)) if not math.isfinite(value) else float(value)
     if isinstance(value, Path):
         return value.as_posix()
+    if isinstance(value, np.ndarray):  # an option given as an array (gravity_w): its numbers
+        return _canonical(value.tolist())
     try:  # numpy scalars and the like
         return _canonical(value.item())
     except AttributeError:
