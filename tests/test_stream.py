@@ -769,3 +769,32 @@ def test_an_estimate_that_is_not_ok_is_neither_run_on_nor_final(
         assert (events[-1].status, events[-1].estimate) == (status, None)
         assert (loc.status, loc.final, loc.estimates) == (status, None, [])
         assert loc.message == events[-1].message
+
+
+def test_the_window_settings_are_checked_as_the_batch_checks_them() -> None:
+    """A hand-built Config skips read_config's checks: window_for refused a fruit 5 m
+    from the sensor or a threshold of 0 N, and the localiser took them."""
+    far = dataclasses.replace(LINE_CONFIG, model=ModelConfig(632.0, 0.08, (0.0, 0.0, 5.0)))
+    zero = dataclasses.replace(LINE_CONFIG, signal=dataclasses.replace(LINE_CONFIG.signal,
+                                                                       tension_threshold=0.0))
+    for config, match in ((far, r"fruit_in_sensor: expected a point within 0.5 m"),
+                          (zero, r"tension_threshold: expected a number from 0.1 to 200 N")):
+        with pytest.raises(ConfigError, match=match):
+            pedloc.window_for(_straight_pull(), config)
+        with pytest.raises(ConfigError, match=match):
+            StreamingLocalizer(config)
+
+
+def test_a_stamp_that_is_not_a_number_is_named_on_the_aligned_pushes() -> None:
+    """push_wrench took a NaN stamp (it waited for a pose forever, neither paired nor
+    counted as dropped) and raised float()'s TypeError for None; a NaN pose stamp was
+    called a position that is not finite."""
+    for push, match in (
+            (lambda loc: loc.push_wrench(float("nan"), (0, 0, 0), (0, 0, 0)),
+             r"^sample at t = nan s: stamp is not finite$"),
+            (lambda loc: loc.push_wrench(None, (0, 0, 0), (0, 0, 0)),
+             r"^sample: stamp: expected a number, found None$"),
+            (lambda loc: loc.push_pose(float("nan"), (0, 0, 0), (0, 0, 0, 1)),
+             r"^pose at t = nan s: stamp is not finite$")):
+        with pytest.raises(DataError, match=match):
+            push(StreamingLocalizer(LINE_CONFIG))

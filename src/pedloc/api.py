@@ -28,6 +28,7 @@ __all__ = [
     "trial_stem",
     "trial_window",
     "window_for",
+    "window_settings",
 ]
 
 
@@ -64,6 +65,28 @@ def _check_config(config: Any) -> Config:
     return config
 
 
+def window_settings(config: Config) -> tuple[float, float, float]:
+    """Check what the window takes from `config` (a Config may be built or replaced by
+    hand, past read_config's checks): ``fruit_in_sensor`` (returned, m) and
+    ``tension_threshold``.
+
+    Raises
+    ------
+    ConfigError
+        If either is out of range (:mod:`pedloc.limits`).
+    UsageError
+        If ``fruit_in_sensor`` is not 3 numbers.
+    """
+    src = _source(config)
+    fruit = tuple(float(v) for v in np.asarray(config.model.fruit_in_sensor, dtype=float).ravel())
+    if len(fruit) != 3:
+        raise UsageError(f"{src}: [model] fruit_in_sensor: expected 3 numbers, found {len(fruit)}")
+    check_vector_norm(f"{src}: [model] fruit_in_sensor", fruit, FRUIT_IN_SENSOR_MAX_M, "m")
+    check_in_range(f"{src}: [signal] tension_threshold", "tension_threshold",
+                   config.signal.tension_threshold)
+    return fruit[0], fruit[1], fruit[2]
+
+
 def window_for(pick: Pick, config: Config, *, pull_start_s: float | None = None) -> Window:
     """The pull window of `pick` under `config` (see :func:`pedloc.window.extract_window`).
 
@@ -83,13 +106,7 @@ def window_for(pick: Pick, config: Config, *, pull_start_s: float | None = None)
                                      or not isinstance(pull_start_s, int | float | np.number)):
         raise UsageError(f"pull_start_s: expected a number of seconds or None, found "
                          f"a {type(pull_start_s).__name__}")
-    src = _source(config)
-    fruit = tuple(float(v) for v in np.asarray(config.model.fruit_in_sensor, dtype=float).ravel())
-    if len(fruit) != 3:
-        raise UsageError(f"{src}: [model] fruit_in_sensor: expected 3 numbers, found {len(fruit)}")
-    check_vector_norm(f"{src}: [model] fruit_in_sensor", fruit, FRUIT_IN_SENSOR_MAX_M, "m")
-    check_in_range(f"{src}: [signal] tension_threshold", "tension_threshold",
-                   config.signal.tension_threshold)
+    fruit = window_settings(config)
     with np.errstate(all="ignore"):  # a garbage sample overflows; the window leaves it out
         return extract_window(
             pick,

@@ -81,7 +81,9 @@ class PoseAligner:
         except ValueError as exc:
             raise DataError(f"pose at t = {t!r} s: {exc}") from None
         px, py, pz = (float(v) for v in position_w)
-        if not all(map(math.isfinite, (t, px, py, pz))):
+        if not math.isfinite(t):
+            raise DataError(f"pose at t = {t!r} s: stamp is not finite")
+        if not all(map(math.isfinite, (px, py, pz))):
             raise DataError(f"pose at t = {t!r} s: position is not finite")
         self._pose_t.append(t)
         self._pose_p.append((px, py, pz))

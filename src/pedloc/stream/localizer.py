@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from ..api import _check_config, calibrated_options, stem_for
+from ..api import _check_config, calibrated_options, stem_for, window_settings
 from ..config import Config
 from ..errors import ConfigError, DataError, PedlocError
 from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
@@ -176,7 +176,8 @@ class StreamingLocalizer:
         self._finder = PullStartFinder(config.signal, detect_hz)
         self._signal = config.signal
         self._threshold = float(config.signal.tension_threshold)
-        self._fruit = frozen(np.array(config.model.fruit_in_sensor, dtype=float))
+        # checked as window_for checks them: a hand-built Config skips read_config's checks
+        self._fruit = frozen(np.array(window_settings(config), dtype=float))
         self._robot: Any = None
         self._joint_pose: JointPoses | None = None    # a joint push's pose, in floats
         self._flange = np.asarray(config.robot.flange_to_sensor, dtype=float)
@@ -299,13 +300,17 @@ class StreamingLocalizer:
         if self.state == "done":
             return _NO_EVENTS
         try:
+            t = float(stamp_s)
             f0, f1, f2 = force_s
             m0, m1, m2 = torque_s
             f = (float(f0), float(f1), float(f2))
             tau = (float(m0), float(m1), float(m2))
         except (TypeError, ValueError):
-            raise _malformed(stamp_s, force=(force_s, 3), torque=(torque_s, 3)) from None
-        return self._resolve() if self._aligner.add_wrench(stamp_s, f, tau) else _NO_EVENTS
+            raise _malformed(stamp_s, stamp=(stamp_s, 0), force=(force_s, 3),
+                             torque=(torque_s, 3)) from None
+        if not math.isfinite(t):   # it would wait for its pose forever, unpaired, uncounted
+            raise DataError(f"sample at t = {stamp_s!r} s: stamp is not finite")
+        return self._resolve() if self._aligner.add_wrench(t, f, tau) else _NO_EVENTS
 
     def push_pose(self, stamp_s: float, position_w: Vector,
                   quaternion_w: Vector) -> tuple[StreamEvent, ...]:
@@ -314,14 +319,15 @@ class StreamingLocalizer:
         if self.state == "done":
             return _NO_EVENTS
         try:
+            t = float(stamp_s)
             p0, p1, p2 = position_w
             q0, q1, q2, q3 = quaternion_w
             position = (float(p0), float(p1), float(p2))
             quaternion = (float(q0), float(q1), float(q2), float(q3))
         except (TypeError, ValueError):
-            raise _malformed(stamp_s, position=(position_w, 3),
+            raise _malformed(stamp_s, stamp=(stamp_s, 0), position=(position_w, 3),
                              quaternion=(quaternion_w, 4)) from None
-        waiting = self._aligner.add_pose(stamp_s, position, quaternion)
+        waiting = self._aligner.add_pose(t, position, quaternion)
         return self._resolve() if waiting else _NO_EVENTS
 
     def _resolve(self) -> tuple[StreamEvent, ...]:
