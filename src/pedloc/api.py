@@ -164,13 +164,22 @@ def localize(
     Returns
     -------
     Estimate
+        Its ``status`` is ``ok``, or ``non_finite`` / ``diverged`` where the fit gave no
+        usable point (:func:`pedloc.solvers.base.check_estimate`): check it before use.
 
     Raises
     ------
     DataError
-        The pick cannot be read.
+        The pick cannot be read, or a hand-built :class:`Pick`'s arrays are malformed.
     WindowError
         The pick has no usable window (its ``status`` says why).
+    ConfigError
+        An unknown method or option, or k, l, ``fruit_in_sensor`` or
+        ``tension_threshold`` out of range.
+    FitError
+        The window's data are not finite (``non_finite``).
+    UsageError
+        `pick` or `config` is of the wrong type.
     """
     _check_config(config)
     if not isinstance(pick, Pick):
