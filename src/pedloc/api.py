@@ -209,6 +209,10 @@ def localize_many(
 ) -> list[Estimate]:
     """Localise many windows at once with the method's batch path.
 
+    Unlike :func:`localize` it is given no config, so ``[calibration]``'s priors for the
+    fused method are not applied unless passed: ``**calibrated_options(config, method,
+    {})`` gives the options :func:`localize` would use.
+
     Raises
     ------
     UsageError
