@@ -114,3 +114,16 @@ def test_provenance_records_an_option_given_as_an_array(ds: pedloc.Dataset) -> N
     assert given == as_tuple
     assert json.loads(json.dumps(given, allow_nan=False))["options"] == {
         "gravity_w": [0.0, 0.0, -9.81]}
+
+
+def test_extract_window_names_an_argument_of_the_wrong_kind(ds: pedloc.Dataset) -> None:
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[2]), ds.config)
+    signal = ds.config.signal
+    with pytest.raises(UsageError, match=r"^pick: expected a pedloc Pick, found None$"):
+        pedloc.extract_window(None, fruit_in_sensor=(0, 0, 0.12), signal=signal)  # type: ignore[arg-type]
+    with pytest.raises(UsageError, match=r"^signal: expected a pedloc SignalConfig"):
+        pedloc.extract_window(pick, fruit_in_sensor=(0, 0, 0.12), signal=None)  # type: ignore[arg-type]
+    with pytest.raises(UsageError, match=r"^fruit_in_sensor: expected 3 numbers .* found \(0, 0\)$"):
+        pedloc.extract_window(pick, fruit_in_sensor=(0, 0), signal=signal)
+    window = pedloc.extract_window(pick, fruit_in_sensor=[0, 0, 0.12], signal=signal)
+    assert window.n_samples == pedloc.window_for(pick, ds.config).n_samples

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._typing import Array
 from .config import SignalConfig
-from .errors import DataError, FitError
+from .errors import DataError, FitError, UsageError
 from .frames import invert, transform_points, wrench_world_from_sensor
 from .motion import REFERENCE_S, find_pull_start, still_reference
 from .pick import Pick
@@ -258,6 +258,24 @@ def kept_samples(saturated: NDArray[np.bool_], stamp_s: Array, signal: SignalCon
     return kept
 
 
+def _check_arguments(pick: object, fruit_in_sensor: object, signal: object) -> None:
+    def kind(value: object) -> str:
+        return "None" if value is None else f"a {type(value).__name__}"
+
+    if not isinstance(pick, Pick):
+        raise UsageError(f"pick: expected a pedloc Pick, found {kind(pick)}")
+    if not isinstance(signal, SignalConfig):
+        raise UsageError(f"signal: expected a pedloc SignalConfig (config.signal), found "
+                         f"{kind(signal)}")
+    try:
+        shape = np.asarray(fruit_in_sensor, dtype=float).shape
+    except (TypeError, ValueError):
+        shape = None
+    if shape != (3,):
+        raise UsageError(f"fruit_in_sensor: expected 3 numbers (m, in {{S}}), found "
+                         f"{fruit_in_sensor!r}")
+
+
 def extract_window(
     pick: Pick,
     *,
@@ -295,7 +313,11 @@ def extract_window(
         ``force_along_motion`` (:func:`check_passive`).
     DataError
         ``missing_stream`` if the pose stream ended before the window did.
+    UsageError
+        If `pick` is not a Pick, `signal` not a SignalConfig, or `fruit_in_sensor` not
+        3 numbers (:func:`pedloc.window_for` builds all three from a Config).
     """
+    _check_arguments(pick, fruit_in_sensor, signal)
     if wrench_correction is not None:
         c = np.asarray(wrench_correction, dtype=float).reshape(6, 6)
         wrench = np.concatenate((pick.force_s, pick.torque_s), axis=1) @ c.T
