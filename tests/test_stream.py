@@ -798,3 +798,13 @@ def test_a_stamp_that_is_not_a_number_is_named_on_the_aligned_pushes() -> None:
              r"^pose at t = nan s: stamp is not finite$")):
         with pytest.raises(DataError, match=match):
             push(StreamingLocalizer(LINE_CONFIG))
+
+
+@pytest.mark.parametrize("sign", [0, 2, True])
+def test_a_force_sign_that_is_not_one_or_minus_one_is_refused(sign: Any) -> None:
+    """Each push is multiplied by it: a hand-built SignalConfig(force_sign=0) zeroed every
+    wrench and ended the pick as threshold_not_reached."""
+    config = dataclasses.replace(LINE_CONFIG, signal=dataclasses.replace(LINE_CONFIG.signal,
+                                                                         force_sign=sign))
+    with pytest.raises(ConfigError, match=r"\[signal\] force_sign: expected 1 or -1, found "):
+        StreamingLocalizer(config)

@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from ..api import _check_config, calibrated_options, stem_for, window_settings
+from ..api import _check_config, _source, calibrated_options, stem_for, window_settings
 from ..config import Config
 from ..errors import ConfigError, DataError, PedlocError
 from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
@@ -175,6 +175,10 @@ class StreamingLocalizer:
         self.stop_min_force_n = float(stop_min_force_n)
         self._finder = PullStartFinder(config.signal, detect_hz)
         self._signal = config.signal
+        sign = config.signal.force_sign
+        if isinstance(sign, bool) or sign not in (1, -1):   # each push is multiplied by it
+            raise ConfigError(f"{_source(config)}: [signal] force_sign: expected 1 or -1, "
+                              f"found {sign!r}")
         self._threshold = float(config.signal.tension_threshold)
         # checked as window_for checks them: a hand-built Config skips read_config's checks
         self._fruit = frozen(np.array(window_settings(config), dtype=float))
