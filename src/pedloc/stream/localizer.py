@@ -92,7 +92,9 @@ class StreamingLocalizer:
         the sphere about the newest that holds each one's 95 % sphere has a radius below
         this (cm; :class:`~pedloc.stream.stop.StopRule`). The localiser is then ``done``
         and :attr:`final` is the newest estimate with that radius as its
-        ``radius95_cm`` (the method's own is never larger).
+        ``radius95_cm`` (the method's own is never larger). The stop looks only at
+        running estimates: with ``method="paper"`` or ``estimate_hz=0`` there are none,
+        and the pick always ends at the threshold.
     stop_min_force_n : float
         Tared |F| below which no stop is made, N.
     detect_hz : float
