@@ -96,6 +96,10 @@ def window_for(pick: Pick, config: Config, *, pull_start_s: float | None = None)
         If `pick` is not a :class:`Pick` or `config` not a :class:`Config`.
     ConfigError
         If ``fruit_in_sensor`` or ``tension_threshold`` is out of range.
+    DataError
+        If a hand-built pick's arrays are malformed (see :func:`pedloc.pick.make_pick`).
+    WindowError
+        If the pick has no usable window (its ``status`` says why).
     """
     _check_config(config)
     if not isinstance(pick, Pick):
