@@ -127,3 +127,29 @@ def test_extract_window_names_an_argument_of_the_wrong_kind(ds: pedloc.Dataset) 
         pedloc.extract_window(pick, fruit_in_sensor=(0, 0), signal=signal)
     window = pedloc.extract_window(pick, fruit_in_sensor=[0, 0, 0.12], signal=signal)
     assert window.n_samples == pedloc.window_for(pick, ds.config).n_samples
+
+
+def test_a_method_and_a_localiser_can_be_copied_and_pickled(ds: pedloc.Dataset) -> None:
+    """The registry's front door forwarded every missing attribute to its method, so copy
+    and pickle (which look attributes up before `method` is set) recursed without end:
+    a StreamingLocalizer or a method could not be sent to a worker process."""
+    import copy
+    import pickle
+
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[2]), ds.config)
+    window, stem = pedloc.window_for(pick, ds.config), pedloc.stem_for(ds.config)
+    for name in pedloc.METHODS:
+        method = pickle.loads(pickle.dumps(pedloc.get_method(name)))
+        assert copy.deepcopy(method).name == name
+        assert method.fit(window, stem).position_w == pytest.approx(
+            pedloc.get_method(name).fit(window, stem).position_w)
+    from pedloc.stream import push_pick
+
+    loc = pickle.loads(pickle.dumps(pedloc.StreamingLocalizer(ds.config)))
+    assert (loc.state, loc.method) == ("waiting", "fused")
+    push_pick(loc, pick)
+    fresh = pedloc.StreamingLocalizer(ds.config)
+    push_pick(fresh, pick)
+    assert loc.final is not None
+    assert fresh.final is not None
+    assert loc.final.position_w == pytest.approx(fresh.final.position_w, abs=1e-12)

@@ -267,6 +267,10 @@ class CheckedMethod:
         self.description = method.description
 
     def __getattr__(self, name: str) -> Any:
+        # only the implementation's own attributes: while copy or pickle rebuilds this
+        # object, `method` is not set yet and asking it for itself would recurse
+        if name == "method" or name.startswith("__"):
+            raise AttributeError(name)
         return getattr(self.method, name)
 
     def __repr__(self) -> str:
