@@ -153,3 +153,16 @@ def test_a_method_and_a_localiser_can_be_copied_and_pickled(ds: pedloc.Dataset) 
     assert loc.final is not None
     assert fresh.final is not None
     assert loc.final.position_w == pytest.approx(fresh.final.position_w, abs=1e-12)
+
+
+def test_estimates_can_be_looked_up_in_a_list(ds: pedloc.Dataset) -> None:
+    """The generated __eq__ compared the position arrays, so `est in estimates` and
+    `estimates.index(est)` raised numpy's 'truth value of an array is ambiguous' as soon
+    as another estimate came first, and an estimate could not be hashed."""
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[2]), ds.config)
+    first, second = (pedloc.localize(pick, ds.config, method="paper") for _ in range(2))
+    estimates = [first, second]
+    assert estimates.index(second) == 1
+    assert second in estimates
+    assert first != second
+    assert len({first, second, first}) == 2

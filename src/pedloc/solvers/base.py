@@ -36,12 +36,14 @@ STATUSES: dict[str, str] = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Estimate:
     """A method's estimate of the attachment point for one pick.
 
     Carries what scipy's ``OptimizeResult`` carries (success, status, message, cost,
-    iterations) plus what the domain needs.
+    iterations) plus what the domain needs. Estimates compare (and hash) by identity,
+    so ``est in estimates`` and ``estimates.index(est)`` work; compare their fields
+    (``np.allclose(a.position_w, b.position_w)``) for equal values.
 
     Attributes
     ----------
