@@ -700,3 +700,111 @@ def test_a_force_along_the_motion_is_refused_as_the_batch_refuses_it() -> None:
     assert (events[-1].kind, events[-1].status) == ("error", "force_along_motion")
     assert not [e for e in events if e.kind in ("estimate", "stop")]
     assert loc.final is None
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"estimate_hz": "20"}, r"estimate_hz = '20': expected a number"),
+    ({"estimate_hz": None}, r"estimate_hz = None: expected a number"),
+    ({"estimate_hz": True}, r"estimate_hz = True: expected a number"),
+    ({"stop_radius_cm": "2"}, r"stop_radius_cm = '2': expected a number"),
+    ({"stop_min_force_n": np.array([1.0])}, r"stop_min_force_n = array\(\[1\.\]\): expected a number"),
+    ({"detect_hz": None}, r"detect_hz = None: expected a number"),
+])
+def test_a_setting_that_is_not_a_number_is_named(kwargs: dict[str, Any], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        StreamingLocalizer(LINE_CONFIG, **kwargs)
+
+
+@pytest.mark.parametrize("config", [None, "examples/proxy_picks/dataset.toml"])
+def test_a_config_that_is_not_a_config_is_named(config: Any) -> None:
+    with pytest.raises(pedloc.UsageError, match=r"config: expected a pedloc Config"):
+        StreamingLocalizer(config)
+
+
+def test_the_paper_methods_options_are_refused_when_the_localiser_is_built() -> None:
+    with pytest.raises(ConfigError, match=r"method 'paper': unknown option 'foo'"):
+        StreamingLocalizer(LINE_CONFIG, "paper", foo=1)
+    with pytest.raises(ConfigError, match=r"paper: max_restarts = -1: expected an integer"):
+        StreamingLocalizer(LINE_CONFIG, "paper", max_restarts=-1)
+
+
+def test_finishing_a_stream_that_pushed_nothing_says_why_once() -> None:
+    loc = StreamingLocalizer(LINE_CONFIG)
+    (event,) = loc.finish()
+    assert (event.kind, event.status) == ("error", "unreadable")
+    assert (loc.state, loc.status, loc.message) == ("done", "unreadable", "no samples")
+    assert loc.finish() == ()
+
+
+def test_mixing_pushes_names_the_push_methods() -> None:
+    loc = StreamingLocalizer(LINE_CONFIG)
+    loc.push(0.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))
+    with pytest.raises(DataError, match=r"push_wrench/push_pose after pose pushes \(push\)"):
+        loc.push_wrench(0.1, (0, 0, 0), (0, 0, 0))
+    loc = StreamingLocalizer(LINE_CONFIG)
+    loc.push_pose(0.0, (0, 0, 0), (0, 0, 0, 1))
+    with pytest.raises(DataError, match=r"push after aligned pushes \(push_wrench/push_pose\)"):
+        loc.push(0.1, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1))
+
+
+def test_an_estimate_that_is_not_ok_is_neither_run_on_nor_final(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fit whose r_O lies 10 m off (diverged) or is NaN (non_finite): the stream gives
+    no running estimate or stop on it, and ends with an error event naming the status,
+    as the batch gives that status, not a threshold event a robot would move to."""
+    from pedloc.solvers.base import check_estimate
+    from pedloc.stream.fit import WindowFit
+
+    fit = WindowFit.__call__
+    pick = _straight_pull()
+    for shift, status in ((10.0, "diverged"), (float("nan"), "non_finite")):
+        def off(self: WindowFit, *args: Any, shift: float = shift) -> pedloc.Estimate:
+            est = fit(self, *args)
+            return check_estimate(dataclasses.replace(est, position_w=est.position_w + shift))
+
+        monkeypatch.setattr(WindowFit, "__call__", off)
+        loc = StreamingLocalizer(LINE_CONFIG, estimate_hz=50.0, stop_radius_cm=1e6)
+        events = push_pick(loc, pick)
+        assert [e.kind for e in events] == ["still", "pull_start", "error"]
+        assert (events[-1].status, events[-1].estimate) == (status, None)
+        assert (loc.status, loc.final, loc.estimates) == (status, None, [])
+        assert loc.message == events[-1].message
+
+
+def test_the_window_settings_are_checked_as_the_batch_checks_them() -> None:
+    """A hand-built Config skips read_config's checks: window_for refused a fruit 5 m
+    from the sensor or a threshold of 0 N, and the localiser took them."""
+    far = dataclasses.replace(LINE_CONFIG, model=ModelConfig(632.0, 0.08, (0.0, 0.0, 5.0)))
+    zero = dataclasses.replace(LINE_CONFIG, signal=dataclasses.replace(LINE_CONFIG.signal,
+                                                                       tension_threshold=0.0))
+    for config, match in ((far, r"fruit_in_sensor: expected a point within 0.5 m"),
+                          (zero, r"tension_threshold: expected a number from 0.1 to 200 N")):
+        with pytest.raises(ConfigError, match=match):
+            pedloc.window_for(_straight_pull(), config)
+        with pytest.raises(ConfigError, match=match):
+            StreamingLocalizer(config)
+
+
+def test_a_stamp_that_is_not_a_number_is_named_on_the_aligned_pushes() -> None:
+    """push_wrench took a NaN stamp (it waited for a pose forever, neither paired nor
+    counted as dropped) and raised float()'s TypeError for None; a NaN pose stamp was
+    called a position that is not finite."""
+    for push, match in (
+            (lambda loc: loc.push_wrench(float("nan"), (0, 0, 0), (0, 0, 0)),
+             r"^sample at t = nan s: stamp is not finite$"),
+            (lambda loc: loc.push_wrench(None, (0, 0, 0), (0, 0, 0)),
+             r"^sample: stamp: expected a number, found None$"),
+            (lambda loc: loc.push_pose(float("nan"), (0, 0, 0), (0, 0, 0, 1)),
+             r"^pose at t = nan s: stamp is not finite$")):
+        with pytest.raises(DataError, match=match):
+            push(StreamingLocalizer(LINE_CONFIG))
+
+
+@pytest.mark.parametrize("sign", [0, 2, True])
+def test_a_force_sign_that_is_not_one_or_minus_one_is_refused(sign: Any) -> None:
+    """Each push is multiplied by it: a hand-built SignalConfig(force_sign=0) zeroed every
+    wrench and ended the pick as threshold_not_reached."""
+    config = dataclasses.replace(LINE_CONFIG, signal=dataclasses.replace(LINE_CONFIG.signal,
+                                                                         force_sign=sign))
+    with pytest.raises(ConfigError, match=r"\[signal\] force_sign: expected 1 or -1, found "):
+        StreamingLocalizer(config)

@@ -36,12 +36,14 @@ STATUSES: dict[str, str] = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Estimate:
     """A method's estimate of the attachment point for one pick.
 
     Carries what scipy's ``OptimizeResult`` carries (success, status, message, cost,
-    iterations) plus what the domain needs.
+    iterations) plus what the domain needs. Estimates compare (and hash) by identity,
+    so ``est in estimates`` and ``estimates.index(est)`` work; compare their fields
+    (``np.allclose(a.position_w, b.position_w)``) for equal values.
 
     Attributes
     ----------
@@ -267,6 +269,10 @@ class CheckedMethod:
         self.description = method.description
 
     def __getattr__(self, name: str) -> Any:
+        # only the implementation's own attributes: while copy or pickle rebuilds this
+        # object, `method` is not set yet and asking it for itself would recurse
+        if name == "method" or name.startswith("__"):
+            raise AttributeError(name)
         return getattr(self.method, name)
 
     def __repr__(self) -> str:

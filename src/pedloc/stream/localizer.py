@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._typing import Array
-from ..api import calibrated_options, stem_for
+from ..api import _check_config, _source, calibrated_options, stem_for, window_settings
 from ..config import Config
 from ..errors import ConfigError, DataError, PedlocError
 from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
@@ -67,6 +67,8 @@ from .stop import StopRule
 __all__ = ["StreamingLocalizer", "push_pick"]
 
 _NO_EVENTS: tuple[StreamEvent, ...] = ()
+#: The push methods of each way a pick is pushed, as an error names them.
+_PUSHES = {"pose": "push", "joints": "push_joints", "aligned": "push_wrench/push_pose"}
 #: The running mean |rise| per sample of the tared |F|: its gain (about 16 samples).
 _RISE_GAIN = 1.0 / 16.0
 
@@ -90,7 +92,9 @@ class StreamingLocalizer:
         the sphere about the newest that holds each one's 95 % sphere has a radius below
         this (cm; :class:`~pedloc.stream.stop.StopRule`). The localiser is then ``done``
         and :attr:`final` is the newest estimate with that radius as its
-        ``radius95_cm`` (the method's own is never larger).
+        ``radius95_cm`` (the method's own is never larger). The stop looks only at
+        running estimates: with ``method="paper"`` or ``estimate_hz=0`` there are none,
+        and the pick always ends at the threshold.
     stop_min_force_n : float
         Tared |F| below which no stop is made, N.
     detect_hz : float
@@ -100,6 +104,20 @@ class StreamingLocalizer:
         Override the configuration's k and l for this pick.
     **options
         The method's own options.
+
+    Attributes
+    ----------
+    state : str
+        ``waiting``, ``still``, ``pulling``, ``done``. Once ``done`` (a stop, the
+        threshold, an error or :meth:`finish`), pushes are ignored and return no events:
+        a localiser serves one pick, and the next pick needs a new one.
+    final : Estimate or None
+        The stopping or threshold estimate (``None`` until then, and when the pick has
+        none: a fit that is ``non_finite`` or ``diverged`` ends with an ``error`` event).
+    status, message : str
+        ``ok``, or why the pick has no estimate (:data:`~pedloc.solvers.base.STATUSES`).
+    estimates : list of Estimate
+        The running estimates so far (each ``ok``).
 
     Examples
     --------
@@ -123,6 +141,15 @@ class StreamingLocalizer:
         rest_length: float | None = None,
         **options: Any,
     ) -> None:
+        _check_config(config)
+        numbers = {"estimate_hz": estimate_hz, "stop_min_force_n": stop_min_force_n,
+                   "detect_hz": detect_hz, "stop_radius_cm": stop_radius_cm}
+        for name, value in numbers.items():
+            # a str, None or an array is named here, not by math.isfinite's TypeError
+            if ((value is not None or name != "stop_radius_cm")
+                    and (isinstance(value, bool | np.bool_)
+                         or not isinstance(value, int | float | np.number))):
+                raise ConfigError(f"{name} = {value!r}: expected a number")
         for name, value in (("estimate_hz", estimate_hz), ("stop_min_force_n", stop_min_force_n),
                             ("detect_hz", detect_hz)):
             if not (math.isfinite(value) and value >= 0):
@@ -150,8 +177,13 @@ class StreamingLocalizer:
         self.stop_min_force_n = float(stop_min_force_n)
         self._finder = PullStartFinder(config.signal, detect_hz)
         self._signal = config.signal
+        sign = config.signal.force_sign
+        if isinstance(sign, bool) or sign not in (1, -1):   # each push is multiplied by it
+            raise ConfigError(f"{_source(config)}: [signal] force_sign: expected 1 or -1, "
+                              f"found {sign!r}")
         self._threshold = float(config.signal.tension_threshold)
-        self._fruit = frozen(np.array(config.model.fruit_in_sensor, dtype=float))
+        # checked as window_for checks them: a hand-built Config skips read_config's checks
+        self._fruit = frozen(np.array(window_settings(config), dtype=float))
         self._robot: Any = None
         self._joint_pose: JointPoses | None = None    # a joint push's pose, in floats
         self._flange = np.asarray(config.robot.flange_to_sensor, dtype=float)
@@ -274,13 +306,17 @@ class StreamingLocalizer:
         if self.state == "done":
             return _NO_EVENTS
         try:
+            t = float(stamp_s)
             f0, f1, f2 = force_s
             m0, m1, m2 = torque_s
             f = (float(f0), float(f1), float(f2))
             tau = (float(m0), float(m1), float(m2))
         except (TypeError, ValueError):
-            raise _malformed(stamp_s, force=(force_s, 3), torque=(torque_s, 3)) from None
-        return self._resolve() if self._aligner.add_wrench(stamp_s, f, tau) else _NO_EVENTS
+            raise _malformed(stamp_s, stamp=(stamp_s, 0), force=(force_s, 3),
+                             torque=(torque_s, 3)) from None
+        if not math.isfinite(t):   # it would wait for its pose forever, unpaired, uncounted
+            raise DataError(f"sample at t = {stamp_s!r} s: stamp is not finite")
+        return self._resolve() if self._aligner.add_wrench(t, f, tau) else _NO_EVENTS
 
     def push_pose(self, stamp_s: float, position_w: Vector,
                   quaternion_w: Vector) -> tuple[StreamEvent, ...]:
@@ -289,14 +325,15 @@ class StreamingLocalizer:
         if self.state == "done":
             return _NO_EVENTS
         try:
+            t = float(stamp_s)
             p0, p1, p2 = position_w
             q0, q1, q2, q3 = quaternion_w
             position = (float(p0), float(p1), float(p2))
             quaternion = (float(q0), float(q1), float(q2), float(q3))
         except (TypeError, ValueError):
-            raise _malformed(stamp_s, position=(position_w, 3),
+            raise _malformed(stamp_s, stamp=(stamp_s, 0), position=(position_w, 3),
                              quaternion=(quaternion_w, 4)) from None
-        waiting = self._aligner.add_pose(stamp_s, position, quaternion)
+        waiting = self._aligner.add_pose(t, position, quaternion)
         return self._resolve() if waiting else _NO_EVENTS
 
     def _resolve(self) -> tuple[StreamEvent, ...]:
@@ -310,7 +347,8 @@ class StreamingLocalizer:
     def _set_mode(self, mode: str) -> None:
         if self._mode != mode:
             if self._mode is not None:
-                raise DataError(f"push_{mode} after {self._mode} pushes: a pick is pushed one way")
+                raise DataError(f"{_PUSHES[mode]} after {self._mode} pushes "
+                                f"({_PUSHES[self._mode]}): a pick is pushed one way")
             self._mode = mode
 
     def _take(self, stamp_s: float, force_s: Vector, torque_s: Vector,
@@ -511,6 +549,8 @@ class StreamingLocalizer:
             est = self._fit(i, saturated)
         except PedlocError:
             return _NO_EVENTS
+        if est.status != "ok":   # non_finite, diverged: no running estimate to act on
+            return _NO_EVENTS
         self.estimates.append(est)
         events = [StreamEvent("estimate", t, i, force_n=force, estimate=est)]
         held = self._stop.look(est, force) if self._stop is not None else None
@@ -593,6 +633,10 @@ class StreamingLocalizer:
             est = self._fit(end, self._saturated)
         except PedlocError as exc:
             return self._fail(exc)[0]
+        if est.status != "ok":   # as the batch: no usable estimate, and the status says why
+            self.status, self.message = est.status, est.message
+            return StreamEvent("error", t, end, force_n=force, status=est.status,
+                               message=est.message)
         self.final = est
         return StreamEvent("threshold", t, end, force_n=force, estimate=est)
 
@@ -607,10 +651,11 @@ class StreamingLocalizer:
         """The stream has ended: an ``error`` event if no estimate came (else nothing)."""
         if self.state == "done":
             return _NO_EVENTS
-        if self._n == 0:
-            return (StreamEvent("error", float("nan"), -1, status="unreadable",
-                                message="no samples"),)
         self.state = "done"
+        if self._n == 0:   # status and message say why, as for a stream that ran short
+            self.status, self.message = "unreadable", "no samples"
+            return (StreamEvent("error", float("nan"), -1, status=self.status,
+                                message=self.message),)
         if self.pull_start_index is None:
             self.status = "threshold_not_reached"
             self.message = (f"the hand never moves {self._signal.motion_threshold * 1000:.3g} mm: "
