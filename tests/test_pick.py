@@ -51,3 +51,22 @@ def test_a_rotation_that_is_not_finite_is_refused() -> None:
 def test_a_rotation_rounded_to_single_precision_is_taken() -> None:
     _make(_rotations().astype(np.float32).astype(float))
     _make(_rotations() * 1.004)          # R^T R - I = 0.008 I, within 0.01
+
+
+def test_a_checked_pick_is_not_checked_again_but_a_replaced_one_is(tmp_path):
+    """make_pick marks what it checked, so window_for does not copy and re-check a reader's
+    (possibly huge) pick; dataclasses.replace gives an unchecked copy, checked again."""
+    import dataclasses
+
+    import pedloc
+    from pedloc.errors import DataError
+
+    n = 10
+    pick = make_pick(np.arange(n) * 0.01, np.zeros((n, 3)), np.zeros((n, 3)),
+                     np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), source="p.csv")
+    assert pick.checked
+    assert pedloc.api._checked_pick(pick) is pick
+    short = dataclasses.replace(pick, force_s=np.zeros((n - 1, 3)))
+    assert not short.checked
+    with pytest.raises(DataError, match=r"^p\.csv: force has shape \(9, 3\), expected \(10, 3\)"):
+        pedloc.api._checked_pick(short)

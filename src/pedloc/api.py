@@ -125,7 +125,10 @@ def _checked_pick(pick: Pick) -> Pick:
     """`pick` with its arrays checked as a reader checks them (:func:`pedloc.pick.make_pick`):
     a Pick built by hand (lists, mismatched lengths, no samples, time that does not
     increase) is named in one line instead of failing deep in the window or fitting a
-    window that mixes samples."""
+    window that mixes samples. A reader's pick passed the same checks and is not copied
+    again (a 10-million-row pick's rotation check alone is gigabytes of temporaries)."""
+    if pick.checked:
+        return pick
     try:
         return make_pick(pick.stamp_s, pick.force_s, pick.torque_s, pick.sensor2world_rot,
                          pick.sensor2world_pos, source=pick.source or "pick", row_label="sample",

@@ -71,6 +71,10 @@ class Pick:
     pose_end_s : float or None
         Set when the reader dropped trailing wrench samples because the pose stream ended
         there (s, pick time base): a window that would need them is an error.
+    checked : bool
+        Whether these arrays passed :func:`make_pick`'s checks (every reader's pick has):
+        a Pick built directly, or a copy made with :func:`dataclasses.replace`, has not,
+        and :func:`pedloc.window_for` checks it once more.
     """
 
     stamp_s: Array
@@ -82,6 +86,7 @@ class Pick:
     streams: tuple[StreamInfo, ...] = field(default=())
     notes: tuple[str, ...] = field(default=())
     pose_end_s: float | None = None
+    checked: bool = field(default=False, init=False, repr=False, compare=False)
 
     @property
     def n_samples(self) -> int:
@@ -155,7 +160,7 @@ def make_pick(
             f"{source}: {row_label} {i + row_offset}: t = {t[i]:.9g} s does not increase "
             f"(previous {t[i - 1]:.9g} s)"
         )
-    return Pick(
+    pick = Pick(
         stamp_s=t,
         force_s=f,
         torque_s=tau,
@@ -166,6 +171,8 @@ def make_pick(
         notes=notes,
         pose_end_s=pose_end_s,
     )
+    object.__setattr__(pick, "checked", True)   # frozen; not an init field, so replace() resets it
+    return pick
 
 
 def _check_rotations(rot: Array, source: str, row_label: str, row_offset: int) -> None:
