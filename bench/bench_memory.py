@@ -63,6 +63,12 @@ def main(argv: list[str] | None = None) -> int:
                 stems.append(stem)
             return windows, stems
 
+        # one pick read and windowed before tracing: the readers import pyarrow (and the
+        # window its modules) on first use, tens of MiB of module objects that are not the
+        # picks' memory
+        warm_pick, _ = trial_inputs(ds, ds.trials[0])
+        window_for(warm_pick, ds.config, pull_start_s=ds.trials[0].pull_start_s)
+        del warm_pick
         (windows, stems), mib = peak_mib(read_all)
         rows.append(("read + window", mib))
         for name, method in METHODS.items():
