@@ -466,6 +466,14 @@ def test_calibrate_writes_a_complete_config_that_fit_reads(
     assert held_median(cal) < 0.5 * held_median(raw)
     # run again: a file pedloc wrote is replaced
     assert main(["calibrate", str(known_errors), "--out", str(out)]) == 0
+    assert "already calibrated" not in capsys.readouterr().err
+    # calibrating the same picks from the calibrated file is said to count them twice
+    again = tmp_path / "again.toml"
+    assert main(["calibrate", str(known_errors), "--config", str(out), "--out",
+                 str(again)]) == 0
+    err = capsys.readouterr().err
+    assert f"pedloc: warning: {out}: already calibrated ([calibration] is set)" in err
+    assert "counts their evidence twice" in err
 
 
 def test_the_stem_ends_spread_is_learnt_and_becomes_the_fused_prior(
