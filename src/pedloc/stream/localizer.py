@@ -305,15 +305,7 @@ class StreamingLocalizer:
         self._set_mode("aligned")
         if self.state == "done":
             return _NO_EVENTS
-        try:
-            t = float(stamp_s)
-            f0, f1, f2 = force_s
-            m0, m1, m2 = torque_s
-            f = (float(f0), float(f1), float(f2))
-            tau = (float(m0), float(m1), float(m2))
-        except (TypeError, ValueError):
-            raise _malformed(stamp_s, stamp=(stamp_s, 0), force=(force_s, 3),
-                             torque=(torque_s, 3)) from None
+        t, f, tau = _wrench_numbers(stamp_s, force_s, torque_s)
         if not math.isfinite(t):   # it would wait for its pose forever, unpaired, uncounted
             raise DataError(f"sample at t = {stamp_s!r} s: stamp is not finite")
         return self._resolve() if self._aligner.add_wrench(t, f, tau) else _NO_EVENTS
@@ -356,21 +348,14 @@ class StreamingLocalizer:
               *, rot: Array | None = None) -> tuple[StreamEvent, ...]:
         if self.state == "done":
             return _NO_EVENTS
-        try:
-            t = float(stamp_s)
-            f0, f1, f2 = force_s
-            m0, m1, m2 = torque_s
-            fx, fy, fz = float(f0), float(f1), float(f2)
-            tx, ty, tz = float(m0), float(m1), float(m2)
-            if position_w is not None:
+        t, (fx, fy, fz), (tx, ty, tz) = _wrench_numbers(stamp_s, force_s, torque_s)
+        pos: tuple[float, float, float] | None = None
+        if position_w is not None:
+            try:
                 p0, p1, p2 = position_w
-                pos: tuple[float, float, float] | None = (float(p0), float(p1), float(p2))
-            else:
-                pos = None
-        except (TypeError, ValueError):
-            given = {} if position_w is None else {"position": (position_w, 3)}
-            raise _malformed(stamp_s, stamp=(stamp_s, 0), force=(force_s, 3),
-                             torque=(torque_s, 3), **given) from None
+                pos = (float(p0), float(p1), float(p2))
+            except (TypeError, ValueError):
+                raise _malformed(stamp_s, position=(position_w, 3)) from None
         i = self._n
         if i and not t > self._last_t:
             if math.isnan(t):           # not an earlier stamp: not a stamp at all
@@ -666,6 +651,20 @@ class StreamingLocalizer:
         i = self._n - 1
         return (StreamEvent("error", float(self._buf.stamp_s[i]), i, status=self.status,
                             message=self.message),)
+
+
+def _wrench_numbers(stamp_s: Any, force_s: Vector, torque_s: Vector
+                    ) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
+    """A push's stamp, force and torque as floats; a malformed one is named
+    (:func:`_malformed`)."""
+    try:
+        f0, f1, f2 = force_s
+        m0, m1, m2 = torque_s
+        return (float(stamp_s), (float(f0), float(f1), float(f2)),
+                (float(m0), float(m1), float(m2)))
+    except (TypeError, ValueError):
+        raise _malformed(stamp_s, stamp=(stamp_s, 0), force=(force_s, 3),
+                         torque=(torque_s, 3)) from None
 
 
 def _malformed(stamp_s: Any, **given: tuple[Any, int]) -> DataError:
