@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import re
 import shutil
 import tomllib
 from pathlib import Path
@@ -20,7 +21,7 @@ from pedloc.calibrate import residuals as model
 from pedloc.cli import main
 from pedloc.config import config_from_mapping, read_config
 from pedloc.errors import ConfigError
-from pedloc.evaluate.cv import cv_folds
+from pedloc.evaluate.cv import cv_folds, evaluate_cv
 from pedloc.io import read_dataset, read_pick
 from pedloc.simulate.generate import simulate_dataset
 from pedloc.simulate.params import SimParams
@@ -467,12 +468,25 @@ def test_calibrate_writes_a_complete_config_that_fit_reads(
     # run again: a file pedloc wrote is replaced
     assert main(["calibrate", str(known_errors), "--out", str(out)]) == 0
     assert "already calibrated" not in capsys.readouterr().err
-    # calibrating the same picks from the calibrated file is said to count them twice
+    # calibrating the same picks from the calibrated file starts from what it started
+    # from ([calibration.prior]), so it gives the same file, not their evidence twice
     again = tmp_path / "again.toml"
     assert main(["calibrate", str(known_errors), "--config", str(out), "--out",
                  str(again)]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    assert f"{out} is calibrated: starting from the values its calibration started from" \
+        in captured.out
+    assert read_config(again) == dataclasses.replace(read_config(out), path=again)
+    assert re.search(r"^stiffness +632 ", captured.out, re.M)  # "before": the original k
+    # a calibrated file that does not say what it started from is said to count them twice
+    legacy = tmp_path / "legacy.toml"
+    legacy.write_text(text.split("[calibration.prior]")[0])
+    assert read_config(legacy).calibration.prior is None
+    assert main(["calibrate", str(known_errors), "--config", str(legacy), "--out",
+                 str(tmp_path / "twice.toml")]) == 0
     err = capsys.readouterr().err
-    assert f"pedloc: warning: {out}: already calibrated ([calibration] is set)" in err
+    assert f"pedloc: warning: {legacy}: already calibrated ([calibration] is set)" in err
     assert "counts their evidence twice" in err
 
 
@@ -567,6 +581,26 @@ def test_evaluate_cv_is_cross_validated_and_beats_uncalibrated(
     assert held < 0.5 * curve["uncalibrated"]["success_median_loc_err_cm"]
     assert (out / "learning_curve.png").stat().st_size > 0
     assert "learning_curve.png" in summary["figures"]
+
+
+def test_cv_from_a_calibrated_config_holds_its_folds_out(
+        tmp_path: Path, known_errors: Path, calibrated: tuple[Calibration, ProbedPicks]) -> None:
+    """A config calibrated on every pick, cross-validated: each fold calibrates from what
+    it started from, as from the original, not on top of the held-out picks' evidence."""
+    cal, _ = calibrated
+    dataset = read_dataset(known_errors)
+    from_cal = dataclasses.replace(dataset, config=cal.apply(dataset.config))
+    assert from_cal.config.model != dataset.config.model
+    own = evaluate_cv(dataset, 2, learning_curve=False)
+    again = evaluate_cv(from_cal, 2, learning_curve=False)
+    assert [r.loc_err_cm for r in again.results] == [r.loc_err_cm for r in own.results]
+    # on top of it (no prior recorded), with a warning: the held-out folds leak in
+    legacy = dataclasses.replace(from_cal, config=dataclasses.replace(
+        from_cal.config, calibration=dataclasses.replace(from_cal.config.calibration,
+                                                         prior=None)))
+    with pytest.warns(UserWarning, match="the held-out folds are not held out"):
+        leaked = evaluate_cv(legacy, 2, learning_curve=False)
+    assert [r.loc_err_cm for r in leaked.results] != [r.loc_err_cm for r in own.results]
 
 
 def test_cv_needs_two_folds(known_errors: Path, tmp_path: Path,
@@ -808,8 +842,11 @@ def test_every_calibrated_value_is_written_with_its_se_and_former_value(
         defaults.rest_length_sigma_m * 1e3)
     assert float(table["stiffness_rel_sigma"][1]) == pytest.approx(
         defaults.stiffness_rel_sigma * 100)
-    # calibrating again from the calibrated file: its values are the befores
+    # what it started from is written as [calibration.prior] and reads back as it was
     again = config_from_mapping(tomllib.loads(text))
+    assert again.uncalibrated().model == config.model
+    assert again.uncalibrated().calibration == config.calibration
+    # calibrating from the calibrated file itself (not its prior): its values are the befores
     text2 = calibrated_toml(again, cal, source="known")
     sigma = next(line for line in text2.splitlines() if line.startswith("stiffness_rel_sigma"))
     assert f"; was {again.calibration.stiffness_rel_sigma:g} (" in sigma
@@ -819,6 +856,12 @@ def test_every_calibrated_value_is_written_with_its_se_and_former_value(
     for i in range(3, 6):
         was = ", ".join(repr(float(f"{v:.8g}")) for v in c[i, :3])
         assert rows[i].endswith(f"; was [{was}]")
+    # and its prior says so, its C (not the identity) included, read back as written
+    written = config_from_mapping(tomllib.loads(text2)).calibration.prior
+    assert written is not None
+    assert written.wrench_correction == again.calibration.wrench_correction
+    assert written.stiffness_rel_sigma == again.calibration.stiffness_rel_sigma
+    assert written.stiffness == again.model.stiffness
 
 
 def test_an_unmoved_value_shows_no_rounding_noise_as_its_move() -> None:

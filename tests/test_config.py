@@ -107,3 +107,53 @@ def test_the_joint_prefix_is_read_or_refused_in_one_line(tmp_path, value, ok):
         with pytest.raises(ConfigError, match=r"\[ros\] joint_prefix: expected a joint name "
                                               r"prefix .*, found"):
             read_config(path)
+
+
+_MODEL = {"stiffness": 632.0, "rest_length": 0.08, "fruit_in_sensor": [0.0, 0.0, 0.12]}
+
+
+def test_a_calibrations_prior_is_read_and_gives_back_the_config_it_started_from():
+    """``[calibration.prior]`` is what a calibration started from: ``uncalibrated()``
+    puts [model] and [calibration] back as they were; unset keys stay unset."""
+    from pedloc.config import CalibrationConfig, config_from_mapping
+
+    c = [[1.0 if i == j else 0.0 for j in range(6)] for i in range(6)]
+    c[3][1] = 0.01
+    cfg = config_from_mapping({
+        "model": {"stiffness": 410.0, "rest_length": 0.071, "fruit_in_sensor": [0.004, 0, 0.1]},
+        "calibration": {"rest_length_sigma_m": 0.012, "wrench_correction": c,
+                        "prior": {**_MODEL, "stiffness_rel_sigma": 0.3}}})
+    before = cfg.uncalibrated()
+    assert before.model.stiffness == 632.0
+    assert before.model.rest_length == 0.08
+    assert before.model.fruit_in_sensor == (0.0, 0.0, 0.12)
+    assert before.calibration == CalibrationConfig(stiffness_rel_sigma=0.3)
+    assert before.signal == cfg.signal
+    assert before.ros == cfg.ros
+    assert before.uncalibrated() == before  # nothing recorded: as it is
+    plain = config_from_mapping({"model": _MODEL})
+    assert not plain.calibration.is_set
+    assert plain.uncalibrated() is plain
+
+
+@pytest.mark.parametrize(("prior", "match"), [
+    ({"stiffness": 632.0, "rest_length": 0.08}, r"\[calibration.prior\] fruit_in_sensor: "
+                                                r"missing"),
+    ({**_MODEL, "rest_length": -0.08}, r"\[calibration.prior\] rest_length: expected"),
+    ({**_MODEL, "wrench_correction": [1.0] * 35}, r"\[calibration.prior\] wrench_correction: "
+                                                  r"expected a 6x6 matrix"),
+    (5, r"\[calibration.prior\] must be a table"),
+])
+def test_a_bad_calibration_prior_is_refused_in_one_line(prior, match):
+    from pedloc.config import config_from_mapping
+
+    with pytest.raises(ConfigError, match=match):
+        config_from_mapping({"model": _MODEL, "calibration": {"prior": prior}})
+
+
+def test_an_unknown_key_of_the_calibration_prior_warns():
+    from pedloc.config import config_from_mapping
+
+    with pytest.warns(UserWarning, match=r"\[calibration.prior\] stifness: unknown key"):
+        config_from_mapping({"model": _MODEL, "calibration": {"prior": {**_MODEL,
+                                                                        "stifness": 1}}})

@@ -20,6 +20,7 @@ from .limits import (
 
 __all__ = [
     "CalibrationConfig",
+    "CalibrationPrior",
     "Config",
     "ModelConfig",
     "RobotConfig",
@@ -134,6 +135,33 @@ class RosConfig:
 
 
 @dataclass(frozen=True)
+class CalibrationPrior:
+    """What a calibration started from (``[calibration.prior]``): the configuration's own
+    values before ``pedloc calibrate`` replaced them, which were its priors' centres.
+
+    Calibrating again from a calibrated file starts from these, not from the values the
+    first calibration wrote, so the same picks are not counted twice (the calibration is
+    replaced, not stacked on itself). ``None``: the key was not set (the method's own
+    default spread, or the identity).
+
+    Attributes
+    ----------
+    stiffness, rest_length, fruit_in_sensor
+        ``[model]``'s values before the calibration.
+    wrench_correction, rest_length_sigma_m, stiffness_rel_sigma, fruit_offset_sigma_m
+        ``[calibration]``'s before it (as in :class:`CalibrationConfig`).
+    """
+
+    stiffness: float
+    rest_length: float
+    fruit_in_sensor: tuple[float, float, float]
+    wrench_correction: tuple[float, ...] | None = None
+    rest_length_sigma_m: float | None = None
+    stiffness_rel_sigma: float | None = None
+    fruit_offset_sigma_m: float | None = None
+
+
+@dataclass(frozen=True)
 class CalibrationConfig:
     """What ``pedloc calibrate`` learnt of one robot, gripper, sensor and orchard (SPEC.md's
     ``[calibration]``; absent = identity and the methods' own nominal spreads).
@@ -160,12 +188,21 @@ class CalibrationConfig:
         fruit_in_sensor`` from pick to pick: the grasp's scatter and where the stem leaves
         the fruit (a few mm on a lab proxy, centimetres on fruit hanging from short stems):
         the fused method's ``FusedOptions.fruit_offset_sigma_m``.
+    prior : CalibrationPrior or None
+        The values the calibration started from (``[calibration.prior]``); ``None`` in a
+        file written by hand, or by an earlier pedloc that did not record it.
     """
 
     wrench_correction: tuple[float, ...] | None = None
     rest_length_sigma_m: float | None = None
     stiffness_rel_sigma: float | None = None
     fruit_offset_sigma_m: float | None = None
+    prior: CalibrationPrior | None = None
+
+    @property
+    def is_set(self) -> bool:
+        """Whether anything is calibrated (any key of ``[calibration]`` given)."""
+        return any(getattr(self, f.name) is not None for f in fields(self))
 
     @property
     def correction_matrix(self) -> Any:
@@ -221,6 +258,22 @@ class Config:
                 f"{where}: [robot]: missing; {needed_by} needs the arm's model and "
                 f"flange_to_sensor")
         return self.robot
+
+    def uncalibrated(self) -> Config:
+        """The configuration a calibration started from: ``[model]``'s nominal values and
+        ``[calibration]`` as they were before it (``[calibration.prior]``). A config
+        without a recorded prior (never calibrated, or calibrated by hand) is returned as
+        it is."""
+        prior = self.calibration.prior
+        if prior is None:
+            return self
+        model = replace(self.model, stiffness=prior.stiffness, rest_length=prior.rest_length,
+                        fruit_in_sensor=prior.fruit_in_sensor)
+        cal = CalibrationConfig(wrench_correction=prior.wrench_correction,
+                                rest_length_sigma_m=prior.rest_length_sigma_m,
+                                stiffness_rel_sigma=prior.stiffness_rel_sigma,
+                                fruit_offset_sigma_m=prior.fruit_offset_sigma_m)
+        return replace(self, model=model, calibration=cal)
 
     def with_ros(self, **topics: str | None) -> Config:
         """A copy with some ROS names replaced (``None`` values are ignored)."""
@@ -278,8 +331,10 @@ def _wrench_correction(where: str, value: Any) -> tuple[float, ...]:
     return flat
 
 
-def _validate(src: str, section: str, key: str, value: Any) -> Any:
-    where = f"{src}: [{section}] {key}"
+def _validate(src: str, section: str, key: str, value: Any, *, table: str | None = None) -> Any:
+    """`value` of `key` in `section`, checked (`table`: the table it was found in, for the
+    message, when not `section` itself)."""
+    where = f"{src}: [{table or section}] {key}"
     match (section, key):
         case ("model", "stiffness") | ("model", "rest_length") | ("signal", "tension_threshold") \
                 | ("signal", "force_range_n") | ("signal", "torque_range_nm"):
@@ -316,6 +371,8 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
                 raise ConfigError(f"{where}: expected roll pitch yaw within 2 pi (radians), "
                                   f"found {list(offset[3:])!r}")
             return offset
+        case ("calibration", "prior"):
+            return _prior(src, value)
         case ("calibration", "wrench_correction"):
             return _wrench_correction(where, value)
         case (("calibration", "rest_length_sigma_m") | ("calibration", "stiffness_rel_sigma")
@@ -331,6 +388,27 @@ def _validate(src: str, section: str, key: str, value: Any) -> Any:
                 raise ConfigError(f"{where}: expected a non-empty string, found {value!r}")
             return value
     raise AssertionError(f"unhandled key {section}.{key}")  # pragma: no cover
+
+
+def _prior(src: str, table: Any) -> CalibrationPrior:
+    """``[calibration.prior]``: [model]'s three values, [calibration]'s optional ones."""
+    name = "calibration.prior"
+    if not isinstance(table, dict):
+        raise ConfigError(f"{src}: [{name}] must be a table, found {table!r}")
+    values: dict[str, Any] = {}
+    for key, value in table.items():
+        if key in ("stiffness", "rest_length", "fruit_in_sensor"):
+            values[key] = _validate(src, "model", key, value, table=name)
+        elif key in ("wrench_correction", "rest_length_sigma_m", "stiffness_rel_sigma",
+                     "fruit_offset_sigma_m"):
+            values[key] = _validate(src, "calibration", key, value, table=name)
+        else:
+            warnings.warn(f"{src}: [{name}] {key}: unknown key, ignored", stacklevel=4)
+    for key in ("fruit_in_sensor", "rest_length", "stiffness"):
+        if key not in values:
+            raise ConfigError(f"{src}: [{name}] {key}: missing (required once [{name}] is "
+                              f"given)")
+    return CalibrationPrior(**values)
 
 
 def config_from_mapping(data: dict[str, Any], *, source: str = "dataset.toml") -> Config:

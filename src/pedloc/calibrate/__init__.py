@@ -7,12 +7,13 @@
   at each step, and the spreads of l and k;
 * :mod:`.predict` — the nominal l and k refitted to the fused method's own free fits'
   misses from the probes;
-* :mod:`.run` — reading a dataset's probed picks for it;
+* :mod:`.run` — reading a dataset's probed picks for it, and the configuration a
+  calibration starts from;
 * :mod:`.write` — the calibrated ``dataset.toml``.
 """
 
 from .fit import Calibration, CalibrationOptions, calibrate_windows
-from .run import ProbedPicks, calibrate_dataset, probed_picks
+from .run import ProbedPicks, calibrate_dataset, probed_picks, starting_config
 
 __all__ = ["Calibration", "CalibrationOptions", "ProbedPicks", "calibrate_dataset",
-           "calibrate_windows", "probed_picks"]
+           "calibrate_windows", "probed_picks", "starting_config"]

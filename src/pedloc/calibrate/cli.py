@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import warnings
 from pathlib import Path
 
 from ..cli_args import add_topic_args, config_with_topics, positive_float
 from ..config import read_config
 from ..io import read_dataset
 from .fit import CalibrationOptions
-from .run import calibrate_dataset, probed_picks
+from .run import calibrate_dataset, probed_picks, starting_config
 from .write import calibrated_toml, check_calibrated_target, moved_table, write_calibrated
 
 __all__ = ["add_arguments", "run"]
@@ -34,13 +33,11 @@ def run(args: argparse.Namespace) -> int:
     """Run ``pedloc calibrate``; returns the exit code."""
     dataset = read_dataset(args.dataset, strict=False)
     config = dataset.config if args.config is None else read_config(args.config)
-    if any(v is not None for v in dataclasses.astuple(config.calibration)):
-        # its values become θ's prior centres: new picks update them, the same picks count twice
-        warnings.warn(f"{config.path or 'the config'}: already calibrated ([calibration] is "
-                      "set), so its values are the priors' centres: on new probed picks that "
-                      "updates it, but calibrating the same picks again counts their evidence "
-                      "twice (k moved about 5 se more per run); calibrate those from the "
-                      "original dataset.toml", stacklevel=1)
+    if config.calibration.prior is not None:
+        print(f"{config.path or 'the config'} is calibrated: starting from the values its "
+              "calibration started from ([calibration.prior]), so this replaces that "
+              "calibration (to use more probed picks, calibrate on all of them together)")
+    config = starting_config(config)
     # the topics as fit and evaluate take them; the file written keeps them
     dataset = dataclasses.replace(dataset, config=config_with_topics(config, args))
     out = Path(args.out)

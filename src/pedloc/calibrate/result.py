@@ -10,9 +10,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .._typing import Array
-from ..config import Config
+from ..config import CalibrationPrior, Config
 
-__all__ = ["Calibration", "CalibrationOptions"]
+__all__ = ["Calibration", "CalibrationOptions", "prior_of"]
 
 
 @dataclass(frozen=True)
@@ -144,7 +144,8 @@ class Calibration:
                 zip(self.picks, self.weights, self.probe_offset_m, strict=True) if w < cut]
 
     def apply(self, config: Config) -> Config:
-        """`config` with this calibration in ``[model]`` and ``[calibration]``."""
+        """`config` with this calibration in ``[model]`` and ``[calibration]``, and
+        `config`'s own values, the ones it started from, as ``[calibration.prior]``."""
         model = replace(config.model, stiffness=float(self.stiffness),
                         rest_length=float(self.rest_length),
                         fruit_in_sensor=(float(self.fruit_in_sensor[0]),
@@ -154,5 +155,18 @@ class Calibration:
                       wrench_correction=tuple(float(v) for v in self.wrench_correction.ravel()),
                       rest_length_sigma_m=float(self.rest_length_sigma_m),
                       stiffness_rel_sigma=float(self.stiffness_rel_sigma),
-                      fruit_offset_sigma_m=float(self.fruit_offset_sigma_m))
+                      fruit_offset_sigma_m=float(self.fruit_offset_sigma_m),
+                      prior=prior_of(config))
         return replace(config, model=model, calibration=cal)
+
+
+def prior_of(config: Config) -> CalibrationPrior:
+    """`config`'s values a calibration from it starts from: its ``[calibration.prior]``."""
+    c = config.calibration
+    return CalibrationPrior(stiffness=config.model.stiffness,
+                            rest_length=config.model.rest_length,
+                            fruit_in_sensor=config.model.fruit_in_sensor,
+                            wrench_correction=c.wrench_correction,
+                            rest_length_sigma_m=c.rest_length_sigma_m,
+                            stiffness_rel_sigma=c.stiffness_rel_sigma,
+                            fruit_offset_sigma_m=c.fruit_offset_sigma_m)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -15,7 +16,7 @@ from ..pick import Pick
 from ..window import Window
 from .fit import Calibration, CalibrationOptions, calibrate_windows
 
-__all__ = ["ProbedPicks", "calibrate_dataset", "probed_picks"]
+__all__ = ["ProbedPicks", "calibrate_dataset", "probed_picks", "starting_config"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,30 @@ class ProbedPicks:
                            windows=tuple(self.windows[i] for i in keep), skipped=())
 
 
+def starting_config(config: Config, *, cv: bool = False) -> Config:
+    """The configuration a calibration from `config` starts from: the one a calibrated
+    `config` started from itself (its ``[calibration.prior]``), so that calibrating the
+    same picks again gives the same values rather than counting their evidence twice, and
+    a cross-validation's held-out folds stay held out (`cv`). A calibrated `config`
+    without a recorded prior is started from as it is, with a warning."""
+    if config.calibration.prior is not None:
+        return config.uncalibrated()
+    if config.calibration.is_set:
+        where = config.path or "the config"
+        if cv:
+            warnings.warn(f"{where}: calibrated ([calibration] is set) without "
+                          "[calibration.prior], so every fold calibrates on top of it: if it "
+                          "was calibrated on these picks, the held-out folds are not held out; "
+                          "cross-validate from the original dataset.toml", stacklevel=2)
+        else:
+            warnings.warn(f"{where}: already calibrated ([calibration] is set) without "
+                          "[calibration.prior], so its values are the priors' centres: on new "
+                          "probed picks that updates it, but calibrating the same picks again "
+                          "counts their evidence twice (k moved about 5 se more per run); "
+                          "calibrate those from the original dataset.toml", stacklevel=2)
+    return config
+
+
 def probed_picks(dataset: Dataset, config: Config | None = None) -> ProbedPicks:
     """Read and window every pick of `dataset` that has a probe (under `config`, by
     default the dataset's own)."""
@@ -77,7 +102,10 @@ def probed_picks(dataset: Dataset, config: Config | None = None) -> ProbedPicks:
 def calibrate_dataset(dataset: Dataset, *, config: Config | None = None,
                       options: CalibrationOptions | None = None,
                       probed: ProbedPicks | None = None) -> tuple[Calibration, ProbedPicks]:
-    """Calibrate on every probed pick of `dataset`; returns the calibration and the picks."""
+    """Calibrate on every probed pick of `dataset`; returns the calibration and the picks.
+
+    `config` (by default the dataset's own) is started from as given; for a calibrated
+    one, pass :func:`starting_config`'s, as ``pedloc calibrate`` does."""
     config = dataset.config if config is None else config
     probed = probed_picks(dataset, config) if probed is None else probed
     probes = np.array([t.probe_w for t in probed.trials], dtype=float).reshape(-1, 3)

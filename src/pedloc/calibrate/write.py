@@ -29,6 +29,7 @@ from ..config import Config, RosConfig
 from ..errors import ConfigError, describe_os_error
 from ..solvers.fused.options import FusedOptions
 from .fit import Calibration
+from .result import prior_of
 
 __all__ = ["MARKER", "calibrated_toml", "moved_table", "write_calibrated"]
 
@@ -142,8 +143,30 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
               f"end about the fruit centre, per axis, m; se {cal.fruit_offset_sigma_se * mm:.2g} "
               f"mm; was {former.fruit_offset_sigma_m:g} (the fused prior's sigma)",
               "# (the picks' spreads pooled with the former ones, the nominal's se in quadrature)",
-              ""]
+              "", *_prior_table(config), ""]
     return "\n".join(lines)
+
+
+def _prior_table(config: Config) -> list[str]:
+    """``[calibration.prior]``: what the calibration started from, `config`'s own values,
+    so that calibrating again from the file written starts there too."""
+    prior = prior_of(config)
+    lines = ["[calibration.prior]",
+             "# the values this calibration started from (its priors' centres): calibrating",
+             "# again from this file starts from them, so it replaces this calibration",
+             f"stiffness = {_value(prior.stiffness)}",
+             f"rest_length = {_value(prior.rest_length)}",
+             f"fruit_in_sensor = {_value(list(prior.fruit_in_sensor))}"]
+    if prior.wrench_correction is not None:
+        rows = [list(prior.wrench_correction[6 * i:6 * i + 6]) for i in range(6)]
+        lines += ["wrench_correction = ["]
+        lines += [f"    {_value(r)}," for r in rows]
+        lines += ["]"]
+    for key in ("rest_length_sigma_m", "stiffness_rel_sigma", "fruit_offset_sigma_m"):
+        value = getattr(prior, key)
+        if value is not None:
+            lines.append(f"{key} = {_value(value)}")
+    return lines
 
 
 def moved_table(config: Config, cal: Calibration) -> str:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -23,7 +24,13 @@ from typing import Any
 import numpy as np
 
 from ..api import calibrated_options, stem_for, window_for
-from ..calibrate import CalibrationOptions, ProbedPicks, calibrate_windows, probed_picks
+from ..calibrate import (
+    CalibrationOptions,
+    ProbedPicks,
+    calibrate_windows,
+    probed_picks,
+    starting_config,
+)
 from ..config import Config
 from ..errors import ConfigError, PedlocError
 from ..io import Dataset, Trial, read_dataset, read_pick
@@ -141,7 +148,10 @@ def evaluate_cv(
     if isinstance(k, bool) or not isinstance(k, int) or k < 2:
         raise ConfigError(f"--cv: expected a number of folds of at least 2, found {k!r}")
     calibration = calibration or CalibrationOptions()
-    config = dataset.config
+    # a calibrated config is cross-validated from what it started from: calibrating on
+    # top of it would fold the held-out picks' evidence back in
+    config = starting_config(dataset.config, cv=True)
+    dataset = replace(dataset, config=config)
     trials = dataset.trials
     per_outcome = Counter(t.outcome for t in trials)
     if k > max(per_outcome.values(), default=0):  # else a fold holds out no trial at all
