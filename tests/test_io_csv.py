@@ -497,3 +497,19 @@ def test_utf16_files_are_named_as_such(tmp_path, config):
     pick.write_bytes(b"t,fx\n\x00\x01")
     with pytest.raises(DataError, match=r"pick\.csv: binary data, expected a CSV text file$"):
         read_pick(pick, config)
+
+
+def test_a_last_line_without_its_line_end_is_kept_with_a_note(tmp_path, config):
+    """A file cut while written ends mid-line; cut within its last field the row still
+    parses (qw 0.4994787 read as 0.49), so the pick says so rather than nothing."""
+    path = _good_csv(tmp_path)
+    whole = read_pick(path, config)
+    assert csv_pick.UNENDED_NOTE not in whole.notes
+    text = path.read_text()
+    assert text.endswith("\n")
+    path.write_text(text[:-3])  # the line end and the last two digits
+    cut = read_pick(path, config)
+    assert csv_pick.UNENDED_NOTE in cut.notes
+    assert cut.stamp_s.shape == whole.stamp_s.shape
+    path.write_text(text.replace("\n", "\r\n"))  # Windows line ends end lines too
+    assert csv_pick.UNENDED_NOTE not in read_pick(path, config).notes

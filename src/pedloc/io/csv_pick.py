@@ -41,6 +41,13 @@ _ARROW_BLOCK_BYTES = 4 << 20
 _CSV_BLOCK_ROWS = 65536
 
 
+#: The note on a pick CSV whose last line has no line end: a writer ends every line, so
+#: the file was likely cut while written, and a number in its last field may be cut short
+#: yet still parse (0.4994 read as 0.49); its other fields are checked as every line's.
+UNENDED_NOTE = ("last row has no line end (the file may have been cut while written): a "
+                "number in its last field may be cut short")
+
+
 def _unreadable(path: Path, exc: OSError) -> DataError:
     """The one-line ``unreadable`` error for a CSV file that cannot be opened."""
     if isinstance(exc, FileNotFoundError):
@@ -59,8 +66,9 @@ def not_text_error(path: Path, head: bytes) -> DataError:
     return DataError(f"{path}: binary data, expected a CSV text file", status="unreadable")
 
 
-def _check_text(path: Path) -> None:
-    """Refuse what is not a readable UTF-8 text file, in blocks (the file is never held whole).
+def _check_text(path: Path) -> bool:
+    """Refuse what is not a readable UTF-8 text file, in blocks (the file is never held whole);
+    returns whether its last byte ends a line (a file cut while written ends mid-line).
 
     Raises
     ------
@@ -75,6 +83,7 @@ def _check_text(path: Path) -> None:
     bad_byte: int | None = None
     carry = b""  # a UTF-8 sequence cut by the block's end
     offset = 0  # of the block's first byte in the file
+    last = b"\n"
     with stream:
         while True:
             try:
@@ -85,6 +94,7 @@ def _check_text(path: Path) -> None:
                 break
             if b"\x00" in block:
                 raise not_text_error(path, block[:2] if offset == 0 else b"")
+            last = block[-1:]
             if bad_byte is None and not (block.isascii() and not carry):
                 text = carry + block
                 try:
@@ -102,6 +112,7 @@ def _check_text(path: Path) -> None:
     if bad_byte is not None:
         raise DataError(f"{path}: byte {bad_byte}: not UTF-8 text, expected a CSV file",
                         status="unreadable")
+    return last in (b"\n", b"\r")
 
 
 def _read_header(path: Path) -> tuple[list[str], int]:
@@ -362,10 +373,12 @@ def read_csv_pick(path: str | Path, config: Config) -> Pick:
     ------
     DataError
         One line with the file, the row (its file line: the header and blank lines count)
-        and the column. A last line cut short is an error like any line with too few fields.
+        and the column. A last line cut short is an error like any line with too few fields;
+        one cut within its last field still parses, and is kept with a note
+        (:data:`UNENDED_NOTE` in ``Pick.notes``) when the file does not end its last line.
     """
     path = Path(path)
-    _check_text(path)
+    ends_line = _check_text(path)
     header, byte_offset = _read_header(path)
     seen: dict[str, int] = {}
     for i, name in enumerate(header):
@@ -417,4 +430,5 @@ def read_csv_pick(path: str | Path, config: Config) -> Pick:
         row_label="row",
         row_offset=2,
         streams=streams,
+        notes=() if ends_line else (UNENDED_NOTE,),
     )
