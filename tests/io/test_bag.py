@@ -629,6 +629,37 @@ def test_broken_bag_directory(tmp_path, text, match):
         read_bag_pick(path, CONFIG)
 
 
+QOS_PROFILE = {
+    "history": "keep_last", "depth": 10, "reliability": "reliable", "durability": "volatile",
+    "deadline": {"sec": 0, "nsec": 0}, "lifespan": {"sec": 0, "nsec": 0},
+    "liveliness": "automatic", "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+    "avoid_ros_namespace_conventions": False,
+}
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_metadata_whose_qos_profiles_differ_from_the_storage_files_is_refused(tmp_path, storage):
+    # a tool that rewrites the storage files (dropping their QoS profiles) beside the
+    # metadata.yaml it kept: rosbags then yields none of the topic's messages
+    from ruamel.yaml import YAML
+
+    path = write(tmp_path / "p", sample_pick(n=20), storage=storage)
+    yaml = YAML(typ="safe")
+    meta = yaml.load((path / "metadata.yaml").read_text())
+    for topic in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if topic["topic_metadata"]["name"] == "/wrench":
+            topic["topic_metadata"]["offered_qos_profiles"] = [QOS_PROFILE]
+    with (path / "metadata.yaml").open("w") as f:
+        yaml.dump(meta, f)
+    with pytest.raises(DataError, match=(
+        r"^\S*/p: topic /wrench: metadata\.yaml counts 20 messages, the storage files gave 0 "
+        r"\(metadata\.yaml no longer describes them: the topic's offered_qos_profiles or its "
+        r"count differ; move metadata\.yaml away and rebuild it with `ros2 bag reindex`\)$"
+    )) as info:
+        read_bag_pick(path, CONFIG)
+    assert info.value.status == "unreadable"
+
+
 def test_a_bag_folder_without_metadata_says_how_to_read_it(tmp_path):
     # what a recorder killed mid-pick leaves: the storage file, no metadata.yaml
     path = write(tmp_path / "p", sample_pick(n=20))

@@ -397,6 +397,8 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
                 stream.stamps_ns.append(_stamp_ns(msg.header))
                 stream.values.append(joints)
                 stream.message.append(number)
+    if path.is_dir():
+        _check_counts(path, by_topic, (wrench, *streams.values()))
 
     notes: list[str] = []
     if "base_link" in pose_frames:
@@ -436,6 +438,26 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
             )
 
     return _finish(path, wrench, pose, source, tuple(notes))
+
+
+def _check_counts(path: Path, by_topic: dict[str, list[Any]], streams: Sequence[_Stream]) -> None:
+    """A ROS 2 bag directory's topics must give as many messages as metadata.yaml counts.
+
+    rosbags matches each topic of metadata.yaml to the storage files' topic records by
+    name, type and offered QoS profiles; where a tool rewrote the storage files (or
+    metadata.yaml) and the profiles no longer agree, that topic's messages in that file
+    are skipped without a word, and the pick would be read from part of its samples.
+    """
+    for stream in streams:
+        counted = sum(c.msgcount for c in by_topic[stream.topic])
+        if stream.count < counted:
+            raise DataError(
+                f"{path}: topic {stream.topic}: metadata.yaml counts {counted} messages, the "
+                f"storage files gave {stream.count} (metadata.yaml no longer describes them: the "
+                f"topic's offered_qos_profiles or its count differ; move metadata.yaml away "
+                f"and rebuild it with `ros2 bag reindex`)",
+                status="unreadable",
+            )
 
 
 def _first_bad_row(values: Array) -> int | None:
