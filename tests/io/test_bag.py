@@ -345,6 +345,28 @@ def test_out_of_order_and_duplicated_stamps_are_sorted_dropped_and_noted(tmp_pat
     np.testing.assert_allclose(pick.sensor2world_pos[mid], ref.sensor2world_pos[mid], atol=1e-6)
 
 
+@pytest.mark.parametrize("stream", ["wrench", "pose"])
+def test_a_clock_stepping_back_is_refused_not_sorted_into_the_samples_before(tmp_path, stream):
+    # a driver whose clock steps back 50 ms (25 periods) twice: sorted by stamp, the
+    # samples after each step were interleaved with those before (on an example pick two
+    # 30 ms steps took the fit's MSE from 0.33 to 29 N², its status still ok)
+    d = sample_pick(n=120)
+    stepped = d["t"] - 0.05 * ((np.arange(120) >= 60).astype(float) + (np.arange(120) >= 90))
+    received = d["t"] + 5e-4
+    wrench_t, pose_t = (stepped, d["t"]) if stream == "wrench" else (d["t"], stepped)
+    write_bag(tmp_path / "p", wrench_t, d["force"], d["torque"], d["pos"], d["quat"],
+              pose_stamps_s=pose_t, wrench_receive_s=received, pose_receive_s=received,
+              topics=ROS)
+    topic = "/wrench" if stream == "wrench" else "/tool_pose"
+    with pytest.raises(DataError, match=(
+        rf"^\S*/p: topic {topic}: message 60: header stamp 4\d\.\d+ ms earlier than message "
+        r"59's \(2 such steps\): the clock stepped back \(more than 3x the median period 1\.\d+ ms\), "
+        r"so the samples after it cannot be put in order with those before$"
+    )) as info:
+        read_bag_pick(tmp_path / "p", CONFIG)
+    assert info.value.status == "unreadable"
+
+
 def test_gaps_in_the_pose_stream_are_noted(tmp_path):
     d = sample_pick(n=300)
     keep = np.r_[0:100, 140:300]

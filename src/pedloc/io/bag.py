@@ -27,7 +27,9 @@ pose stream's span are dropped and noted; when trailing ones were, ``Pick.pose_e
 says where the pose stream ended (a window reaching past it is an error), and a pick's
 first stamp is above 0 when leading ones were. A message whose header stamp is zero was
 never stamped (a node on sim time before the first ``/clock``): it is dropped and noted.
-Frame names matter only on ``tf_topic``.
+Stamps a little out of order (jitter) are sorted; a stream whose stamps, in the order the
+messages came, step back by more than :data:`~pedloc.io.align.GAP_FACTOR` median periods
+(its clock stepped back) is an error. Frame names matter only on ``tf_topic``.
 
 Messages are numbered from 0 per topic, in the bag's order, in error messages.
 """
@@ -48,7 +50,7 @@ from ..config import Config, RosConfig
 from ..errors import ConfigError, DataError, PedlocError, describe_os_error
 from ..frames import QuaternionError, compose, normalize_quaternions, rpy_to_matrix
 from ..pick import Pick, StreamInfo, make_pick, stream_info
-from .align import AlignError, AlignReport, align_joints_to_wrench, align_pose_to_wrench
+from .align import GAP_FACTOR, AlignError, AlignReport, align_joints_to_wrench, align_pose_to_wrench
 
 __all__ = [
     "JOINT_STATE",
@@ -272,8 +274,9 @@ def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
     DataError
         One line naming the file and the topic: ``missing_stream`` for an absent wrench
         topic or no pose source; ``unreadable`` for a corrupt or truncated file, an empty
-        bag, a topic with the wrong message type, non-finite values, a bad quaternion or
-        joint names that do not match a UR arm.
+        bag, a topic with the wrong message type, fewer messages than ``metadata.yaml``
+        counts, header stamps that step back (a clock step), non-finite values, a bad
+        quaternion or joint names that do not match a UR arm.
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -465,6 +468,29 @@ def _first_bad_row(values: Array) -> int | None:
     return int(np.flatnonzero(bad)[0]) if bad.any() else None
 
 
+def _check_clock(path: Path, topic: str, stamps_ns: NDArray[np.int64], message: NDArray[np.intp]) -> None:
+    """Header stamps, in the order the messages came, may go back by a little (jitter,
+    sorted out by :mod:`.align`), not by more than :data:`~.align.GAP_FACTOR` median
+    periods: that is the publisher's clock stepping back, after which its samples overlap
+    those before in time and no ordering of them by stamp is the one they were taken in."""
+    step = np.diff(stamps_ns)
+    forward = step[step > 0]
+    if forward.size < 2:
+        return
+    period_ns = float(np.median(forward))
+    back = np.flatnonzero(-step > GAP_FACTOR * period_ns)
+    if back.size:
+        i = int(back[0])
+        more = f" ({back.size} such steps)" if back.size > 1 else ""
+        raise DataError(
+            f"{path}: topic {topic}: message {message[i + 1]}: header stamp {-step[i] / 1e6:.4g} "
+            f"ms earlier than message {message[i]}'s{more}: the clock stepped back (more than "
+            f"{GAP_FACTOR:g}x the median period {period_ns / 1e6:.3g} ms), so the samples "
+            f"after it cannot be put in order with those before",
+            status="unreadable",
+        )
+
+
 def _unstamped_note(topic: str, stamps_ns: NDArray[np.int64]) -> tuple[str, ...]:
     """The note for messages whose header stamp is zero: never stamped (a node on sim time
     before the first /clock), so neither the time base nor the alignment may use them."""
@@ -502,6 +528,7 @@ def _finish(
     w = wrench.array(6)[w_ns != 0]
     w_message = np.asarray(wrench.message, dtype=np.intp)[w_ns != 0]
     w_ns = w_ns[w_ns != 0]
+    _check_clock(path, wrench.topic, w_ns, w_message)
     if (i := _first_bad_row(w)) is not None:
         raise DataError(
             f"{path}: topic {wrench.topic}: message {w_message[i]}: wrench is not finite",
@@ -511,6 +538,7 @@ def _finish(
     values = pose.array(width)[p_ns != 0]
     message = np.asarray(pose.message, dtype=np.intp)[p_ns != 0]
     p_ns = p_ns[p_ns != 0]
+    _check_clock(path, pose.topic, p_ns, message)
     if (i := _first_bad_row(values[:, :3] if source != "joints" else values)) is not None:
         what = "joint position" if source == "joints" else "position"
         raise DataError(
