@@ -519,6 +519,28 @@ def test_tf_without_the_transform_falls_back_to_joint_states(tmp_path):
 # --- errors ------------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize(("frame", "world"), [("base", "base"), ("/base_link", "base"),
+                                              ("world", "world")])
+def test_a_wrench_stamped_in_the_world_frame_is_refused(tmp_path, frame, world):
+    # a UR controller's own TCP wrench is in base orientation (older drivers published it
+    # so); it was read as if in {S}, every force and torque in the wrong frame
+    ns = START + np.arange(30) * 2_000_000
+    w = TS2.types["geometry_msgs/msg/Wrench"](force=vec(1.0, 0.0, 0.0), torque=vec(0.0, 0.0, 0.0))
+    msgs = [("/wrench", int(s), TS2.types[WRENCH](header=header(int(s), frame), wrench=w)) for s in ns]
+    poses = [pose_msg(int(s)) for s in ns]
+    for p in poses:
+        p.header.frame_id = world
+    msgs += [("/tool_pose", int(s), p) for s, p in zip(ns, poses, strict=True)]
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE}, msgs)
+    with pytest.raises(DataError, match=(
+        rf"^\S*/p: topic /wrench: header\.frame_id '{frame.lstrip('/')}' is a frame of \{{W\}}, "
+        r"not of the sensor: pedloc needs the wrench in the sensor frame \{S\} \(rotate it "
+        r"into \{S\}, or record the sensor's own wrench\)$"
+    )) as info:
+        read_bag_pick(tmp_path / "p", CONFIG)
+    assert info.value.status == "unreadable"
+
+
 def test_missing_wrench_topic(tmp_path):
     write(tmp_path / "p", sample_pick(n=20))
     cfg = replace(CONFIG, ros=replace(ROS, wrench_topic="/ft/wrench"))
