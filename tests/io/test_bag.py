@@ -565,6 +565,26 @@ def test_no_pose_stream(tmp_path):
     assert info.value.status == "missing_stream"
 
 
+@pytest.mark.parametrize(("topic", "msgtype"), [("/wrench", "geometry_msgs/msg/Wrench"),
+                                                 ("/tool_pose", "geometry_msgs/msg/Pose")])
+def test_a_message_type_without_a_header_says_the_header_stamp_is_needed(tmp_path, topic, msgtype):
+    types = {"/wrench": WRENCH, "/tool_pose": POSE, topic: msgtype}  # one without its header
+
+    def message(t, ns):
+        msg = wrench_msg(ns) if t == "/wrench" else pose_msg(ns)
+        return msg if types[t].endswith("Stamped") else msg.wrench if t == "/wrench" else msg.pose
+
+    stamps = START + np.arange(10) * 2_000_000
+    raw_ros2(tmp_path / "p", types, [(t, int(s), message(t, int(s))) for s in stamps for t in types])
+    with pytest.raises(DataError, match=(
+        rf"^\S*/p: topic {topic}: expected .*Stamped, found {msgtype} \(a {msgtype.rsplit('/', 1)[1]} has no "
+        r"header stamp: pedloc times each sample by its header stamp, never the bag's receive "
+        r"time\)$"
+    )) as info:
+        read_bag_pick(tmp_path / "p", CONFIG)
+    assert info.value.status == "unreadable"
+
+
 @pytest.mark.parametrize(
     ("ros", "match"),
     [

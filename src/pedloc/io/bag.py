@@ -247,8 +247,12 @@ def _check_type(path: Path, topic: str, found: set[str], expected: Sequence[str]
     if len(found) == 1 and (msgtype := next(iter(found))) in expected:
         return msgtype
     want = " or ".join(expected)
+    # a Wrench, Pose or Transform is the stamped type without its header
+    bare = sorted(t for t in found if f"{t}Stamped" in expected)
+    why = (f" (a {bare[0].rsplit('/', 1)[-1]} has no header stamp: pedloc times each sample "
+           f"by its header stamp, never the bag's receive time)" if bare else "")
     raise DataError(
-        f"{path}: topic {topic}: expected {want}, found {' and '.join(sorted(found))}",
+        f"{path}: topic {topic}: expected {want}, found {' and '.join(sorted(found))}{why}",
         status="unreadable",
     )
 
