@@ -479,7 +479,10 @@ def test_tf_without_the_transform_is_a_missing_stream(tmp_path):
         DataError,
         match=(
             r"^\S*/p: topic /tf: no transform base -> flange in 40 messages "
-            r"\(found: base -> tool0_controller, base_link -> base\)$"
+            r"\(found: base -> tool0_controller, base_link -> base\); pedloc takes the one "
+            r"transform tf_parent -> tf_child from this topic and chains none \(nor "
+            r"/tf_static's\): name a pair it holds, and the rest of the way to \{S\} in "
+            r"\[robot\] flange_to_sensor$"
         ),
     ) as info:
         read_bag_pick(tmp_path / "p", cfg)

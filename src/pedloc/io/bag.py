@@ -427,7 +427,13 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         if joints_type_error is not None:
             raise joints_type_error
         if ros.joint_states_topic not in wanted:
-            raise DataError(f"{path}: topic {ros.tf_topic}: {missing}", status="missing_stream")
+            raise DataError(
+                f"{path}: topic {ros.tf_topic}: {missing}; pedloc takes the one transform "
+                f"tf_parent -> tf_child from this topic and chains none (nor /tf_static's): "
+                f"name a pair it holds, and the rest of the way to {{S}} in [robot] "
+                f"flange_to_sensor",
+                status="missing_stream",
+            )
         notes.append(f"{ros.tf_topic}: {missing}; pose from {ros.joint_states_topic}")
         source_topic = ros.joint_states_topic
     source = wanted[source_topic]
