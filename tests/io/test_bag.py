@@ -367,6 +367,35 @@ def test_a_clock_stepping_back_is_refused_not_sorted_into_the_samples_before(tmp
     assert info.value.status == "unreadable"
 
 
+def test_a_split_bag_whose_files_are_listed_out_of_order_reads_as_recorded(tmp_path):
+    # rosbags reads a split bag's files in metadata.yaml's order, which a tool sorting
+    # names as text gives as _10 before _2: the stamps in bag order jump back by a whole
+    # file, in receive order they do not
+    from ruamel.yaml import YAML
+
+    ns = START + np.arange(40) * 2_000_000
+    msgs = [(t, int(s), wrench_msg(int(s)) if t == "/wrench" else pose_msg(int(s)))
+            for s in ns for t in ("/wrench", "/tool_pose")]
+    yaml = YAML(typ="safe")
+    path, files, metas = tmp_path / "p", [], []
+    path.mkdir()
+    for i, part in enumerate((msgs[:40], msgs[40:])):
+        bag = raw_ros2(tmp_path / f"part{i}", {"/wrench": WRENCH, "/tool_pose": POSE}, part)
+        files.append((_storage_file(bag)).rename(path / f"p_{2 + 8 * i}.db3").name)
+        metas.append(yaml.load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"])
+    meta = metas[0]
+    meta["relative_file_paths"] = files[::-1]  # p_10.db3, p_2.db3
+    meta["files"] = []
+    meta["message_count"] = 80
+    meta["duration"]["nanoseconds"] = int(ns[-1] - ns[0])
+    for topic in meta["topics_with_message_count"]:
+        topic["message_count"] = 40
+    with (path / "metadata.yaml").open("w") as f:
+        yaml.dump({"rosbag2_bagfile_information": meta}, f)
+    pick = read_bag_pick(path, CONFIG)
+    np.testing.assert_allclose(pick.stamp_s, (ns - ns[0]) / 1e9, rtol=0, atol=0)
+
+
 def test_gaps_in_the_pose_stream_are_noted(tmp_path):
     d = sample_pick(n=300)
     keep = np.r_[0:100, 140:300]

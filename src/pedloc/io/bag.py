@@ -87,10 +87,14 @@ class _Stream:
     stamps_ns: list[int] = field(default_factory=list)
     values: list[Any] = field(default_factory=list)
     message: list[int] = field(default_factory=list)  # message number of each sample
+    receive_ns: list[int] = field(default_factory=list)  # the bag's receive time of each
     count: int = 0  # messages on the topic
 
     def stamps(self) -> NDArray[np.int64]:
         return np.asarray(self.stamps_ns, dtype=np.int64).reshape(-1)
+
+    def receives(self) -> NDArray[np.int64]:
+        return np.asarray(self.receive_ns, dtype=np.int64).reshape(-1)
 
     def array(self, width: int) -> Array:
         return np.asarray(self.values, dtype=float).reshape(-1, width)
@@ -367,7 +371,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
     selected = [c for t in (ros.wrench_topic, *wanted) for c in by_topic[t]]
     pose_frames: set[str] = set()
     wrench_frames: set[str] = set()
-    for conn, _, raw in reader.messages(connections=selected):
+    for conn, receive_ns, raw in reader.messages(connections=selected):
         msg = reader.deserialize(raw, conn.msgtype)
         if conn.topic == ros.wrench_topic:
             number = wrench.count
@@ -376,6 +380,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
             wrench.stamps_ns.append(_stamp_ns(msg.header))
             wrench.values.append((f.x, f.y, f.z, tau.x, tau.y, tau.z))
             wrench.message.append(number)
+            wrench.receive_ns.append(receive_ns)
             wrench_frames.add(_frame(msg.header.frame_id))
             continue
         stream = streams[conn.topic]
@@ -390,6 +395,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
             stream.stamps_ns.append(_stamp_ns(msg.header))
             stream.values.append((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
             stream.message.append(number)
+            stream.receive_ns.append(receive_ns)
             pose_frames.add(_frame(msg.header.frame_id))
         elif source == "tf":
             for tr in msg.transforms:
@@ -401,6 +407,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
                 stream.stamps_ns.append(_stamp_ns(tr.header))
                 stream.values.append((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
                 stream.message.append(number)
+                stream.receive_ns.append(receive_ns)
         else:
             assert mapper is not None
             joints = mapper(msg, number)
@@ -408,6 +415,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
                 stream.stamps_ns.append(_stamp_ns(msg.header))
                 stream.values.append(joints)
                 stream.message.append(number)
+                stream.receive_ns.append(receive_ns)
     if path.is_dir():
         _check_counts(path, by_topic, (wrench, *streams.values()))
 
@@ -494,11 +502,16 @@ def _first_bad_row(values: Array) -> int | None:
     return int(np.flatnonzero(bad)[0]) if bad.any() else None
 
 
-def _check_clock(path: Path, topic: str, stamps_ns: NDArray[np.int64], message: NDArray[np.intp]) -> None:
-    """Header stamps, in the order the messages came, may go back by a little (jitter,
-    sorted out by :mod:`.align`), not by more than :data:`~.align.GAP_FACTOR` median
-    periods: that is the publisher's clock stepping back, after which its samples overlap
-    those before in time and no ordering of them by stamp is the one they were taken in."""
+def _check_clock(path: Path, topic: str, stamps_ns: NDArray[np.int64],
+                 message: NDArray[np.intp], receive_ns: NDArray[np.int64]) -> None:
+    """Header stamps, in the order the messages were received, may go back by a little
+    (jitter, sorted out by :mod:`.align`), not by more than :data:`~.align.GAP_FACTOR`
+    median periods: that is the publisher's clock stepping back, after which its samples
+    overlap those before in time and no ordering of them by stamp is the one they were
+    taken in. (The receive time, not the bag's order: a split bag's files may be listed
+    out of order, ``_10`` before ``_2``.)"""
+    order = np.argsort(receive_ns, kind="stable")
+    stamps_ns, message = stamps_ns[order], message[order]
     step = np.diff(stamps_ns)
     forward = step[step > 0]
     if forward.size < 2:
@@ -509,10 +522,10 @@ def _check_clock(path: Path, topic: str, stamps_ns: NDArray[np.int64], message: 
         i = int(back[0])
         more = f" ({back.size} such steps)" if back.size > 1 else ""
         raise DataError(
-            f"{path}: topic {topic}: message {message[i + 1]}: header stamp {-step[i] / 1e6:.4g} "
-            f"ms earlier than message {message[i]}'s{more}: the clock stepped back (more than "
-            f"{GAP_FACTOR:g}x the median period {period_ns / 1e6:.3g} ms), so the samples "
-            f"after it cannot be put in order with those before",
+            f"{path}: topic {topic}: message {message[i + 1]}: header stamp "
+            f"{-step[i] / 1e6:.4g} ms earlier than message {message[i]}'s{more}: the clock "
+            f"stepped back (more than {GAP_FACTOR:g}x the median period {period_ns / 1e6:.3g} "
+            f"ms), so the samples after it cannot be put in order with those before",
             status="unreadable",
         )
 
@@ -554,7 +567,7 @@ def _finish(
     w = wrench.array(6)[w_ns != 0]
     w_message = np.asarray(wrench.message, dtype=np.intp)[w_ns != 0]
     w_ns = w_ns[w_ns != 0]
-    _check_clock(path, wrench.topic, w_ns, w_message)
+    _check_clock(path, wrench.topic, w_ns, w_message, wrench.receives()[wrench.stamps() != 0])
     if (i := _first_bad_row(w)) is not None:
         raise DataError(
             f"{path}: topic {wrench.topic}: message {w_message[i]}: wrench is not finite",
@@ -564,7 +577,7 @@ def _finish(
     values = pose.array(width)[p_ns != 0]
     message = np.asarray(pose.message, dtype=np.intp)[p_ns != 0]
     p_ns = p_ns[p_ns != 0]
-    _check_clock(path, pose.topic, p_ns, message)
+    _check_clock(path, pose.topic, p_ns, message, pose.receives()[pose.stamps() != 0])
     if (i := _first_bad_row(values[:, :3] if source != "joints" else values)) is not None:
         what = "joint position" if source == "joints" else "position"
         raise DataError(
