@@ -51,6 +51,9 @@ BoolArray = NDArray[np.bool_]
 #: An interval between consecutive stamps longer than this many median periods is a gap.
 GAP_FACTOR = 3.0
 
+# Streams further apart than this (s) were stamped by different clocks, not cut short.
+_CLOCKS_APART_S = 3600.0
+
 # The wording of the two coverage notes.
 _LEADING_NOTE = "{wrench}: {n} leading wrench samples dropped (before {pose} starts at t = {t:.6f} s)"
 _TRAILING_NOTE = "{wrench}: {n} trailing wrench samples dropped (after {pose} ends at t = {t:.6f} s)"
@@ -336,9 +339,12 @@ def _align(wrench_t: Array, pose_t: Array) -> tuple[BoolArray, IntArray, AlignRe
     after = w_sorted > span[1]
     inside = ~(before | after)
     if not inside.any():
+        apart = float(max(span[0] - w_sorted[-1], w_sorted[0] - span[1]))
+        clocks = (f"; they are {apart:.3g} s apart: is one stamped on sim time (/clock), the "
+                  f"other on the wall clock?" if apart > _CLOCKS_APART_S else "")
         raise AlignError(
             f"the pose stream (t = {span[0]:.4f} .. {span[1]:.4f} s) does not overlap the "
-            f"wrench stream (t = {w_sorted[0]:.4f} .. {w_sorted[-1]:.4f} s)"
+            f"wrench stream (t = {w_sorted[0]:.4f} .. {w_sorted[-1]:.4f} s){clocks}"
         )
     kept = w_index[inside]
     keep_mask = np.zeros(wrench_t.size, dtype=bool)
