@@ -553,9 +553,10 @@ def test_tf_without_the_transform_falls_back_to_joint_states(tmp_path):
 
 @pytest.mark.parametrize(("frame", "world"), [("base", "base"), ("/base_link", "base"),
                                               ("world", "world")])
-def test_a_wrench_stamped_in_the_world_frame_is_refused(tmp_path, frame, world):
-    # a UR controller's own TCP wrench is in base orientation (older drivers published it
-    # so); it was read as if in {S}, every force and torque in the wrong frame
+def test_a_wrench_stamped_in_a_frame_of_the_world_is_read_as_in_s_with_a_note(tmp_path, frame,
+                                                                              world):
+    # a UR controller's own TCP wrench is in base orientation; ATI's netft_rdt_driver labels
+    # its sensor frame 'base_link' by default: read as recorded, but said
     ns = START + np.arange(30) * 2_000_000
     w = TS2.types["geometry_msgs/msg/Wrench"](force=vec(1.0, 0.0, 0.0), torque=vec(0.0, 0.0, 0.0))
     msgs = [("/wrench", int(s), TS2.types[WRENCH](header=header(int(s), frame), wrench=w)) for s in ns]
@@ -564,13 +565,13 @@ def test_a_wrench_stamped_in_the_world_frame_is_refused(tmp_path, frame, world):
         p.header.frame_id = world
     msgs += [("/tool_pose", int(s), p) for s, p in zip(ns, poses, strict=True)]
     raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE}, msgs)
-    with pytest.raises(DataError, match=(
-        rf"^\S*/p: topic /wrench: header\.frame_id '{frame.lstrip('/')}' is a frame of \{{W\}}, "
-        r"not of the sensor: pedloc needs the wrench in the sensor frame \{S\} \(rotate it "
-        r"into \{S\}, or record the sensor's own wrench\)$"
-    )) as info:
-        read_bag_pick(tmp_path / "p", CONFIG)
-    assert info.value.status == "unreadable"
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    np.testing.assert_array_equal(pick.force_s, np.tile([1.0, 0.0, 0.0], (30, 1)))
+    assert pick.notes == (
+        f"/wrench: header.frame_id '{frame.lstrip('/')}' names a frame of {{W}}; the wrench is "
+        "read as in the sensor frame {S}, as pedloc needs it (a wrench rotated into {W} must be "
+        "rotated back into {S} first)",
+    )
 
 
 def test_missing_wrench_topic(tmp_path):

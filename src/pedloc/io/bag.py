@@ -29,9 +29,9 @@ first stamp is above 0 when leading ones were. A message whose header stamp is z
 never stamped (a node on sim time before the first ``/clock``): it is dropped and noted.
 Stamps a little out of order (jitter) are sorted; a stream whose stamps, in the order the
 messages came, step back by more than :data:`~pedloc.io.align.GAP_FACTOR` median periods
-(its clock stepped back) is an error. Frame names matter only on ``tf_topic``, and in
-that a wrench whose ``header.frame_id`` is a frame of {W} (the pose's frame, ``base`` or
-``base_link``) is refused: the wrench must be in {S}.
+(its clock stepped back) is an error. Frame names matter only on ``tf_topic``; a wrench
+whose ``header.frame_id`` names a frame of {W} (the pose's frame, ``base`` or
+``base_link``) is read as in {S} all the same, with a note.
 
 Messages are numbered from 0 per topic, in the bag's order, in error messages.
 """
@@ -446,18 +446,15 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         source_topic = ros.joint_states_topic
     source = wanted[source_topic]
     pose = streams[source_topic]
-    # frame names are not interpreted otherwise, but a wrench stamped in the frame the
-    # pose of {S} is given in (or in a UR arm's base) is in {W}, not {S}: the UR
-    # controller's own TCP wrench is in base orientation, as older drivers published it
+    # frame names are not interpreted on wrench_topic (ATI's netft_rdt_driver labels its
+    # sensor frame 'base_link' by default), but a wrench stamped in a frame of {W} may have
+    # been rotated into it, as a UR controller's own TCP wrench is: said, not refused
     world = {*(f for f in pose_frames if f), *((parent,) if source == "tf" else ()),
              "base", "base_link"}
     if in_world := sorted(wrench_frames & world):
-        raise DataError(
-            f"{path}: topic {ros.wrench_topic}: header.frame_id '{in_world[0]}' is a frame of "
-            f"{{W}}, not of the sensor: pedloc needs the wrench in the sensor frame {{S}} "
-            f"(rotate it into {{S}}, or record the sensor's own wrench)",
-            status="unreadable",
-        )
+        notes.append(f"{ros.wrench_topic}: header.frame_id '{in_world[0]}' names a frame of "
+                     "{W}; the wrench is read as in the sensor frame {S}, as pedloc needs it "
+                     "(a wrench rotated into {W} must be rotated back into {S} first)")
     if source == "joints":
         assert mapper is not None
         if mapper.error is not None:
