@@ -506,8 +506,11 @@ def _check_clock(path: Path, topic: str, stamps_ns: NDArray[np.int64],
     median periods: that is the publisher's clock stepping back, after which its samples
     overlap those before in time and no ordering of them by stamp is the one they were
     taken in. (The receive time, not the bag's order: a split bag's files may be listed
-    out of order, ``_10`` before ``_2``.)"""
+    out of order, ``_10`` before ``_2``. Stamps met before are left out: duplicates.)"""
     order = np.argsort(receive_ns, kind="stable")
+    # a stamp met before is a duplicate (two publishers, a relay), dropped by .align
+    _, first = np.unique(stamps_ns[order], return_index=True)
+    order = order[np.sort(first)]
     stamps_ns, message = stamps_ns[order], message[order]
     step = np.diff(stamps_ns)
     forward = step[step > 0]
