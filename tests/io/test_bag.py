@@ -770,6 +770,20 @@ def test_a_bag_folder_without_metadata_says_how_to_read_it(tmp_path):
     assert_same(read_pick(storage, CONFIG), whole, atol=0)
 
 
+def test_an_mcap_file_cut_short_says_how_to_recover_it(tmp_path):
+    # a recorder killed mid-pick: the chunks are written, the summary and footer are not
+    path = write(tmp_path / "p", sample_pick(n=20), storage="mcap")
+    file = _storage_file(path)
+    data = file.read_bytes()
+    file.write_bytes(data[: data.index(b"\x0f" + (4).to_bytes(8, "little"))])  # before DataEnd
+    with pytest.raises(DataError, match=(
+        r"^\S*/p\.mcap: cannot be read as a ROS bag \(an mcap file that stops before its "
+        r"footer, as a recording cut short leaves it; `mcap recover` rewrites what it holds as "
+        r"a whole file\)$"
+    )):
+        read_pick(file, CONFIG)
+
+
 def test_garbage_ros1_file(tmp_path):
     (tmp_path / "p.bag").write_bytes(bytes(range(256)) * 20)
     with pytest.raises(DataError, match=r"^\S*/p\.bag: cannot be read as a ROS bag"):

@@ -262,7 +262,12 @@ def _check_type(path: Path, topic: str, found: set[str], expected: Sequence[str]
 
 
 def _open_error(path: Path, exc: BaseException) -> DataError:
-    return DataError(f"{path}: cannot be read as a ROS bag ({_reason(exc)})", status="unreadable")
+    reason = _reason(exc)
+    if reason == "File end magic is invalid.":
+        # what a recorder killed mid-pick leaves of an mcap file: no summary, no footer
+        reason = ("an mcap file that stops before its footer, as a recording cut short "
+                  "leaves it; `mcap recover` rewrites what it holds as a whole file")
+    return DataError(f"{path}: cannot be read as a ROS bag ({reason})", status="unreadable")
 
 
 def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
