@@ -141,8 +141,9 @@ def test_align_joints_linear():
         ([0.1], "1 message with 1 distinct stamp; at least 2"),
         ([0.1, 0.1], "2 messages with 1 distinct stamp; at least 2"),
         ([2.0, 3.0], r"the pose stream \(t = 2.0000 .. 3.0000 s\) does not overlap the wrench"),
-        ([1.7e9, 1.7e9 + 1], r"\(t = 0.0000 .. 0.9000 s\); they are 1.7e\+09 s apart: is one "
-                             r"stamped on sim time \(/clock\), the other on the wall clock\?$"),
+        ([1.7e9, 1.7e9 + 1], r"\(t = 0.0000 .. 0.9000 s\); they are 1.7e\+09 s apart: stamped "
+                             r"by different clocks \(the wall clock, sim time from /clock, a "
+                             r"clock counting from boot\)\?$"),
     ],
 )
 def test_align_errors(pose_t, match):

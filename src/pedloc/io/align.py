@@ -340,8 +340,9 @@ def _align(wrench_t: Array, pose_t: Array) -> tuple[BoolArray, IntArray, AlignRe
     inside = ~(before | after)
     if not inside.any():
         apart = float(max(span[0] - w_sorted[-1], w_sorted[0] - span[1]))
-        clocks = (f"; they are {apart:.3g} s apart: is one stamped on sim time (/clock), the "
-                  f"other on the wall clock?" if apart > _CLOCKS_APART_S else "")
+        clocks = (f"; they are {apart:.3g} s apart: stamped by different clocks (the wall "
+                  f"clock, sim time from /clock, a clock counting from boot)?"
+                  if apart > _CLOCKS_APART_S else "")
         raise AlignError(
             f"the pose stream (t = {span[0]:.4f} .. {span[1]:.4f} s) does not overlap the "
             f"wrench stream (t = {w_sorted[0]:.4f} .. {w_sorted[-1]:.4f} s){clocks}"
