@@ -784,6 +784,17 @@ def test_an_mcap_file_cut_short_says_how_to_recover_it(tmp_path):
         read_pick(file, CONFIG)
 
 
+def test_a_ros1_bag_cut_short_says_its_index_can_be_rebuilt(tmp_path):
+    path = write(tmp_path / "p.bag", sample_pick(n=20), bag_format="ros1")
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) - 100])
+    with pytest.raises(DataError, match=(
+        r"^\S*/p\.bag: cannot be read as a ROS bag \(the ROS 1 bag's index, at its end, is "
+        r"damaged or cut off; `rosbag reindex` rebuilds it from the messages\)$"
+    )):
+        read_pick(path, CONFIG)
+
+
 def test_garbage_ros1_file(tmp_path):
     (tmp_path / "p.bag").write_bytes(bytes(range(256)) * 20)
     with pytest.raises(DataError, match=r"^\S*/p\.bag: cannot be read as a ROS bag"):

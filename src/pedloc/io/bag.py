@@ -267,6 +267,10 @@ def _open_error(path: Path, exc: BaseException) -> DataError:
         # what a recorder killed mid-pick leaves of an mcap file: no summary, no footer
         reason = ("an mcap file that stops before its footer, as a recording cut short "
                   "leaves it; `mcap recover` rewrites what it holds as a whole file")
+    elif reason.startswith("Bag index looks damaged"):
+        # a ROS 1 bag's index is its last part: a copy cut short loses it first
+        reason = ("the ROS 1 bag's index, at its end, is damaged or cut off; `rosbag reindex` "
+                  "rebuilds it from the messages")
     return DataError(f"{path}: cannot be read as a ROS bag ({reason})", status="unreadable")
 
 
