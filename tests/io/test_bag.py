@@ -795,6 +795,17 @@ def test_a_ros1_bag_cut_short_says_its_index_can_be_rebuilt(tmp_path):
         read_pick(path, CONFIG)
 
 
+def test_a_ros1_recording_left_active_says_how_to_read_it(tmp_path):
+    path = write(tmp_path / "p.bag", sample_pick(n=20), bag_format="ros1")
+    active = path.rename(tmp_path / "p.bag.active")
+    with pytest.raises(DataError, match=(
+        r"^\S*/p\.bag\.active: a ROS 1 recording cut short \(`rosbag record` names its bag "
+        r"\.bag\.active until it stops\): `rosbag reindex` it and name it \.bag$"
+    )) as info:
+        read_pick(active, CONFIG)
+    assert info.value.status == "unreadable"
+
+
 def test_garbage_ros1_file(tmp_path):
     (tmp_path / "p.bag").write_bytes(bytes(range(256)) * 20)
     with pytest.raises(DataError, match=r"^\S*/p\.bag: cannot be read as a ROS bag"):

@@ -62,6 +62,10 @@ def reader_for(path: str | Path) -> tuple[str, Reader]:
         return "ros2 bag", _read_bag
     if not p.exists():
         raise DataError(f"{p}: no such file", status="unreadable")
+    if p.name.lower().endswith(".bag.active"):
+        raise DataError(f"{p}: a ROS 1 recording cut short (`rosbag record` names its bag "
+                        f".bag.active until it stops): `rosbag reindex` it and name it .bag",
+                        status="unreadable")
     raise DataError(f"{p}: unknown recording form (expected .csv, .bag or a ROS 2 bag folder)",
                     status="unreadable")
 
