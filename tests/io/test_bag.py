@@ -806,6 +806,35 @@ def test_a_ros1_recording_left_active_says_how_to_read_it(tmp_path):
     assert info.value.status == "unreadable"
 
 
+def test_a_db3_beside_its_unmerged_write_ahead_log_is_refused(tmp_path):
+    # a recorder in sqlite's WAL mode (rosbag2's resilient preset), killed: the last
+    # messages are in p.db3-wal only, which rosbags (opening the file immutable) missed,
+    # and the pick was read from the first 50 of its 120 messages
+    import sqlite3
+
+    db = _storage_file(write(tmp_path / "p", sample_pick(n=60)))
+    con = sqlite3.connect(db)
+    late = con.execute("SELECT * FROM messages WHERE id > 50").fetchall()
+    con.execute("DELETE FROM messages WHERE id > 50")
+    con.commit()
+    con.execute("PRAGMA journal_mode=WAL")
+    con.execute("PRAGMA wal_autocheckpoint=0")
+    con.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", late)
+    con.commit()
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    for name in (db.name, f"{db.name}-wal"):  # copied before the connection closes
+        shutil.copy(db.with_name(name), killed / name)
+    con.close()
+    with pytest.raises(DataError, match=(
+        r"^\S*/killed/p\.db3: p\.db3-wal holds messages not yet written into p\.db3 \(a "
+        r"recorder in sqlite's WAL mode was killed or is still recording\); merge them first: "
+        r"sqlite3 p\.db3 'PRAGMA wal_checkpoint\(TRUNCATE\)'$"
+    )) as info:
+        read_pick(killed / "p.db3", CONFIG)
+    assert info.value.status == "unreadable"
+
+
 def test_garbage_ros1_file(tmp_path):
     (tmp_path / "p.bag").write_bytes(bytes(range(256)) * 20)
     with pytest.raises(DataError, match=r"^\S*/p\.bag: cannot be read as a ROS bag"):

@@ -274,6 +274,26 @@ def _open_error(path: Path, exc: BaseException) -> DataError:
     return DataError(f"{path}: cannot be read as a ROS bag ({reason})", status="unreadable")
 
 
+def _check_wal(path: Path) -> None:
+    """A .db3 beside a non-empty ``-wal`` file has messages sqlite has not yet written into
+    it: a recorder in WAL mode (rosbag2's ``resilient`` preset) that was killed or is still
+    recording. rosbags opens the database as immutable, so those messages would be missed
+    without a word and the pick read from its first part."""
+    try:
+        files = [path] if path.is_file() else sorted(path.glob("*.db3"))
+        wal = next((f for f in files if (w := f.with_name(f.name + "-wal")).is_file()
+                    and w.stat().st_size > 0), None)
+    except OSError:
+        return  # reading the bag will say what is wrong
+    if wal is not None:
+        raise DataError(
+            f"{path}: {wal.name}-wal holds messages not yet written into {wal.name} (a recorder "
+            f"in sqlite's WAL mode was killed or is still recording); merge them first: "
+            f"sqlite3 {wal.name} 'PRAGMA wal_checkpoint(TRUNCATE)'",
+            status="unreadable",
+        )
+
+
 def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
     """Read the wrench and pose streams of a pick bag, as recorded (no alignment).
 
@@ -293,7 +313,8 @@ def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
     DataError
         One line naming the file and the topic: ``missing_stream`` for an absent wrench
         topic or no pose source; ``unreadable`` for a corrupt or truncated file, an empty
-        bag, a topic with the wrong message type, fewer messages than ``metadata.yaml``
+        bag, a ``.db3`` beside a ``-wal`` file not merged into it, a topic with the
+        wrong message type, fewer messages than ``metadata.yaml``
         counts, header stamps that step back (a clock step), non-finite values, a bad
         quaternion or joint names that do not match a UR arm.
     """
@@ -304,6 +325,7 @@ def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
     ros = config.ros
     if not path.exists():
         raise DataError(f"{path}: no such file", status="unreadable")
+    _check_wal(path)
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
