@@ -27,11 +27,11 @@ pose stream's span are dropped and noted; when trailing ones were, ``Pick.pose_e
 says where the pose stream ended (a window reaching past it is an error), and a pick's
 first stamp is above 0 when leading ones were. A message whose header stamp is zero was
 never stamped (a node on sim time before the first ``/clock``): it is dropped and noted.
-Stamps a little out of order (jitter) are sorted; a stream whose stamps, in the order the
-messages came, step back by more than :data:`~pedloc.io.align.GAP_FACTOR` median periods
-(its clock stepped back) is an error. Frame names matter only on ``tf_topic``; a wrench
-whose ``header.frame_id`` names a frame of {W} (the pose's frame, ``base`` or
-``base_link``) is read as in {S} all the same, with a note.
+Stamps a little out of order (jitter) are sorted; a stream whose stamps, in the order
+the messages were received, step back by more than :data:`~pedloc.io.align.GAP_FACTOR`
+median periods (its clock stepped back) is an error. Frame names matter only on
+``tf_topic``; a wrench whose ``header.frame_id`` names a frame of {W} (the pose's frame,
+``base`` or ``base_link``) is read as in {S} all the same, with a note.
 
 Messages are numbered from 0 per topic, in the bag's order, in error messages.
 """
@@ -313,10 +313,10 @@ def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
     DataError
         One line naming the file and the topic: ``missing_stream`` for an absent wrench
         topic or no pose source; ``unreadable`` for a corrupt or truncated file, an empty
-        bag, a ``.db3`` beside a ``-wal`` file not merged into it, a topic with the
-        wrong message type, fewer messages than ``metadata.yaml``
-        counts, header stamps that step back (a clock step), non-finite values, a bad
-        quaternion or joint names that do not match a UR arm.
+        bag, a ``.db3`` beside a ``-wal`` file not merged into it, a topic with the wrong
+        message type or fewer messages than ``metadata.yaml`` counts, header stamps that
+        step back (a clock step), non-finite values, a bad quaternion or joint names that
+        do not match a UR arm.
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
