@@ -574,6 +574,20 @@ def test_a_wrench_stamped_in_a_frame_of_the_world_is_read_as_in_s_with_a_note(tm
     )
 
 
+@pytest.mark.parametrize("child", ["tool0", "/tool0_controller"])
+def test_a_flange_pose_on_the_pose_topic_is_read_as_s_with_a_note(tmp_path, child):
+    # pose_topic is {S} in {W}: a flange pose recorded there gets no flange_to_sensor
+    d = sample_pick(n=30)
+    write(tmp_path / "p", d, sensor_frame=child)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    assert_same(pick, expected(d))
+    assert pick.notes == (
+        f"/tool_pose: child_frame_id '{child.lstrip('/')}' names the arm's flange or TCP; the "
+        "pose is read as that of the sensor frame {S} ([robot] flange_to_sensor goes with /tf "
+        "and /joint_states, not /tool_pose)",
+    )
+
+
 def test_missing_wrench_topic(tmp_path):
     write(tmp_path / "p", sample_pick(n=20))
     cfg = replace(CONFIG, ros=replace(ROS, wrench_topic="/ft/wrench"))

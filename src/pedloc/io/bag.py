@@ -75,6 +75,8 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 PLAIN_POSE_TYPES = (TRANSFORM_STAMPED, POSE_STAMPED)
 
 PoseSource = Literal["pose", "tf", "joints"]
+# A UR arm's flange and TCP frames (ur_description, ur_robot_driver).
+_FLANGE_FRAMES = frozenset({"flange", "tool0", "tool0_controller"})
 _MAX_LISTED = 12  # topics or frame pairs listed in a message
 
 
@@ -401,6 +403,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
               if ros.joint_states_topic in wanted else None)
     selected = [c for t in (ros.wrench_topic, *wanted) for c in by_topic[t]]
     pose_frames: set[str] = set()
+    pose_children: set[str] = set()  # child_frame_id of TransformStamped on pose_topic
     wrench_frames: set[str] = set()
     for conn, receive_ns, raw in reader.messages(connections=selected):
         msg = reader.deserialize(raw, conn.msgtype)
@@ -421,6 +424,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         if source == "pose":
             if conn.msgtype == TRANSFORM_STAMPED:
                 p, q = msg.transform.translation, msg.transform.rotation
+                pose_children.add(_frame(msg.child_frame_id))
             else:
                 p, q = msg.pose.position, msg.pose.orientation
             stream.stamps_ns.append(_stamp_ns(msg.header))
@@ -457,6 +461,12 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         notes.append(f"{ros.pose_topic}: poses in frame 'base_link' are taken as {{W}}; for a "
                      "UR arm {W} is 'base' (base_link turned by pi about z), so r_O comes out "
                      "in base_link, as the probes must be")
+    if flange := sorted(pose_children & _FLANGE_FRAMES):
+        # pose_topic is {S} itself; a UR flange or TCP pose there misses flange_to_sensor
+        notes.append(f"{ros.pose_topic}: child_frame_id '{flange[0]}' names the arm's flange "
+                     f"or TCP; the pose is read as that of the sensor frame {{S}} ([robot] "
+                     f"flange_to_sensor goes with {ros.tf_topic} and {ros.joint_states_topic}, "
+                     f"not {ros.pose_topic})")
     source_topic = next(iter(wanted))
     if wanted[source_topic] == "tf" and not streams[source_topic].stamps_ns:
         pairs = _listing([f"{a} -> {b}" for a, b in sorted(tf_pairs)])
