@@ -345,6 +345,57 @@ def test_out_of_order_and_duplicated_stamps_are_sorted_dropped_and_noted(tmp_pat
     np.testing.assert_allclose(pick.sensor2world_pos[mid], ref.sensor2world_pos[mid], atol=1e-6)
 
 
+@pytest.mark.parametrize("stream", ["wrench", "pose"])
+def test_a_clock_stepping_back_is_refused_not_sorted_into_the_samples_before(tmp_path, stream):
+    # a driver whose clock steps back 50 ms (25 periods) twice: sorted by stamp, the
+    # samples after each step were interleaved with those before (on an example pick two
+    # 30 ms steps took the fit's MSE from 0.33 to 29 N², its status still ok)
+    d = sample_pick(n=120)
+    stepped = d["t"] - 0.05 * ((np.arange(120) >= 60).astype(float) + (np.arange(120) >= 90))
+    received = d["t"] + 5e-4
+    wrench_t, pose_t = (stepped, d["t"]) if stream == "wrench" else (d["t"], stepped)
+    write_bag(tmp_path / "p", wrench_t, d["force"], d["torque"], d["pos"], d["quat"],
+              pose_stamps_s=pose_t, wrench_receive_s=received, pose_receive_s=received,
+              topics=ROS)
+    topic = "/wrench" if stream == "wrench" else "/tool_pose"
+    with pytest.raises(DataError, match=(
+        rf"^\S*/p: topic {topic}: message 60: header stamp 4\d\.\d+ ms earlier than message "
+        r"59's \(2 such steps\): the clock stepped back \(more than 3x the median period 1\.\d+ ms\), "
+        r"so the samples after it cannot be put in order with those before$"
+    )) as info:
+        read_bag_pick(tmp_path / "p", CONFIG)
+    assert info.value.status == "unreadable"
+
+
+def test_a_split_bag_whose_files_are_listed_out_of_order_reads_as_recorded(tmp_path):
+    # rosbags reads a split bag's files in metadata.yaml's order, which a tool sorting
+    # names as text gives as _10 before _2: the stamps in bag order jump back by a whole
+    # file, in receive order they do not
+    from ruamel.yaml import YAML
+
+    ns = START + np.arange(40) * 2_000_000
+    msgs = [(t, int(s), wrench_msg(int(s)) if t == "/wrench" else pose_msg(int(s)))
+            for s in ns for t in ("/wrench", "/tool_pose")]
+    yaml = YAML(typ="safe")
+    path, files, metas = tmp_path / "p", [], []
+    path.mkdir()
+    for i, part in enumerate((msgs[:40], msgs[40:])):
+        bag = raw_ros2(tmp_path / f"part{i}", {"/wrench": WRENCH, "/tool_pose": POSE}, part)
+        files.append((_storage_file(bag)).rename(path / f"p_{2 + 8 * i}.db3").name)
+        metas.append(yaml.load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"])
+    meta = metas[0]
+    meta["relative_file_paths"] = files[::-1]  # p_10.db3, p_2.db3
+    meta["files"] = []
+    meta["message_count"] = 80
+    meta["duration"]["nanoseconds"] = int(ns[-1] - ns[0])
+    for topic in meta["topics_with_message_count"]:
+        topic["message_count"] = 40
+    with (path / "metadata.yaml").open("w") as f:
+        yaml.dump({"rosbag2_bagfile_information": meta}, f)
+    pick = read_bag_pick(path, CONFIG)
+    np.testing.assert_allclose(pick.stamp_s, (ns - ns[0]) / 1e9, rtol=0, atol=0)
+
+
 def test_gaps_in_the_pose_stream_are_noted(tmp_path):
     d = sample_pick(n=300)
     keep = np.r_[0:100, 140:300]
@@ -457,7 +508,10 @@ def test_tf_without_the_transform_is_a_missing_stream(tmp_path):
         DataError,
         match=(
             r"^\S*/p: topic /tf: no transform base -> flange in 40 messages "
-            r"\(found: base -> tool0_controller, base_link -> base\)$"
+            r"\(found: base -> tool0_controller, base_link -> base\); pedloc takes the one "
+            r"transform tf_parent -> tf_child from this topic and chains none \(nor "
+            r"/tf_static's\): name a pair it holds, and the rest of the way to \{S\} in "
+            r"\[robot\] flange_to_sensor$"
         ),
     ) as info:
         read_bag_pick(tmp_path / "p", cfg)
@@ -497,6 +551,43 @@ def test_tf_without_the_transform_falls_back_to_joint_states(tmp_path):
 # --- errors ------------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize(("frame", "world"), [("base", "base"), ("/base_link", "base"),
+                                              ("world", "world")])
+def test_a_wrench_stamped_in_a_frame_of_the_world_is_read_as_in_s_with_a_note(tmp_path, frame,
+                                                                              world):
+    # a UR controller's own TCP wrench is in base orientation; ATI's netft_rdt_driver labels
+    # its sensor frame 'base_link' by default: read as recorded, but said
+    ns = START + np.arange(30) * 2_000_000
+    w = TS2.types["geometry_msgs/msg/Wrench"](force=vec(1.0, 0.0, 0.0), torque=vec(0.0, 0.0, 0.0))
+    msgs = [("/wrench", int(s), TS2.types[WRENCH](header=header(int(s), frame), wrench=w)) for s in ns]
+    poses = [pose_msg(int(s)) for s in ns]
+    for p in poses:
+        p.header.frame_id = world
+    msgs += [("/tool_pose", int(s), p) for s, p in zip(ns, poses, strict=True)]
+    raw_ros2(tmp_path / "p", {"/wrench": WRENCH, "/tool_pose": POSE}, msgs)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    np.testing.assert_array_equal(pick.force_s, np.tile([1.0, 0.0, 0.0], (30, 1)))
+    assert pick.notes == (
+        f"/wrench: header.frame_id '{frame.lstrip('/')}' names a frame of {{W}}; the wrench is "
+        "read as in the sensor frame {S}, as pedloc needs it (a wrench rotated into {W} must be "
+        "rotated back into {S} first)",
+    )
+
+
+@pytest.mark.parametrize("child", ["tool0", "/tool0_controller"])
+def test_a_flange_pose_on_the_pose_topic_is_read_as_s_with_a_note(tmp_path, child):
+    # pose_topic is {S} in {W}: a flange pose recorded there gets no flange_to_sensor
+    d = sample_pick(n=30)
+    write(tmp_path / "p", d, sensor_frame=child)
+    pick = read_bag_pick(tmp_path / "p", CONFIG)
+    assert_same(pick, expected(d))
+    assert pick.notes == (
+        f"/tool_pose: child_frame_id '{child.lstrip('/')}' names the arm's flange or TCP; the "
+        "pose is read as that of the sensor frame {S} ([robot] flange_to_sensor goes with /tf "
+        "and /joint_states, not /tool_pose)",
+    )
+
+
 def test_missing_wrench_topic(tmp_path):
     write(tmp_path / "p", sample_pick(n=20))
     cfg = replace(CONFIG, ros=replace(ROS, wrench_topic="/ft/wrench"))
@@ -519,6 +610,26 @@ def test_no_pose_stream(tmp_path):
     ) as info:
         read_bag_pick(tmp_path / "p", CONFIG)
     assert info.value.status == "missing_stream"
+
+
+@pytest.mark.parametrize(("topic", "msgtype"), [("/wrench", "geometry_msgs/msg/Wrench"),
+                                                 ("/tool_pose", "geometry_msgs/msg/Pose")])
+def test_a_message_type_without_a_header_says_the_header_stamp_is_needed(tmp_path, topic, msgtype):
+    types = {"/wrench": WRENCH, "/tool_pose": POSE, topic: msgtype}  # one without its header
+
+    def message(t, ns):
+        msg = wrench_msg(ns) if t == "/wrench" else pose_msg(ns)
+        return msg if types[t].endswith("Stamped") else msg.wrench if t == "/wrench" else msg.pose
+
+    stamps = START + np.arange(10) * 2_000_000
+    raw_ros2(tmp_path / "p", types, [(t, int(s), message(t, int(s))) for s in stamps for t in types])
+    with pytest.raises(DataError, match=(
+        rf"^\S*/p: topic {topic}: expected .*Stamped, found {msgtype} \(a {msgtype.rsplit('/', 1)[1]} has no "
+        r"header stamp: pedloc times each sample by its header stamp, never the bag's receive "
+        r"time\)$"
+    )) as info:
+        read_bag_pick(tmp_path / "p", CONFIG)
+    assert info.value.status == "unreadable"
 
 
 @pytest.mark.parametrize(
@@ -629,6 +740,37 @@ def test_broken_bag_directory(tmp_path, text, match):
         read_bag_pick(path, CONFIG)
 
 
+QOS_PROFILE = {
+    "history": "keep_last", "depth": 10, "reliability": "reliable", "durability": "volatile",
+    "deadline": {"sec": 0, "nsec": 0}, "lifespan": {"sec": 0, "nsec": 0},
+    "liveliness": "automatic", "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+    "avoid_ros_namespace_conventions": False,
+}
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_metadata_whose_qos_profiles_differ_from_the_storage_files_is_refused(tmp_path, storage):
+    # a tool that rewrites the storage files (dropping their QoS profiles) beside the
+    # metadata.yaml it kept: rosbags then yields none of the topic's messages
+    from ruamel.yaml import YAML
+
+    path = write(tmp_path / "p", sample_pick(n=20), storage=storage)
+    yaml = YAML(typ="safe")
+    meta = yaml.load((path / "metadata.yaml").read_text())
+    for topic in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if topic["topic_metadata"]["name"] == "/wrench":
+            topic["topic_metadata"]["offered_qos_profiles"] = [QOS_PROFILE]
+    with (path / "metadata.yaml").open("w") as f:
+        yaml.dump(meta, f)
+    with pytest.raises(DataError, match=(
+        r"^\S*/p: topic /wrench: metadata\.yaml counts 20 messages, the storage files gave 0 "
+        r"\(metadata\.yaml no longer describes them: the topic's offered_qos_profiles or its "
+        r"count differ; move metadata\.yaml away and rebuild it with `ros2 bag reindex`\)$"
+    )) as info:
+        read_bag_pick(path, CONFIG)
+    assert info.value.status == "unreadable"
+
+
 def test_a_bag_folder_without_metadata_says_how_to_read_it(tmp_path):
     # what a recorder killed mid-pick leaves: the storage file, no metadata.yaml
     path = write(tmp_path / "p", sample_pick(n=20))
@@ -640,6 +782,71 @@ def test_a_bag_folder_without_metadata_says_how_to_read_it(tmp_path):
                                         rf"metadata\.yaml with `ros2 bag reindex`\)$"):
         read_pick(path, CONFIG)
     assert_same(read_pick(storage, CONFIG), whole, atol=0)
+
+
+def test_an_mcap_file_cut_short_says_how_to_recover_it(tmp_path):
+    # a recorder killed mid-pick: the chunks are written, the summary and footer are not
+    path = write(tmp_path / "p", sample_pick(n=20), storage="mcap")
+    file = _storage_file(path)
+    data = file.read_bytes()
+    file.write_bytes(data[: data.index(b"\x0f" + (4).to_bytes(8, "little"))])  # before DataEnd
+    with pytest.raises(DataError, match=(
+        r"^\S*/p\.mcap: cannot be read as a ROS bag \(an mcap file that stops before its "
+        r"footer, as a recording cut short leaves it; `mcap recover` rewrites what it holds as "
+        r"a whole file\)$"
+    )):
+        read_pick(file, CONFIG)
+
+
+def test_a_ros1_bag_cut_short_says_its_index_can_be_rebuilt(tmp_path):
+    path = write(tmp_path / "p.bag", sample_pick(n=20), bag_format="ros1")
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) - 100])
+    with pytest.raises(DataError, match=(
+        r"^\S*/p\.bag: cannot be read as a ROS bag \(the ROS 1 bag's index, at its end, is "
+        r"damaged or cut off; `rosbag reindex` rebuilds it from the messages\)$"
+    )):
+        read_pick(path, CONFIG)
+
+
+def test_a_ros1_recording_left_active_says_how_to_read_it(tmp_path):
+    path = write(tmp_path / "p.bag", sample_pick(n=20), bag_format="ros1")
+    active = path.rename(tmp_path / "p.bag.active")
+    with pytest.raises(DataError, match=(
+        r"^\S*/p\.bag\.active: a ROS 1 recording cut short \(`rosbag record` names its bag "
+        r"\.bag\.active until it stops\): `rosbag reindex` it and name it \.bag$"
+    )) as info:
+        read_pick(active, CONFIG)
+    assert info.value.status == "unreadable"
+
+
+def test_a_db3_beside_its_unmerged_write_ahead_log_is_refused(tmp_path):
+    # a recorder in sqlite's WAL mode (rosbag2's resilient preset), killed: the last
+    # messages are in p.db3-wal only, which rosbags (opening the file immutable) missed,
+    # and the pick was read from the first 50 of its 120 messages
+    import sqlite3
+
+    db = _storage_file(write(tmp_path / "p", sample_pick(n=60)))
+    con = sqlite3.connect(db)
+    late = con.execute("SELECT * FROM messages WHERE id > 50").fetchall()
+    con.execute("DELETE FROM messages WHERE id > 50")
+    con.commit()
+    con.execute("PRAGMA journal_mode=WAL")
+    con.execute("PRAGMA wal_autocheckpoint=0")
+    con.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", late)
+    con.commit()
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    for name in (db.name, f"{db.name}-wal"):  # copied before the connection closes
+        shutil.copy(db.with_name(name), killed / name)
+    con.close()
+    with pytest.raises(DataError, match=(
+        r"^\S*/killed/p\.db3: p\.db3-wal holds messages not yet written into p\.db3 \(a "
+        r"recorder in sqlite's WAL mode was killed or is still recording\); merge them first: "
+        r"sqlite3 p\.db3 'PRAGMA wal_checkpoint\(TRUNCATE\)'$"
+    )) as info:
+        read_pick(killed / "p.db3", CONFIG)
+    assert info.value.status == "unreadable"
 
 
 def test_garbage_ros1_file(tmp_path):

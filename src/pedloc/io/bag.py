@@ -27,7 +27,11 @@ pose stream's span are dropped and noted; when trailing ones were, ``Pick.pose_e
 says where the pose stream ended (a window reaching past it is an error), and a pick's
 first stamp is above 0 when leading ones were. A message whose header stamp is zero was
 never stamped (a node on sim time before the first ``/clock``): it is dropped and noted.
-Frame names matter only on ``tf_topic``.
+Stamps a little out of order (jitter) are sorted; a stream whose stamps, in the order
+the messages were received, step back by more than :data:`~pedloc.io.align.GAP_FACTOR`
+median periods (its clock stepped back) is an error. Frame names matter only on
+``tf_topic``; a wrench whose ``header.frame_id`` names a frame of {W} (the pose's frame,
+``base`` or ``base_link``) is read as in {S} all the same, with a note.
 
 Messages are numbered from 0 per topic, in the bag's order, in error messages.
 """
@@ -48,7 +52,7 @@ from ..config import Config, RosConfig
 from ..errors import ConfigError, DataError, PedlocError, describe_os_error
 from ..frames import QuaternionError, compose, normalize_quaternions, rpy_to_matrix
 from ..pick import Pick, StreamInfo, make_pick, stream_info
-from .align import AlignError, AlignReport, align_joints_to_wrench, align_pose_to_wrench
+from .align import GAP_FACTOR, AlignError, AlignReport, align_joints_to_wrench, align_pose_to_wrench
 
 __all__ = [
     "JOINT_STATE",
@@ -71,6 +75,8 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 PLAIN_POSE_TYPES = (TRANSFORM_STAMPED, POSE_STAMPED)
 
 PoseSource = Literal["pose", "tf", "joints"]
+# A UR arm's flange and TCP frames (ur_description, ur_robot_driver).
+_FLANGE_FRAMES = frozenset({"flange", "tool0", "tool0_controller"})
 _MAX_LISTED = 12  # topics or frame pairs listed in a message
 
 
@@ -83,10 +89,14 @@ class _Stream:
     stamps_ns: list[int] = field(default_factory=list)
     values: list[Any] = field(default_factory=list)
     message: list[int] = field(default_factory=list)  # message number of each sample
+    receive_ns: list[int] = field(default_factory=list)  # the bag's receive time of each
     count: int = 0  # messages on the topic
 
     def stamps(self) -> NDArray[np.int64]:
         return np.asarray(self.stamps_ns, dtype=np.int64).reshape(-1)
+
+    def receives(self) -> NDArray[np.int64]:
+        return np.asarray(self.receive_ns, dtype=np.int64).reshape(-1)
 
     def array(self, width: int) -> Array:
         return np.asarray(self.values, dtype=float).reshape(-1, width)
@@ -243,14 +253,47 @@ def _check_type(path: Path, topic: str, found: set[str], expected: Sequence[str]
     if len(found) == 1 and (msgtype := next(iter(found))) in expected:
         return msgtype
     want = " or ".join(expected)
+    # a Wrench, Pose or Transform is the stamped type without its header
+    bare = sorted(t for t in found if f"{t}Stamped" in expected)
+    why = (f" (a {bare[0].rsplit('/', 1)[-1]} has no header stamp: pedloc times each sample "
+           f"by its header stamp, never the bag's receive time)" if bare else "")
     raise DataError(
-        f"{path}: topic {topic}: expected {want}, found {' and '.join(sorted(found))}",
+        f"{path}: topic {topic}: expected {want}, found {' and '.join(sorted(found))}{why}",
         status="unreadable",
     )
 
 
 def _open_error(path: Path, exc: BaseException) -> DataError:
-    return DataError(f"{path}: cannot be read as a ROS bag ({_reason(exc)})", status="unreadable")
+    reason = _reason(exc)
+    if reason == "File end magic is invalid.":
+        # what a recorder killed mid-pick leaves of an mcap file: no summary, no footer
+        reason = ("an mcap file that stops before its footer, as a recording cut short "
+                  "leaves it; `mcap recover` rewrites what it holds as a whole file")
+    elif reason.startswith("Bag index looks damaged"):
+        # a ROS 1 bag's index is its last part: a copy cut short loses it first
+        reason = ("the ROS 1 bag's index, at its end, is damaged or cut off; `rosbag reindex` "
+                  "rebuilds it from the messages")
+    return DataError(f"{path}: cannot be read as a ROS bag ({reason})", status="unreadable")
+
+
+def _check_wal(path: Path) -> None:
+    """A .db3 beside a non-empty ``-wal`` file has messages sqlite has not yet written into
+    it: a recorder in WAL mode (rosbag2's ``resilient`` preset) that was killed or is still
+    recording. rosbags opens the database as immutable, so those messages would be missed
+    without a word and the pick read from its first part."""
+    try:
+        files = [path] if path.is_file() else sorted(path.glob("*.db3"))
+        wal = next((f for f in files if (w := f.with_name(f.name + "-wal")).is_file()
+                    and w.stat().st_size > 0), None)
+    except OSError:
+        return  # reading the bag will say what is wrong
+    if wal is not None:
+        raise DataError(
+            f"{path}: {wal.name}-wal holds messages not yet written into {wal.name} (a recorder "
+            f"in sqlite's WAL mode was killed or is still recording); merge them first: "
+            f"sqlite3 {wal.name} 'PRAGMA wal_checkpoint(TRUNCATE)'",
+            status="unreadable",
+        )
 
 
 def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
@@ -272,8 +315,10 @@ def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
     DataError
         One line naming the file and the topic: ``missing_stream`` for an absent wrench
         topic or no pose source; ``unreadable`` for a corrupt or truncated file, an empty
-        bag, a topic with the wrong message type, non-finite values, a bad quaternion or
-        joint names that do not match a UR arm.
+        bag, a ``.db3`` beside a ``-wal`` file not merged into it, a topic with the wrong
+        message type or fewer messages than ``metadata.yaml`` counts, header stamps that
+        step back (a clock step), non-finite values, a bad quaternion or joint names that
+        do not match a UR arm.
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -282,6 +327,7 @@ def read_bag_streams(path: str | Path, config: Config) -> BagStreams:
     ros = config.ros
     if not path.exists():
         raise DataError(f"{path}: no such file", status="unreadable")
+    _check_wal(path)
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
@@ -357,7 +403,9 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
               if ros.joint_states_topic in wanted else None)
     selected = [c for t in (ros.wrench_topic, *wanted) for c in by_topic[t]]
     pose_frames: set[str] = set()
-    for conn, _, raw in reader.messages(connections=selected):
+    pose_children: set[str] = set()  # child_frame_id of TransformStamped on pose_topic
+    wrench_frames: set[str] = set()
+    for conn, receive_ns, raw in reader.messages(connections=selected):
         msg = reader.deserialize(raw, conn.msgtype)
         if conn.topic == ros.wrench_topic:
             number = wrench.count
@@ -366,6 +414,8 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
             wrench.stamps_ns.append(_stamp_ns(msg.header))
             wrench.values.append((f.x, f.y, f.z, tau.x, tau.y, tau.z))
             wrench.message.append(number)
+            wrench.receive_ns.append(receive_ns)
+            wrench_frames.add(_frame(msg.header.frame_id))
             continue
         stream = streams[conn.topic]
         number = stream.count
@@ -374,11 +424,13 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         if source == "pose":
             if conn.msgtype == TRANSFORM_STAMPED:
                 p, q = msg.transform.translation, msg.transform.rotation
+                pose_children.add(_frame(msg.child_frame_id))
             else:
                 p, q = msg.pose.position, msg.pose.orientation
             stream.stamps_ns.append(_stamp_ns(msg.header))
             stream.values.append((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
             stream.message.append(number)
+            stream.receive_ns.append(receive_ns)
             pose_frames.add(_frame(msg.header.frame_id))
         elif source == "tf":
             for tr in msg.transforms:
@@ -390,6 +442,7 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
                 stream.stamps_ns.append(_stamp_ns(tr.header))
                 stream.values.append((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
                 stream.message.append(number)
+                stream.receive_ns.append(receive_ns)
         else:
             assert mapper is not None
             joints = mapper(msg, number)
@@ -397,6 +450,9 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
                 stream.stamps_ns.append(_stamp_ns(msg.header))
                 stream.values.append(joints)
                 stream.message.append(number)
+                stream.receive_ns.append(receive_ns)
+    if path.is_dir():
+        _check_counts(path, by_topic, (wrench, *streams.values()))
 
     notes: list[str] = []
     if "base_link" in pose_frames:
@@ -405,6 +461,12 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         notes.append(f"{ros.pose_topic}: poses in frame 'base_link' are taken as {{W}}; for a "
                      "UR arm {W} is 'base' (base_link turned by pi about z), so r_O comes out "
                      "in base_link, as the probes must be")
+    if flange := sorted(pose_children & _FLANGE_FRAMES):
+        # pose_topic is {S} itself; a UR flange or TCP pose there misses flange_to_sensor
+        notes.append(f"{ros.pose_topic}: child_frame_id '{flange[0]}' names the arm's flange "
+                     f"or TCP; the pose is read as that of the sensor frame {{S}} ([robot] "
+                     f"flange_to_sensor goes with {ros.tf_topic} and {ros.joint_states_topic}, "
+                     f"not {ros.pose_topic})")
     source_topic = next(iter(wanted))
     if wanted[source_topic] == "tf" and not streams[source_topic].stamps_ns:
         pairs = _listing([f"{a} -> {b}" for a, b in sorted(tf_pairs)])
@@ -414,11 +476,26 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
         if joints_type_error is not None:
             raise joints_type_error
         if ros.joint_states_topic not in wanted:
-            raise DataError(f"{path}: topic {ros.tf_topic}: {missing}", status="missing_stream")
+            raise DataError(
+                f"{path}: topic {ros.tf_topic}: {missing}; pedloc takes the one transform "
+                f"tf_parent -> tf_child from this topic and chains none (nor /tf_static's): "
+                f"name a pair it holds, and the rest of the way to {{S}} in [robot] "
+                f"flange_to_sensor",
+                status="missing_stream",
+            )
         notes.append(f"{ros.tf_topic}: {missing}; pose from {ros.joint_states_topic}")
         source_topic = ros.joint_states_topic
     source = wanted[source_topic]
     pose = streams[source_topic]
+    # frame names are not interpreted on wrench_topic (ATI's netft_rdt_driver labels its
+    # sensor frame 'base_link' by default), but a wrench stamped in a frame of {W} may have
+    # been rotated into it, as a UR controller's own TCP wrench is: said, not refused
+    world = {*(f for f in pose_frames if f), *((parent,) if source == "tf" else ()),
+             "base", "base_link"}
+    if in_world := sorted(wrench_frames & world):
+        notes.append(f"{ros.wrench_topic}: header.frame_id '{in_world[0]}' names a frame of "
+                     "{W}; the wrench is read as in the sensor frame {S}, as pedloc needs it "
+                     "(a wrench rotated into {W} must be rotated back into {S} first)")
     if source == "joints":
         assert mapper is not None
         if mapper.error is not None:
@@ -438,9 +515,60 @@ def _read_open(path: Path, reader: Any, ros: RosConfig) -> BagStreams:
     return _finish(path, wrench, pose, source, tuple(notes))
 
 
+def _check_counts(path: Path, by_topic: dict[str, list[Any]], streams: Sequence[_Stream]) -> None:
+    """A ROS 2 bag directory's topics must give as many messages as metadata.yaml counts.
+
+    rosbags matches each topic of metadata.yaml to the storage files' topic records by
+    name, type and offered QoS profiles; where a tool rewrote the storage files (or
+    metadata.yaml) and the profiles no longer agree, that topic's messages in that file
+    are skipped without a word, and the pick would be read from part of its samples.
+    """
+    for stream in streams:
+        counted = sum(c.msgcount for c in by_topic[stream.topic])
+        if stream.count < counted:
+            raise DataError(
+                f"{path}: topic {stream.topic}: metadata.yaml counts {counted} messages, the "
+                f"storage files gave {stream.count} (metadata.yaml no longer describes them: the "
+                f"topic's offered_qos_profiles or its count differ; move metadata.yaml away "
+                f"and rebuild it with `ros2 bag reindex`)",
+                status="unreadable",
+            )
+
+
 def _first_bad_row(values: Array) -> int | None:
     bad = ~np.isfinite(values).all(axis=1)
     return int(np.flatnonzero(bad)[0]) if bad.any() else None
+
+
+def _check_clock(path: Path, topic: str, stamps_ns: NDArray[np.int64],
+                 message: NDArray[np.intp], receive_ns: NDArray[np.int64]) -> None:
+    """Header stamps, in the order the messages were received, may go back by a little
+    (jitter, sorted out by :mod:`.align`), not by more than :data:`~.align.GAP_FACTOR`
+    median periods: that is the publisher's clock stepping back, after which its samples
+    overlap those before in time and no ordering of them by stamp is the one they were
+    taken in. (The receive time, not the bag's order: a split bag's files may be listed
+    out of order, ``_10`` before ``_2``. Stamps met before are left out: duplicates.)"""
+    order = np.argsort(receive_ns, kind="stable")
+    # a stamp met before is a duplicate (two publishers, a relay), dropped by .align
+    _, first = np.unique(stamps_ns[order], return_index=True)
+    order = order[np.sort(first)]
+    stamps_ns, message = stamps_ns[order], message[order]
+    step = np.diff(stamps_ns)
+    forward = step[step > 0]
+    if forward.size < 2:
+        return
+    period_ns = float(np.median(forward))
+    back = np.flatnonzero(-step > GAP_FACTOR * period_ns)
+    if back.size:
+        i = int(back[0])
+        more = f" ({back.size} such steps)" if back.size > 1 else ""
+        raise DataError(
+            f"{path}: topic {topic}: message {message[i + 1]}: header stamp "
+            f"{-step[i] / 1e6:.4g} ms earlier than message {message[i]}'s{more}: the clock "
+            f"stepped back (more than {GAP_FACTOR:g}x the median period {period_ns / 1e6:.3g} "
+            f"ms), so the samples after it cannot be put in order with those before",
+            status="unreadable",
+        )
 
 
 def _unstamped_note(topic: str, stamps_ns: NDArray[np.int64]) -> tuple[str, ...]:
@@ -480,6 +608,7 @@ def _finish(
     w = wrench.array(6)[w_ns != 0]
     w_message = np.asarray(wrench.message, dtype=np.intp)[w_ns != 0]
     w_ns = w_ns[w_ns != 0]
+    _check_clock(path, wrench.topic, w_ns, w_message, wrench.receives()[wrench.stamps() != 0])
     if (i := _first_bad_row(w)) is not None:
         raise DataError(
             f"{path}: topic {wrench.topic}: message {w_message[i]}: wrench is not finite",
@@ -489,6 +618,7 @@ def _finish(
     values = pose.array(width)[p_ns != 0]
     message = np.asarray(pose.message, dtype=np.intp)[p_ns != 0]
     p_ns = p_ns[p_ns != 0]
+    _check_clock(path, pose.topic, p_ns, message, pose.receives()[pose.stamps() != 0])
     if (i := _first_bad_row(values[:, :3] if source != "joints" else values)) is not None:
         what = "joint position" if source == "joints" else "position"
         raise DataError(
