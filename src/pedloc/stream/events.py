@@ -5,9 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from ..errors import PedlocError
 from ..solvers import Estimate
 
-__all__ = ["EventKind", "State", "StreamEvent"]
+__all__ = ["EventKind", "State", "StreamEvent", "error_event"]
 
 State = Literal["waiting", "still", "pulling", "done"]
 EventKind = Literal["still", "pull_start", "estimate", "stop", "threshold", "error"]
@@ -46,3 +47,9 @@ class StreamEvent:
     estimate: Estimate | None = None
     status: str = "ok"
     message: str = ""
+
+
+def error_event(exc: PedlocError, stamp_s: float, index: int) -> StreamEvent:
+    """The ``error`` event of a pick that `exc` ends, at the sample `index` (stamp
+    `stamp_s`): its status and its one-line message."""
+    return StreamEvent("error", stamp_s, index, status=exc.status, message=str(exc))

@@ -7,61 +7,49 @@ pull, an early stop when the running estimate is sure enough, and the final
 threshold. It asks the batch window's rules (:mod:`pedloc.window`) about what it has
 buffered, so the final estimate is the batch fit of the same window.
 
-How each part stays cheap per sample:
+Its states, and who does the work in each:
 
-- a push writes one row into preallocated buffers that double when full
-  (:mod:`pedloc.stream.pull`); before the pull, quaternions (and joint angles, through
-  forward kinematics) become rotation matrices in chunks, only when something needs them;
-- before the pull, each look for its start tests only the rows pushed since the last
-  look (:mod:`pedloc.stream.detect`), and the batch window's rules decide the start and
-  the tare once;
-- during the pull each sample is tared and moved to {W} as it comes (a few dozen float
-  operations; a joint push's forward kinematics in floats too), and the window ends
-  where :func:`pedloc.window.window_end` would end it: the first sample whose tared |F|
-  reaches the threshold and that is not saturated (a spike is left out of the window, as
-  in the batch). When the next sample may reach the threshold (twice the last rise, or
-  four times the running mean rise, would take it there), the clean window through it is
-  built ahead, over rows written in place: the threshold's push is then an ordinary push
-  and the fit;
-- the fused method's fit reads the pull's rows where they were written, laid out as it
-  lays out a window's samples (:mod:`pedloc.stream.fit`), with its options and the
-  stem checked once, when the localiser is built.
-
-Wrench and pose on their own stamps are paired by :class:`~pedloc.stream.align.PoseAligner`;
-what is buffered lives in :mod:`pedloc.stream.pull`, and when to stop early is
-:class:`~pedloc.stream.stop.StopRule`'s.
+- every push is checked at the front door (:mod:`pedloc.stream.parse`; wrench and pose
+  on their own stamps are paired by :class:`~pedloc.stream.align.PoseAligner`) and writes
+  one row into preallocated buffers that double when full (:mod:`pedloc.stream.pull`);
+  before the pull, quaternions (and joint angles, through forward kinematics) become
+  rotation matrices in chunks, only when something needs them;
+- ``waiting`` and ``still``: each look for the pull's start tests only the rows pushed
+  since the last look (:class:`~pedloc.stream.detect.PullStartFinder`), and the batch
+  window's rules decide the start and the tare once;
+- ``pulling``: :class:`~pedloc.stream.pulling.Pulling` tares each sample and moves it to
+  {W} as it comes, ends the window where :func:`pedloc.window.window_end` would end it
+  (building it ahead when the next sample may reach the threshold), runs the running
+  estimates and the stop (:class:`~pedloc.stream.stop.StopRule`) and the final fit (the
+  fused method reads the pull's rows where they were written, :mod:`pedloc.stream.fit`,
+  with its options and the stem checked once, when the localiser is built);
+- ``done``: a stop, the threshold, an error or :meth:`~StreamingLocalizer.finish`; further
+  pushes are ignored.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .._typing import Array
 from ..api import _check_config, _source, calibrated_options, stem_for, window_settings
 from ..config import Config
 from ..errors import ConfigError, DataError, PedlocError
-from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat, normalize_quaternions, quat_to_matrix
+from ..frames import QUAT_NORM_TOLERANCE, matrix_to_quat
 from ..pick import Pick
 from ..solvers import DEFAULT_METHOD, Estimate, get_method
-from ..window import (
-    Window,
-    WindowError,
-    beyond_spike_reach,
-    check_passive,
-    saturated_samples,
-    window_end,
-)
+from ..window import WindowError
 from .align import PoseAligner, Vector
 from .detect import PullStartFinder
-from .events import State, StreamEvent
+from .events import State, StreamEvent, error_event
 from .fit import WindowFit
-from .pull import NO_SATURATION, JointPoses, SampleBuffers, WorldRows, frozen, rotation_row
+from .parse import check_settings, malformed, wrench_numbers
+from .pull import JointPoses, SampleBuffers, WorldRows, frozen
+from .pulling import Pulling
 from .stop import StopRule
 
 __all__ = ["StreamingLocalizer", "push_pick"]
@@ -69,8 +57,8 @@ __all__ = ["StreamingLocalizer", "push_pick"]
 _NO_EVENTS: tuple[StreamEvent, ...] = ()
 #: The push methods of each way a pick is pushed, as an error names them.
 _PUSHES = {"pose": "push", "joints": "push_joints", "aligned": "push_wrench/push_pose"}
-#: The running mean |rise| per sample of the tared |F|: its gain (about 16 samples).
-_RISE_GAIN = 1.0 / 16.0
+#: The events that end a pick.
+_ENDS = frozenset(("stop", "threshold", "error"))
 
 
 class StreamingLocalizer:
@@ -142,22 +130,8 @@ class StreamingLocalizer:
         **options: Any,
     ) -> None:
         _check_config(config)
-        numbers = {"estimate_hz": estimate_hz, "stop_min_force_n": stop_min_force_n,
-                   "detect_hz": detect_hz, "stop_radius_cm": stop_radius_cm}
-        for name, value in numbers.items():
-            # a str, None or an array is named here, not by math.isfinite's TypeError
-            if ((value is not None or name != "stop_radius_cm")
-                    and (isinstance(value, bool | np.bool_)
-                         or not isinstance(value, int | float | np.number))):
-                raise ConfigError(f"{name} = {value!r}: expected a number")
-        for name, value in (("estimate_hz", estimate_hz), ("stop_min_force_n", stop_min_force_n),
-                            ("detect_hz", detect_hz)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(f"{name} = {value!r}: expected a non-negative number")
-        if detect_hz <= 0:
-            raise ConfigError(f"detect_hz = {detect_hz!r}: expected a positive number")
-        if stop_radius_cm is not None and not (math.isfinite(stop_radius_cm) and stop_radius_cm > 0):
-            raise ConfigError(f"stop_radius_cm = {stop_radius_cm!r}: expected a positive number")
+        check_settings(estimate_hz=estimate_hz, stop_min_force_n=stop_min_force_n,
+                       detect_hz=detect_hz, stop_radius_cm=stop_radius_cm)
         self.config = config
         self.method = method
         self._method = get_method(method)
@@ -175,7 +149,7 @@ class StreamingLocalizer:
         self.estimate_hz = float(estimate_hz)
         self.stop_radius_cm = stop_radius_cm
         self.stop_min_force_n = float(stop_min_force_n)
-        self._finder = PullStartFinder(config.signal, detect_hz)
+        self._detect_hz = detect_hz
         self._signal = config.signal
         sign = config.signal.force_sign
         if isinstance(sign, bool) or sign not in (1, -1):   # each push is multiplied by it
@@ -187,9 +161,12 @@ class StreamingLocalizer:
         self._robot: Any = None
         self._joint_pose: JointPoses | None = None    # a joint push's pose, in floats
         self._flange = np.asarray(config.robot.flange_to_sensor, dtype=float)
+        self._begin()
+
+    def _begin(self) -> None:
+        """What one pick's samples fill: empty buffers, the state ``waiting``."""
         self._buf = SampleBuffers(1024)
         self._n = 0
-        self._ready = 0              # rows [0, _ready) have rot/pos
         self._mode: str | None = None
         self.state: State = "waiting"
         self.final: Estimate | None = None
@@ -200,18 +177,8 @@ class StreamingLocalizer:
         self._dropped = 0
         self._last_t = -math.inf    # the last taken sample's stamp
         self.pull_start_index: int | None = None
-        self._rows: WorldRows | None = None   # the pull's rows in {W}, from its start
-        self._last_f = 0.0                     # the last pushed sample's tared |F|
-        self._mean_rise = 0.0                  # a running mean of its |rise| per sample
-        self._ahead: tuple[int, Window] | None = None   # a window built ahead of its end
-        self._max_f = self._max_tau = 0.0   # the pull's largest tared |F| and |τ| so far
-        self._rated = (config.signal.force_range_n is not None
-                       or config.signal.torque_range_nm is not None)
-        self._next_estimate = math.inf
-        self._stop = (None if stop_radius_cm is None
-                      else StopRule(stop_radius_cm, self.stop_min_force_n))
-        self._saturated = np.zeros(0, dtype=bool)   # over the final window's rows
-        self._spikes = np.zeros(0, dtype=bool)      # the rows window_end left out so far
+        self._pull: Pulling | None = None
+        self._finder = PullStartFinder(self._signal, self._detect_hz)
         self._aligner = PoseAligner()   # push_wrench / push_pose
 
     # ------------------------------------------------------------------ the pushes
@@ -264,13 +231,13 @@ class StreamingLocalizer:
             q0, q1, q2, q3 = quaternion_w
             qx, qy, qz, qw = float(q0), float(q1), float(q2), float(q3)
         except (TypeError, ValueError):
-            raise _malformed(stamp_s, quaternion=(quaternion_w, 4)) from None
+            raise malformed(stamp_s, quaternion=(quaternion_w, 4)) from None
         norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if not abs(norm - 1.0) <= QUAT_NORM_TOLERANCE:
             raise DataError(f"sample at t = {stamp_s!r} s: quaternion norm {norm:.6g}, expected 1 "
                             f"(within {QUAT_NORM_TOLERANCE:g})")
         if position_w is None:
-            raise _malformed(stamp_s, position=(position_w, 3))
+            raise malformed(stamp_s, position=(position_w, 3))
         return self._take(stamp_s, force_s, torque_s, (qx, qy, qz, qw, 0.0, 0.0), position_w)
 
     def push_joints(self, stamp_s: float, force_s: Vector, torque_s: Vector,
@@ -289,7 +256,7 @@ class StreamingLocalizer:
         try:
             joints = tuple(float(v) for v in q)
         except (TypeError, ValueError):
-            raise _malformed(stamp_s, joints=(q, 6)) from None
+            raise malformed(stamp_s, joints=(q, 6)) from None
         if len(joints) != 6:
             raise DataError(f"sample at t = {stamp_s!r} s: {len(joints)} joint angles, expected 6")
         return self._take(stamp_s, force_s, torque_s, joints, None)
@@ -305,7 +272,7 @@ class StreamingLocalizer:
         self._set_mode("aligned")
         if self.state == "done":
             return _NO_EVENTS
-        t, f, tau = _wrench_numbers(stamp_s, force_s, torque_s)
+        t, f, tau = wrench_numbers(stamp_s, force_s, torque_s)
         if not math.isfinite(t):   # it would wait for its pose forever, unpaired, uncounted
             raise DataError(f"sample at t = {stamp_s!r} s: stamp is not finite")
         return self._resolve() if self._aligner.add_wrench(t, f, tau) else _NO_EVENTS
@@ -323,8 +290,8 @@ class StreamingLocalizer:
             position = (float(p0), float(p1), float(p2))
             quaternion = (float(q0), float(q1), float(q2), float(q3))
         except (TypeError, ValueError):
-            raise _malformed(stamp_s, stamp=(stamp_s, 0), position=(position_w, 3),
-                             quaternion=(quaternion_w, 4)) from None
+            raise malformed(stamp_s, stamp=(stamp_s, 0), position=(position_w, 3),
+                            quaternion=(quaternion_w, 4)) from None
         waiting = self._aligner.add_pose(t, position, quaternion)
         return self._resolve() if waiting else _NO_EVENTS
 
@@ -343,19 +310,23 @@ class StreamingLocalizer:
                                 f"({_PUSHES[self._mode]}): a pick is pushed one way")
             self._mode = mode
 
+    # ------------------------------------------------------- a sample, by state
+
     def _take(self, stamp_s: float, force_s: Vector, torque_s: Vector,
               raw: tuple[float, ...] | None, position_w: Vector | None,
               *, rot: Array | None = None) -> tuple[StreamEvent, ...]:
+        """One sample into the buffers (checked, force_sign and the correction applied),
+        then the state's step: look for the pull's start, or the pull's push."""
         if self.state == "done":
             return _NO_EVENTS
-        t, (fx, fy, fz), (tx, ty, tz) = _wrench_numbers(stamp_s, force_s, torque_s)
+        t, (fx, fy, fz), (tx, ty, tz) = wrench_numbers(stamp_s, force_s, torque_s)
         pos: tuple[float, float, float] | None = None
         if position_w is not None:
             try:
                 p0, p1, p2 = position_w
                 pos = (float(p0), float(p1), float(p2))
             except (TypeError, ValueError):
-                raise _malformed(stamp_s, position=(position_w, 3)) from None
+                raise malformed(stamp_s, position=(position_w, 3)) from None
         i = self._n
         if i and not t > self._last_t:
             if math.isnan(t):           # not an earlier stamp: not a stamp at all
@@ -386,57 +357,33 @@ class StreamingLocalizer:
                 raise DataError(f"sample at t = {stamp_s!r} s: position is not finite")
         if rot is not None:
             b.rot[i] = rot
-            self._ready = i + 1
+            b.ready = i + 1
         self._n = i + 1
         self._last_t = t
         if self.state == "pulling":
-            rows = self._rows
-            assert rows is not None
-            if rows.end == i:
-                self._world_row(i, (fx, fy, fz), (tx, ty, tz), raw, pos, rot)
-            return self._pulling(i, t, (fx, fy, fz), (tx, ty, tz))
+            pull = self._pull
+            assert pull is not None
+            events = pull.push(i, t, (fx, fy, fz), (tx, ty, tz), raw, pos, rot)
+            if events:
+                self._settle(events)
+            return events
         # waiting for the pull: look for its start at detect_hz, or at once when the raw
         # force has moved half the threshold
-        events: tuple[StreamEvent, ...] = _NO_EVENTS
+        events = _NO_EVENTS
         if self.state == "waiting" and self._finder.still(t, self._n):
             self.state = "still"
             events = (StreamEvent("still", t, i),)
         if self._finder.due(t, (fx, fy, fz), still=self.state == "still"):
-            return events + self._detect()
+            return events + self._look()
         return events
 
-    # --------------------------------------------------------- the window's rules
-
-    def _poses(self, upto: int) -> None:
-        """Rotation and position for rows [_ready, upto), in one vectorised chunk."""
-        lo = self._ready
-        if upto <= lo:
-            return
-        b = self._buf
-        if self._mode == "pose":
-            b.rot[lo:upto] = quat_to_matrix(normalize_quaternions(b.raw[lo:upto, :4]))
-        elif self._mode == "joints":
-            from ..kinematics import sensor_pose_from_joints
-
-            b.rot[lo:upto], b.pos[lo:upto] = sensor_pose_from_joints(
-                self._robot, b.raw[lo:upto], self._flange)
-        self._ready = upto
-
-    def pick(self) -> Pick:
-        """What has been pushed, as a :class:`Pick` (views of the buffers)."""
-        n = self._n
-        self._poses(n)
-        b = self._buf
-        return Pick(stamp_s=b.stamp_s[:n], force_s=b.force_s[:n], torque_s=b.torque_s[:n],
-                    sensor2world_rot=b.rot[:n], sensor2world_pos=b.pos[:n], source="stream")
-
-    def _detect(self) -> tuple[StreamEvent, ...]:
+    def _look(self) -> tuple[StreamEvent, ...]:
         """Look for the pull's start in the rows pushed since the last look
-        (:class:`~pedloc.stream.detect.PullStartFinder`)."""
+        (:class:`~pedloc.stream.detect.PullStartFinder`); once found, the pull is on."""
         n = self._n
         b = self._buf
         if self._mode == "joints":
-            self._poses(n)
+            b.poses(n, self._joint_pose)
         try:
             ps = self._finder.look(b.stamp_s[:n], b.force_s[:n], b.torque_s[:n], b.pos[:n])
         except WindowError as exc:
@@ -445,192 +392,40 @@ class StreamingLocalizer:
             return _NO_EVENTS
         start = ps.start
         self.pull_start_index = start
-        self._rows = WorldRows(start, ps.tare_force_s, ps.tare_torque_s, self._fruit, ps.n_still)
+        rows = WorldRows(start, ps.tare_force_s, ps.tare_torque_s, self._fruit, ps.n_still)
+        self._pull = pull = Pulling(
+            b, rows, self._signal, self._fit_window, self.estimates,
+            estimate_period_s=1.0 / self.estimate_hz if self.rates_estimate else math.inf,
+            stop=(None if self.stop_radius_cm is None
+                  else StopRule(self.stop_radius_cm, self.stop_min_force_n)),
+            joints=self._joint_pose if self._mode == "joints" else None)
         self.state = "pulling"
-        t_start = float(b.stamp_s[start])
-        self._next_estimate = t_start + 1.0 / self.estimate_hz if self.rates_estimate else math.inf
-        events = [StreamEvent("pull_start", t_start, start, force_n=0.0)]
-        self._to_world(n)
         # the samples since the start may already have reached the threshold
-        tared = np.linalg.norm(b.force_s[start:n] - ps.tare_force_s, axis=1)
-        self._max_f = float(tared.max())
-        self._last_f = float(tared[-1])
-        self._max_tau = float(np.linalg.norm(b.torque_s[start:n] - ps.tare_torque_s, axis=1).max())
-        if (tared >= self._threshold).any():
-            end = self._window_end(n - 1)
-            if end is not None:
-                events.append(self._finish(end, float(tared[end - start])))
-                return tuple(events)
-        if n - 1 > start:
-            events.extend(self._after(n - 1, float(b.stamp_s[n - 1]), float(tared[-1])))
-        return tuple(events)
+        events = (StreamEvent("pull_start", float(b.stamp_s[start]), start, force_n=0.0),
+                  *pull.begin(n))
+        self._settle(events)
+        return events
 
-    def _tared(self, lo: int, hi: int) -> tuple[Array, Array]:
-        rows = self._rows
-        assert rows is not None
-        b = self._buf
-        return b.force_s[lo:hi] - rows.tare_force_s, b.torque_s[lo:hi] - rows.tare_torque_s
+    # ------------------------------------------------------------------ done
 
-    def _window_end(self, upto: int) -> int | None:
-        """The window's end among rows [start, upto] by the batch rule
-        (:func:`~pedloc.window.window_end`: a saturated sample does not end it), or None."""
-        start = self.pull_start_index
-        assert start is not None
-        b = self._buf
-        f, tau = self._tared(start, upto + 1)
-        end, saturated = window_end(f, tau, b.force_s[start:upto + 1], b.torque_s[start:upto + 1],
-                                    self._signal, known=self._spikes)
-        if end is None:
-            self._spikes = saturated      # the next look resumes from these
-            return None
-        self._saturated = saturated[: end + 1]
-        return start + end
-
-    def _pulling(self, i: int, t: float, force_s: tuple[float, float, float],
-                 torque_s: tuple[float, float, float]) -> tuple[StreamEvent, ...]:
-        rows = self._rows
-        assert rows is not None
-        # x * x, not x ** 2: a float's power raises OverflowError where a garbage sample's
-        # square overflows (the product is inf, which the batch rules handle)
-        a, b, c = rows.tare_f
-        x, y, z = force_s[0] - a, force_s[1] - b, force_s[2] - c
-        force = math.sqrt(x * x + y * y + z * z)
-        a, b, c = rows.tare_tau
-        x, y, z = torque_s[0] - a, torque_s[1] - b, torque_s[2] - c
-        torque = math.sqrt(x * x + y * y + z * z)
-        self._max_f = max(self._max_f, force)
-        self._max_tau = max(self._max_tau, torque)
-        rise, self._last_f = abs(force - self._last_f), force
-        self._mean_rise += _RISE_GAIN * (rise - self._mean_rise)
-        if force < self._threshold:
-            # the next sample may reach the threshold: twice the last rise, or four times
-            # the mean |rise| (3 sigma of the force's noise where the noise makes the rise)
-            if force + max(2.0 * rise, 4.0 * self._mean_rise) >= self._threshold:
-                self._window_ahead(i + 1)
-        else:
-            # the batch rule ends here unless this or an earlier sample is saturated; when
-            # none can be (no rated range, and nothing within reach of the spike test) the
-            # rule's answer is known without asking it
-            if not self._rated and beyond_spike_reach(self._max_f, self._max_tau, self._signal):
-                self._saturated = NO_SATURATION
-                return (self._finish(i, force),)
-            if self._window_end(i) == i:
-                return (self._finish(i, force),)
-        return self._after(i, t, force)
-
-    def _after(self, i: int, t: float, force: float) -> tuple[StreamEvent, ...]:
-        if t < self._next_estimate:
-            return _NO_EVENTS
-        self._next_estimate = t + 1.0 / self.estimate_hz
-        start = self.pull_start_index
-        assert start is not None
-        if i - start + 1 < self._signal.min_window_samples:
-            return _NO_EVENTS
-        b = self._buf
-        f, tau = self._tared(start, i + 1)
-        saturated = saturated_samples(f, tau, b.force_s[start:i + 1], b.torque_s[start:i + 1],
-                                      self._signal)
-        try:
-            est = self._fit(i, saturated)
-        except PedlocError:
-            return _NO_EVENTS
-        if est.status != "ok":   # non_finite, diverged: no running estimate to act on
-            return _NO_EVENTS
-        self.estimates.append(est)
-        events = [StreamEvent("estimate", t, i, force_n=force, estimate=est)]
-        held = self._stop.look(est, force) if self._stop is not None else None
-        if held is not None:
-            # the stop's radius holds the last looks' spheres (pedloc.stream.stop)
-            final = dataclasses.replace(est, radius95_cm=held)
-            self.final, self.stopped, self.state = final, True, "done"
-            events.append(StreamEvent("stop", t, i, force_n=force, estimate=final))
-        return tuple(events)
-
-    def _to_world(self, n: int) -> None:
-        """The pull's {W} rows up to `n` (exclusive), in one chunk."""
-        rows = self._rows
-        assert rows is not None
-        lo = rows.end
-        if n <= lo:
+    def _settle(self, events: tuple[StreamEvent, ...]) -> None:
+        """Done if the last of a push's `events` ends the pick: a stop or the threshold
+        (:attr:`final` its estimate), an error (:attr:`status` and :attr:`message` its)."""
+        last = events[-1]
+        if last.kind not in _ENDS:
             return
-        self._poses(n)
-        b = self._buf
-        rows.fill(b.rot[lo:n], b.pos[lo:n], b.force_s[lo:n], b.torque_s[lo:n])
-
-    def _world_row(self, i: int, force_s: tuple[float, float, float],
-                   torque_s: tuple[float, float, float], raw: tuple[float, ...] | None,
-                   position_w: tuple[float, float, float] | None, rot: Array | None) -> None:
-        """Row `i` (pushed during the pull) in {W} as it comes, so that at the threshold
-        only the fit remains (:meth:`WorldRows.append`; a pose push's rotation from
-        :func:`~pedloc.stream.pull.rotation_row`, a joint push's pose from
-        :class:`~pedloc.stream.pull.JointPoses`)."""
-        rows = self._rows
-        assert rows is not None
-        r: tuple[float, ...]
-        if rot is not None:
-            r = tuple(rot.ravel().tolist())
-        elif self._mode == "joints":
-            assert raw is not None
-            assert self._joint_pose is not None
-            r, position_w = self._joint_pose(raw)
-            self._buf.rot_flat[i] = r
-            self._buf.pos[i] = position_w
-        else:
-            assert raw is not None
-            r = rotation_row(raw)
-            self._buf.rot_flat[i] = r
-        assert position_w is not None
-        rows.append(r, position_w, force_s, torque_s)
-        self._ready = max(self._ready, i + 1)
-
-    def _window(self, end: int, saturated: NDArray[np.bool_]) -> Window:
-        """The window from the pull's start to `end` (inclusive) without the `saturated`
-        samples: what the batch window holds."""
-        rows = self._rows
-        assert rows is not None
-        self._to_world(end + 1)
-        return rows.window(end, saturated, self._buf, self._signal)
-
-    def _window_ahead(self, end: int) -> None:
-        """The clean window through `end`, built before its last row has come
-        (:meth:`WorldRows.window_ahead`), when the next sample may reach the threshold."""
-        rows = self._rows
-        assert rows is not None
-        window = rows.window_ahead(end, self._buf, self._signal)
-        if window is not None:
-            self._ahead = (end, window)
-
-    def _fit(self, end: int, saturated: NDArray[np.bool_]) -> Estimate:
-        ahead = self._ahead
-        if ahead is not None and ahead[0] == end and not saturated.any():
-            self._to_world(end + 1)          # joint pushes: the chunk's rows, in place
-            window = ahead[1]
-        else:
-            window = self._window(end, saturated)
-        check_passive(window, "stream")      # as extract_window: force_along_motion
-        return self._fit_window(window, self._rows, end, self._buf, saturated)
-
-    def _finish(self, end: int, force: float) -> StreamEvent:
-        """The final estimate on the window ending at `end` (:meth:`_window_end` found it)."""
         self.state = "done"
-        t = float(self._buf.stamp_s[end])
-        try:
-            est = self._fit(end, self._saturated)
-        except PedlocError as exc:
-            return self._fail(exc)[0]
-        if est.status != "ok":   # as the batch: no usable estimate, and the status says why
-            self.status, self.message = est.status, est.message
-            return StreamEvent("error", t, end, force_n=force, status=est.status,
-                               message=est.message)
-        self.final = est
-        return StreamEvent("threshold", t, end, force_n=force, estimate=est)
+        if last.kind == "error":
+            self.status, self.message = last.status, last.message
+        else:
+            self.final = last.estimate
+            self.stopped = last.kind == "stop"
 
     def _fail(self, exc: PedlocError) -> tuple[StreamEvent, ...]:
-        self.state = "done"
-        self.status, self.message = exc.status, str(exc)
         i = self._n - 1
-        return (StreamEvent("error", float(self._buf.stamp_s[i]), i, status=exc.status,
-                            message=str(exc)),)
+        events = (error_event(exc, float(self._buf.stamp_s[i]), i),)
+        self._settle(events)
+        return events
 
     def finish(self) -> tuple[StreamEvent, ...]:
         """The stream has ended: an ``error`` event if no estimate came (else nothing)."""
@@ -652,35 +447,15 @@ class StreamingLocalizer:
         return (StreamEvent("error", float(self._buf.stamp_s[i]), i, status=self.status,
                             message=self.message),)
 
+    # ------------------------------------------------------------ what was pushed
 
-def _wrench_numbers(stamp_s: Any, force_s: Vector, torque_s: Vector
-                    ) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
-    """A push's stamp, force and torque as floats; a malformed one is named
-    (:func:`_malformed`)."""
-    try:
-        f0, f1, f2 = force_s
-        m0, m1, m2 = torque_s
-        return (float(stamp_s), (float(f0), float(f1), float(f2)),
-                (float(m0), float(m1), float(m2)))
-    except (TypeError, ValueError):
-        raise _malformed(stamp_s, stamp=(stamp_s, 0), force=(force_s, 3),
-                         torque=(torque_s, 3)) from None
-
-
-def _malformed(stamp_s: Any, **given: tuple[Any, int]) -> DataError:
-    """The error for a push whose first malformed argument is among `given`
-    (name: (value, how many numbers; 0 for one number))."""
-    where = f"sample at t = {stamp_s!r} s" if isinstance(stamp_s, int | float) else "sample"
-    for name, (value, n) in given.items():
-        try:
-            ok = float(value) is not None if n == 0 else (
-                len(value) == n and all(float(v) is not None for v in value))
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            expected = "a number" if n == 0 else f"{n} numbers"
-            return DataError(f"{where}: {name}: expected {expected}, found {value!r}")
-    return DataError(f"{where}: expected numbers")
+    def pick(self) -> Pick:
+        """What has been pushed, as a :class:`Pick` (views of the buffers)."""
+        n = self._n
+        b = self._buf
+        b.poses(n, self._joint_pose if self._mode == "joints" else None)
+        return Pick(stamp_s=b.stamp_s[:n], force_s=b.force_s[:n], torque_s=b.torque_s[:n],
+                    sensor2world_rot=b.rot[:n], sensor2world_pos=b.pos[:n], source="stream")
 
 
 def push_pick(loc: StreamingLocalizer, pick: Pick) -> list[StreamEvent]:

@@ -20,8 +20,14 @@ from numpy.typing import NDArray
 
 from .._typing import Array
 from ..config import SignalConfig
-from ..frames import rpy_to_matrix, transform_points, wrench_world_from_sensor
-from ..kinematics import URModel
+from ..frames import (
+    normalize_quaternions,
+    quat_to_matrix,
+    rpy_to_matrix,
+    transform_points,
+    wrench_world_from_sensor,
+)
+from ..kinematics import URModel, sensor_pose_from_joints
 from ..model import StemModel
 from ..solvers.fused.signal import Flat, Running
 from ..window import Window, kept_samples
@@ -68,6 +74,8 @@ class JointPoses:
 
     def __init__(self, robot: URModel, flange_to_sensor: Array) -> None:
         offset = np.asarray(flange_to_sensor, dtype=float)
+        self.robot = robot
+        self.flange_to_sensor = offset
         self._links = tuple((float(d), float(a), math.cos(alpha), math.sin(alpha))
                             for d, a, alpha in zip(robot.d, robot.a, robot.alpha, strict=True))
         self._flange_rot = tuple(rpy_to_matrix(offset[3:]).ravel().tolist())
@@ -100,12 +108,19 @@ class JointPoses:
                 (px + r00 * x + r01 * y + r02 * z, py + r10 * x + r11 * y + r12 * z,
                  pz + r20 * x + r21 * y + r22 * z))
 
+    def chunk(self, q: Array) -> tuple[Array, Array]:
+        """The rotations (k, 3, 3) and positions (k, 3) of {S} in {W} for the joint angles
+        `q`, shape (k, 6): :func:`~pedloc.kinematics.sensor_pose_from_joints`."""
+        return sensor_pose_from_joints(self.robot, q, self.flange_to_sensor)
+
 
 @dataclass
 class SampleBuffers:
     """Growing per-sample arrays (capacity doubles), and the rows turned into poses."""
 
     capacity: int
+    #: rows [0, ready) have rot and pos (an aligned push writes them as it comes)
+    ready: int = field(init=False, default=0)
     stamp_s: Array = field(init=False)
     force_s: Array = field(init=False)
     torque_s: Array = field(init=False)
@@ -134,6 +149,18 @@ class SampleBuffers:
             setattr(self, name, new)
         self.rot_flat = self.rot.reshape(c, 9)
         self.capacity = c
+
+    def poses(self, upto: int, joints: JointPoses | None) -> None:
+        """Rotation and position for rows [ready, upto), in one vectorised chunk: from the
+        quaternions pushed, or by forward kinematics (`joints`) from the joint angles."""
+        lo = self.ready
+        if upto <= lo:
+            return
+        if joints is None:
+            self.rot[lo:upto] = quat_to_matrix(normalize_quaternions(self.raw[lo:upto, :4]))
+        else:
+            self.rot[lo:upto], self.pos[lo:upto] = joints.chunk(self.raw[lo:upto])
+        self.ready = upto
 
 
 class WorldRows:
