@@ -28,6 +28,8 @@ running estimates) and this one run prints:
 * the still phase: the pushes before the pull's start is found (the looks for it at
   50 Hz among them), on the first reference pick as recorded and with 20 s more of
   still hand before it: the cost of a look must not grow with the still phase;
+* the next pick's setup: building a new localiser against ``reset()`` on one that has
+  localised a pick (a node that keeps one localiser for its picks);
 
 then checks the targets. Errors are against the simulator's true r_O (``truth.csv``)
 where there is one, else against the probe.
@@ -53,7 +55,7 @@ import numpy as np
 import pedloc
 from pedloc.simulate import simulate_dataset
 from pedloc.simulate.params import preset_params
-from pedloc.stream import StreamEvent, StreamingLocalizer
+from pedloc.stream import StreamEvent, StreamingLocalizer, push_pick
 
 RADII_CM = (1.0, 2.0, 3.0, 4.0, 6.0)
 #: Timed passes per pick (each push and fit timed at its least).
@@ -173,6 +175,28 @@ def still_phase(root: Path, extra_s: float = 20.0) -> None:
         assert best is not None
         print(f"| {name} | {best.size} | {_us(np.median(best))} | {_us(np.percentile(best, 99))} "
               f"| {_us(best.max())} |")
+
+
+def next_pick(root: Path) -> None:
+    """Ready for the next pick after one: a new localiser in place of the used one (whose
+    buffers and estimates are let go), against reset() of the used one, per method."""
+    ds = pedloc.read_dataset(root)
+    cfg = ds.config
+    pick = pedloc.read_pick(ds.pick_path(ds.trials[0]), cfg)
+    print("\n| next pick's setup (µs, least of 5) | new localiser | reset() |\n|---|---|---|")
+    for method in ("fused", "paper"):
+        new, reset = [], []
+        loc = StreamingLocalizer(cfg, method)
+        for _ in range(5):
+            push_pick(loc, pick)
+            t0 = CLOCK()
+            loc = StreamingLocalizer(cfg, method)
+            new.append(CLOCK() - t0)
+            push_pick(loc, pick)
+            t0 = CLOCK()
+            loc.reset()
+            reset.append(CLOCK() - t0)
+        print(f"| {method} | {_us(min(new))} | {_us(min(reset))} |")
 
 
 def run_dataset(root: Path, small: int | None, joint_root: Path | None) -> dict:
@@ -337,6 +361,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             sets.append((str(path), path, None))
         still_phase(ref)
+        next_pick(ref)
         for name, root, joints in sets:
             res = run_dataset(root, args.small, joints)
             all_checks += [(name, *c) for c in report(name, res)]

@@ -445,6 +445,63 @@ def test_early_stop_comes_before_the_threshold_on_a_sure_estimate(sim: pedloc.Da
     assert loc.push(99.0, (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0, 1)) == ()
 
 
+def _joint_pushes(loc: StreamingLocalizer, data: np.ndarray) -> list[StreamEvent]:
+    events: list[StreamEvent] = []
+    for row in data:
+        events.extend(loc.push_joints(row[0], row[1:4], row[4:7], row[7:13]))
+        if loc.state == "done":
+            break
+    return events + list(loc.finish())
+
+
+def _timeline(events: list[StreamEvent]) -> list[tuple[str, int, float, float]]:
+    return [(e.kind, e.index, e.stamp_s, e.force_n) for e in events]
+
+
+def test_reset_readies_the_localiser_for_the_next_pick(sim: pedloc.Dataset) -> None:
+    """A robot node that keeps one localiser for its picks: once done, pushes are ignored
+    (the node may go on feeding it after the stop) until reset(); the next pick then gives
+    what a new localiser gives, pushed any way, and the last pick's final is left as it
+    was (its window's arrays are views of the buffers: the next pick must not write there)."""
+    pick = pedloc.read_pick(_csv(sim, 0)[0], sim.config)
+    loc = StreamingLocalizer(sim.config, stop_radius_cm=25.0)
+    assert push_pick(loc, pick)[-1].kind == "stop"
+    kept, estimates = loc.final, loc.estimates
+    assert kept is not None
+    names = ("stamp_s", "force_w", "torque_w", "fruit_w", "sensor2world_rot", "sensor2world_pos")
+    before = {name: getattr(kept.window, name).copy() for name in names}
+    n_estimates = len(estimates)
+    assert push_pick(loc, pick) == []                 # done: ignored
+    loc.reset()
+    assert (loc.state, loc.final, loc.stopped, loc.status, loc.message, loc.estimates,
+            loc.n_samples, loc.dropped, loc.pull_start_index) == (
+                "waiting", None, False, "ok", "", [], 0, 0, None)
+    # the next pick by joint pushes (another recording), as a new localiser takes it
+    _, data = _csv(sim, 1)
+    got = _joint_pushes(loc, data)
+    fresh = StreamingLocalizer(sim.config, stop_radius_cm=25.0)
+    want = _joint_pushes(fresh, data)
+    assert _timeline(got) == _timeline(want)
+    assert got[-1].kind == "stop"
+    assert loc.final is not None
+    assert fresh.final is not None
+    assert np.array_equal(loc.final.position_w, fresh.final.position_w)
+    assert loc.final.radius95_cm == fresh.final.radius95_cm
+    # what the last pick gave is as it was
+    for name in names:
+        np.testing.assert_array_equal(getattr(kept.window, name), before[name], err_msg=name)
+    assert len(estimates) == n_estimates
+    # a reset during the pull drops what was pushed so far
+    loc.reset()
+    for row in data:
+        loc.push_joints(row[0], row[1:4], row[4:7], row[7:13])
+        if loc.state == "pulling":
+            break
+    assert loc.state == "pulling"
+    loc.reset()
+    assert _timeline(_joint_pushes(loc, data)) == _timeline(want)
+
+
 def test_no_stop_below_the_minimum_force(sim: pedloc.Dataset) -> None:
     path, _ = _csv(sim, 0)
     pick = pedloc.read_pick(path, sim.config)

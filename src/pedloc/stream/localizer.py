@@ -24,7 +24,7 @@ Its states, and who does the work in each:
   fused method reads the pull's rows where they were written, :mod:`pedloc.stream.fit`,
   with its options and the stem checked once, when the localiser is built);
 - ``done``: a stop, the threshold, an error or :meth:`~StreamingLocalizer.finish`; further
-  pushes are ignored.
+  pushes are ignored until :meth:`~StreamingLocalizer.reset` readies it for the next pick.
 """
 
 from __future__ import annotations
@@ -97,8 +97,8 @@ class StreamingLocalizer:
     ----------
     state : str
         ``waiting``, ``still``, ``pulling``, ``done``. Once ``done`` (a stop, the
-        threshold, an error or :meth:`finish`), pushes are ignored and return no events:
-        a localiser serves one pick, and the next pick needs a new one.
+        threshold, an error or :meth:`finish`), pushes are ignored and return no events
+        until :meth:`reset` readies the localiser for the next pick.
     final : Estimate or None
         The stopping or threshold estimate (``None`` until then, and when the pick has
         none: a fit that is ``non_finite`` or ``diverged`` ends with an ``error`` event).
@@ -180,6 +180,18 @@ class StreamingLocalizer:
         self._pull: Pulling | None = None
         self._finder = PullStartFinder(self._signal, self._detect_hz)
         self._aligner = PoseAligner()   # push_wrench / push_pose
+
+    def reset(self) -> None:
+        """Ready the localiser for the next pick, with the same configuration, method and
+        settings: ``waiting``, nothing pushed, no estimate, and a pick may be pushed any
+        way again.
+
+        What the last pick gave stays as it was (:attr:`final`'s window, :meth:`pick`'s
+        arrays: the next pick's samples go into new buffers); what does not depend on the
+        pick (the method's checked options, the stem, the arm's kinematics) is kept, so
+        this is cheaper than building a new localiser.
+        """
+        self._begin()
 
     # ------------------------------------------------------------------ the pushes
 
