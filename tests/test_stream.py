@@ -502,6 +502,42 @@ def test_reset_readies_the_localiser_for_the_next_pick(sim: pedloc.Dataset) -> N
     assert _timeline(_joint_pushes(loc, data)) == _timeline(want)
 
 
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_localiser_copied_during_the_pull_goes_on_as_the_original(
+        sim: pedloc.Dataset, how: str) -> None:
+    """The pull's buffers are views of one another (the rotations' rows of 9, the fused
+    layout of the rows in {W}, the window built ahead of the threshold): a copy or a
+    pickle made each an array of its own, so a localiser sent to another process during
+    the pull wrote its rows where its fit did not read them (a wrong or non-finite final)."""
+    import copy
+    import pickle
+
+    path, data = _csv(sim, 0)
+    batch = pedloc.localize(path, sim.config)
+    end = batch.window.end_index
+    names = ("stamp_s", "force_w", "torque_w", "fruit_w", "sensor2world_rot", "sensor2world_pos")
+
+    def pushed(loc: StreamingLocalizer, rows: np.ndarray) -> StreamingLocalizer:
+        for row in rows:
+            loc.push(row[0], row[1:4], row[4:7], row[7:10], row[10:14])
+            if loc.state == "done":
+                break
+        return loc
+
+    want = pushed(StreamingLocalizer(sim.config), data)
+    assert want.final is not None
+    for at in (batch.window.start_index + 40, end - 1):     # mid-pull; the window built ahead
+        loc = pushed(StreamingLocalizer(sim.config), data[: at + 1])
+        assert loc.state == "pulling"
+        loc = copy.deepcopy(loc) if how == "deepcopy" else pickle.loads(pickle.dumps(loc))
+        pushed(loc, data[at + 1:])
+        assert loc.final is not None, loc.message
+        assert np.array_equal(loc.final.position_w, want.final.position_w)
+        for name in names:
+            np.testing.assert_array_equal(getattr(loc.final.window, name),
+                                          getattr(want.final.window, name), err_msg=name)
+
+
 def test_no_stop_below_the_minimum_force(sim: pedloc.Dataset) -> None:
     path, _ = _csv(sim, 0)
     pick = pedloc.read_pick(path, sim.config)

@@ -114,10 +114,32 @@ class JointPoses:
         return sensor_pose_from_joints(self.robot, q, self.flange_to_sensor)
 
 
+class _Views:
+    """Arrays that are views of the others, named in ``_VIEWS``: a copy or a pickle would
+    make each an array of its own (rows written to one no longer seen in the other), so
+    they are left out of the state and made again (:meth:`_views`) from the copy's."""
+
+    _VIEWS: tuple[str, ...] = ()
+
+    def _views(self) -> None:
+        raise NotImplementedError
+
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        for name in self._VIEWS:
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._views()
+
+
 @dataclass
-class SampleBuffers:
+class SampleBuffers(_Views):
     """Growing per-sample arrays (capacity doubles), and the rows turned into poses."""
 
+    _VIEWS = ("rot_flat",)
     capacity: int
     #: rows [0, ready) have rot and pos (an aligned push writes them as it comes)
     ready: int = field(init=False, default=0)
@@ -136,8 +158,11 @@ class SampleBuffers:
         self.torque_s = np.empty((c, 3))
         self.raw = np.empty((c, 6))
         self.rot = np.empty((c, 3, 3))
-        self.rot_flat = self.rot.reshape(c, 9)
         self.pos = np.empty((c, 3))
+        self._views()
+
+    def _views(self) -> None:
+        self.rot_flat = self.rot.reshape(self.capacity, 9)     # rot's rows of 9
 
     def grow(self) -> None:
         """Double the capacity, keeping the rows."""
@@ -147,8 +172,8 @@ class SampleBuffers:
             new = np.empty((c, *old.shape[1:]))
             new[: self.capacity] = old
             setattr(self, name, new)
-        self.rot_flat = self.rot.reshape(c, 9)
         self.capacity = c
+        self._views()
 
     def poses(self, upto: int, joints: JointPoses | None) -> None:
         """Rotation and position for rows [ready, upto), in one vectorised chunk: from the
@@ -163,7 +188,7 @@ class SampleBuffers:
         self.ready = upto
 
 
-class WorldRows:
+class WorldRows(_Views):
     r"""The pull's samples from its start on, tared and in {W}.
 
     Parameters
@@ -177,6 +202,8 @@ class WorldRows:
     n_still : int
         Samples the tare averaged.
     """
+
+    _VIEWS = ("cols",)
 
     def __init__(self, start: int, tare_force_s: Array, tare_torque_s: Array,
                  fruit_in_sensor: Array, n_still: int, capacity: int = 1024) -> None:
@@ -194,7 +221,7 @@ class WorldRows:
         # same fit (its Running), the second differences of (F, R tau_S) in {W}, column j
         # holding the one centred on row j - 1: one buffer, so a push writes one column
         self._data = np.empty((18, capacity))
-        self.cols = self._data[:12].reshape(4, 3, capacity)
+        self._views()
         self.end = start             # rows [start, end) are filled
         self._flat_consts: tuple[Array, Array, Array, Array] | None = None
         # and the sums of their absolute values, of the positions' absolute third
@@ -204,6 +231,9 @@ class WorldRows:
         self._force_sq = 0.0
         self._tail_w: list[tuple[float, ...]] = []
         self._tail_p: list[tuple[float, ...]] = []
+
+    def _views(self) -> None:
+        self.cols = self._data[:12].reshape(4, 3, self._data.shape[1])     # rows 0-11
 
     @property
     def force_w(self) -> Array:
@@ -230,7 +260,7 @@ class WorldRows:
         new = np.empty((18, size))
         new[:, :used] = self._data[:, :used]
         self._data = new
-        self.cols = new[:12].reshape(4, 3, size)
+        self._views()
 
     def fill(self, rot: Array, pos: Array, force_s: Array, torque_s: Array) -> None:
         """Append rows in one vectorised chunk: poses (k, 3, 3), (k, 3), wrench (k, 3) as

@@ -90,6 +90,11 @@ class Pulling:
         self._saturated = np.zeros(0, dtype=bool)   # over the final window's rows
         self._spikes = np.zeros(0, dtype=bool)      # the rows window_end left out so far
 
+    def __getstate__(self) -> dict[str, object]:
+        # the window built ahead is views of the buffers, whose copy it would not see
+        # written: a copy builds its window again at the fit (the same window)
+        return {**self.__dict__, "_ahead": None}
+
     def begin(self, n: int) -> tuple[StreamEvent, ...]:
         """Take the rows [start, n) pushed before the start was found, in one chunk: they
         may already have reached the threshold, or be due a running estimate."""
