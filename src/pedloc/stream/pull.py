@@ -20,8 +20,14 @@ from numpy.typing import NDArray
 
 from .._typing import Array
 from ..config import SignalConfig
-from ..frames import rpy_to_matrix, transform_points, wrench_world_from_sensor
-from ..kinematics import URModel
+from ..frames import (
+    normalize_quaternions,
+    quat_to_matrix,
+    rpy_to_matrix,
+    transform_points,
+    wrench_world_from_sensor,
+)
+from ..kinematics import URModel, sensor_pose_from_joints
 from ..model import StemModel
 from ..solvers.fused.signal import Flat, Running
 from ..window import Window, kept_samples
@@ -68,6 +74,8 @@ class JointPoses:
 
     def __init__(self, robot: URModel, flange_to_sensor: Array) -> None:
         offset = np.asarray(flange_to_sensor, dtype=float)
+        self.robot = robot
+        self.flange_to_sensor = offset
         self._links = tuple((float(d), float(a), math.cos(alpha), math.sin(alpha))
                             for d, a, alpha in zip(robot.d, robot.a, robot.alpha, strict=True))
         self._flange_rot = tuple(rpy_to_matrix(offset[3:]).ravel().tolist())
@@ -100,12 +108,41 @@ class JointPoses:
                 (px + r00 * x + r01 * y + r02 * z, py + r10 * x + r11 * y + r12 * z,
                  pz + r20 * x + r21 * y + r22 * z))
 
+    def chunk(self, q: Array) -> tuple[Array, Array]:
+        """The rotations (k, 3, 3) and positions (k, 3) of {S} in {W} for the joint angles
+        `q`, shape (k, 6): :func:`~pedloc.kinematics.sensor_pose_from_joints`."""
+        return sensor_pose_from_joints(self.robot, q, self.flange_to_sensor)
+
+
+class _Views:
+    """Arrays that are views of the others, named in ``_VIEWS``: a copy or a pickle would
+    make each an array of its own (rows written to one no longer seen in the other), so
+    they are left out of the state and made again (:meth:`_views`) from the copy's."""
+
+    _VIEWS: tuple[str, ...] = ()
+
+    def _views(self) -> None:
+        raise NotImplementedError
+
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        for name in self._VIEWS:
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._views()
+
 
 @dataclass
-class SampleBuffers:
+class SampleBuffers(_Views):
     """Growing per-sample arrays (capacity doubles), and the rows turned into poses."""
 
+    _VIEWS = ("rot_flat",)
     capacity: int
+    #: rows [0, ready) have rot and pos (an aligned push writes them as it comes)
+    ready: int = field(init=False, default=0)
     stamp_s: Array = field(init=False)
     force_s: Array = field(init=False)
     torque_s: Array = field(init=False)
@@ -121,8 +158,11 @@ class SampleBuffers:
         self.torque_s = np.empty((c, 3))
         self.raw = np.empty((c, 6))
         self.rot = np.empty((c, 3, 3))
-        self.rot_flat = self.rot.reshape(c, 9)
         self.pos = np.empty((c, 3))
+        self._views()
+
+    def _views(self) -> None:
+        self.rot_flat = self.rot.reshape(self.capacity, 9)     # rot's rows of 9
 
     def grow(self) -> None:
         """Double the capacity, keeping the rows."""
@@ -132,11 +172,23 @@ class SampleBuffers:
             new = np.empty((c, *old.shape[1:]))
             new[: self.capacity] = old
             setattr(self, name, new)
-        self.rot_flat = self.rot.reshape(c, 9)
         self.capacity = c
+        self._views()
+
+    def poses(self, upto: int, joints: JointPoses | None) -> None:
+        """Rotation and position for rows [ready, upto), in one vectorised chunk: from the
+        quaternions pushed, or by forward kinematics (`joints`) from the joint angles."""
+        lo = self.ready
+        if upto <= lo:
+            return
+        if joints is None:
+            self.rot[lo:upto] = quat_to_matrix(normalize_quaternions(self.raw[lo:upto, :4]))
+        else:
+            self.rot[lo:upto], self.pos[lo:upto] = joints.chunk(self.raw[lo:upto])
+        self.ready = upto
 
 
-class WorldRows:
+class WorldRows(_Views):
     r"""The pull's samples from its start on, tared and in {W}.
 
     Parameters
@@ -150,6 +202,8 @@ class WorldRows:
     n_still : int
         Samples the tare averaged.
     """
+
+    _VIEWS = ("cols",)
 
     def __init__(self, start: int, tare_force_s: Array, tare_torque_s: Array,
                  fruit_in_sensor: Array, n_still: int, capacity: int = 1024) -> None:
@@ -167,7 +221,7 @@ class WorldRows:
         # same fit (its Running), the second differences of (F, R tau_S) in {W}, column j
         # holding the one centred on row j - 1: one buffer, so a push writes one column
         self._data = np.empty((18, capacity))
-        self.cols = self._data[:12].reshape(4, 3, capacity)
+        self._views()
         self.end = start             # rows [start, end) are filled
         self._flat_consts: tuple[Array, Array, Array, Array] | None = None
         # and the sums of their absolute values, of the positions' absolute third
@@ -177,6 +231,9 @@ class WorldRows:
         self._force_sq = 0.0
         self._tail_w: list[tuple[float, ...]] = []
         self._tail_p: list[tuple[float, ...]] = []
+
+    def _views(self) -> None:
+        self.cols = self._data[:12].reshape(4, 3, self._data.shape[1])     # rows 0-11
 
     @property
     def force_w(self) -> Array:
@@ -203,7 +260,7 @@ class WorldRows:
         new = np.empty((18, size))
         new[:, :used] = self._data[:, :used]
         self._data = new
-        self.cols = new[:12].reshape(4, 3, size)
+        self._views()
 
     def fill(self, rot: Array, pos: Array, force_s: Array, torque_s: Array) -> None:
         """Append rows in one vectorised chunk: poses (k, 3, 3), (k, 3), wrench (k, 3) as
