@@ -10,6 +10,7 @@ import pytest
 from pedloc import plots
 from pedloc.evaluate import evaluate_dataset, example_fit
 
+from . import figure_checks
 from .conftest import EXAMPLES
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -122,3 +123,87 @@ def test_learning_curve_figure(example_evaluation, tmp_path):
     out = plots.plot_learning_curve(with_cv, tmp_path / "lc.png")
     assert out == tmp_path / "lc.png"
     assert _is_png(out)
+
+
+# ---------------------------------------------------------------------------------------
+# what a reader needs, checked without eyes (tests/figure_checks.py)
+
+
+def _relabelled(evaluation, outcome: str):
+    return dataclasses.replace(evaluation, results=tuple(
+        dataclasses.replace(r, trial=dataclasses.replace(r.trial, outcome=outcome))
+        for r in evaluation.results))
+
+
+def _edge_cases(evaluation):
+    """Evaluations a figure must still read on: name → evaluation."""
+    results = evaluation.results
+    not_fitted = tuple(dataclasses.replace(r, status="non_finite", estimate=None,
+                                           loc_err_cm=None, orient_err_deg=None)
+                       for r in results)
+    unscored = tuple(dataclasses.replace(r, trial=dataclasses.replace(r.trial, probe_w=None),
+                                         loc_err_cm=None, orient_err_deg=None)
+                     for r in results)
+    nan_errors = tuple(dataclasses.replace(r, loc_err_cm=float("nan"),
+                                           orient_err_deg=float("nan")) if k % 2 else r
+                       for k, r in enumerate(results))
+    shared = tuple(dataclasses.replace(r, estimate=dataclasses.replace(r.estimate, runtime_s=2e-3))
+                   if r.estimate is not None else r for r in results)
+    best = min((r for r in results if r.scored), key=lambda r: r.estimate.final_mse)
+    top = 1.5 * max(r.loc_err_cm for r in results if r.scored)
+    corner = tuple(dataclasses.replace(r, loc_err_cm=top) if r is best else r for r in results)
+    return {
+        "as run": evaluation,
+        "one batch time": dataclasses.replace(evaluation, results=shared),
+        "lowest MSE, largest error": dataclasses.replace(evaluation, results=corner),
+        "one pick": dataclasses.replace(evaluation, results=results[:1]),
+        "all failed": _relabelled(evaluation, "failed"),
+        "all held": _relabelled(evaluation, "success"),
+        "windowed, none fitted": dataclasses.replace(evaluation, results=not_fitted),
+        "none scored": dataclasses.replace(evaluation, results=unscored),
+        "NaN errors": dataclasses.replace(evaluation, results=nan_errors),
+        "other method": _as_other_method(evaluation, quality=True),
+    }
+
+
+@pytest.mark.parametrize("case", ["as run", "one batch time", "lowest MSE, largest error",
+                                  "one pick", "all failed", "all held",
+                                  "windowed, none fitted", "none scored", "NaN errors",
+                                  "other method"])
+def test_every_figure_reads_without_eyes(example_evaluation, tmp_path, monkeypatch, case):
+    """Titled, both axes labelled with units, a legend where series are several and not
+    over the data, something said where nothing is shown; nothing raises."""
+    evaluation = _edge_cases(example_evaluation)[case]
+    with figure_checks.capture(monkeypatch) as figures:
+        written, _ = plots.write_figures(evaluation, tmp_path, example=example_fit(evaluation))
+    assert len(figures) == len(written)
+    for name, fig in zip(written, figures, strict=True):
+        assert figure_checks.problems(fig) == [], name
+
+
+def test_runtime_figure_says_when_every_pick_shows_one_batch_time(example_evaluation, tmp_path,
+                                                                  monkeypatch):
+    """A batch method's runtime per pick is the batch's time over its picks: one bar of
+    equal values, which the title says rather than leaving the reader to wonder."""
+    cases = _edge_cases(example_evaluation)
+    with figure_checks.capture(monkeypatch) as figures:
+        plots.plot_runtimes(cases["one batch time"], tmp_path / "shared.png")
+        plots.plot_runtimes(cases["as run"], tmp_path / "own.png")
+    n = sum(r.ok for r in example_evaluation.results)
+    shared, own = (fig.axes[0].get_title() for fig in figures)
+    assert f"every pick shows 2 ms: the batch's time over its {n} picks" in shared
+    assert "batch" not in own
+
+
+def test_cost_legend_leaves_a_late_spike_visible(example_evaluation, tmp_path, monkeypatch):
+    """SLSQP's line search can spike the cost near the end (seen on simulated picks): the
+    legend of the cost panel goes where there is no data."""
+    example = example_fit(example_evaluation)
+    assert example is not None
+    shown, est = example
+    cost = np.geomspace(1e3, 1.0, 40)
+    cost[-4] = 1e7
+    est = dataclasses.replace(est, cost_path=cost, final_mse=1.0)
+    with figure_checks.capture(monkeypatch) as figures:
+        plots.plot_optimization_path(est, tmp_path / "path.png", probe_w=shown.trial.probe_w)
+    assert figure_checks.problems(figures[0]) == []

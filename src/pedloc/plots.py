@@ -183,7 +183,7 @@ def plot_optimization_path(estimate: Estimate, path: str | Path, *,
         axes_cost.axhline(estimate.final_mse if estimate.final_mse > 0 else floor * 0.5,
                           color="0.4", ls=":", lw=1,
                           label=f"final MSE {estimate.final_mse:.3g} N²")
-        axes_cost.legend(loc="upper right", fontsize=8)
+        axes_cost.legend(loc="best", fontsize=8)
     else:
         _empty(axes_cost, "the method recorded no cost path")
     axes_cost.set_xlabel("iteration (all restarts)")
@@ -312,7 +312,7 @@ def plot_error_vs_mse(evaluation: Evaluation, path: str | Path) -> Path:
     if all_mse.size == 0:
         _empty(ax_scatter, "no scored picks")
     else:
-        ax_scatter.legend(loc="upper left", fontsize=9)
+        ax_scatter.legend(loc="best", fontsize=9)
     ax_scatter.set_xlabel("final MSE [N²]")
     ax_scatter.set_ylabel("localization error [cm]")
     ax_scatter.set_title("Localization error against final MSE")
@@ -325,6 +325,7 @@ def plot_error_vs_mse(evaluation: Evaluation, path: str | Path) -> Path:
         test = student_t_test(groups[0], groups[1])
         p = "—" if not np.isfinite(test.p) else f"{test.p:.2g}"
         ax.set_title(f"{metric} by outcome\n(Student t-test p = {p})")
+        ax.set_xlabel("grasp outcome")
         ax.set_ylabel(label)
         if index == 0 and _log_scale_wanted(all_mse):
             ax.set_yscale("log")
@@ -388,13 +389,17 @@ def plot_runtimes(evaluation: Evaluation, path: str | Path) -> Path:
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         if log:
             ax.set_xscale("log")
-        ax.legend(loc="upper right", fontsize=9)
+        ax.legend(loc="best", fontsize=9)
     else:
         _empty(ax, "no localised picks")
     ax.set_xlabel("runtime per pick [s]" + (" (log scale)" if positive.size and
                                            _log_scale_wanted(positive) else ""))
     ax.set_ylabel("picks")
-    ax.set_title(f"Runtime per pick of the {evaluation.method} method (dashed: medians)")
+    title = f"Runtime per pick of the {evaluation.method} method (dashed: medians)"
+    if values.size > 1 and np.ptp(values) == 0.0:  # a batch fit: one time shared out
+        title += (f"\nevery pick shows {values[0] * 1000:.3g} ms: the batch's time over its "
+                  f"{values.size} picks, fitted together")
+    ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     return _save(fig, path)
 
