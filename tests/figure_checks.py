@@ -80,11 +80,11 @@ def _data_points(ax) -> np.ndarray:
 
 
 def _drawn(handle: object) -> bool:
-    """Whether a legend handle shows anything (an empty series needs no legend entry)."""
+    """Whether a legend handle shows anything (an empty or all-NaN series needs no entry)."""
     if isinstance(handle, PathCollection):
-        return np.asarray(handle.get_offsets()).size > 0
+        return bool(np.isfinite(np.asarray(handle.get_offsets(), float)).all(axis=1).any())
     if isinstance(handle, Line2D):
-        return np.asarray(handle.get_xdata()).size > 0
+        return bool(np.isfinite(np.asarray(handle.get_xydata(), float)).all(axis=1).any())
     return True
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
@@ -207,3 +208,32 @@ def test_cost_legend_leaves_a_late_spike_visible(example_evaluation, tmp_path, m
     with figure_checks.capture(monkeypatch) as figures:
         plots.plot_optimization_path(est, tmp_path / "path.png", probe_w=shown.trial.probe_w)
     assert figure_checks.problems(figures[0]) == []
+
+
+_STOP: dict[str, Any] = {"method": "fused", "radii_cm": (1.0, 2.0, 5.0), "threshold_n": 5.0,
+         "thresholds_n": (1.0, 3.0, 5.0, 8.0)}
+
+
+def test_stream_stop_figure_reads_without_eyes(tmp_path, monkeypatch):
+    """The stop time falls with R to the lower right, where the legend once sat; it now
+    sits below the axes, and both panels carry units in brackets and a title."""
+    with figure_checks.capture(monkeypatch) as figures:
+        plots.plot_stream_stop(tmp_path / "stop.png", median_err_cm=(0.7, 0.8, 1.1),
+                               median_stop_s=(0.6, 0.45, 0.28), median_threshold_s=0.6,
+                               err_by_method={"paper": (8.5, 1.9, 1.9, 1.0),
+                                              "fused": (8.4, 0.9, 0.7, 0.5)}, **_STOP)
+    assert _is_png(tmp_path / "stop.png")
+    assert figure_checks.problems(figures[0]) == []
+    assert figures[0].get_suptitle()
+
+
+def test_stream_stop_figure_without_a_scored_pick(tmp_path, monkeypatch):
+    nan = float("nan")
+    with figure_checks.capture(monkeypatch) as figures:
+        plots.plot_stream_stop(tmp_path / "stop.png", median_err_cm=(nan,) * 3,
+                               median_stop_s=(nan,) * 3, median_threshold_s=nan,
+                               err_by_method={"paper": (nan,) * 4}, **_STOP)
+    fig = figures[0]
+    assert figure_checks.problems(fig) == []
+    said = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert said.count("no scored pick: no error to show") == 2

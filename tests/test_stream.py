@@ -514,14 +514,19 @@ def test_evaluate_stream_adds_the_streaming_columns(sim: pedloc.Dataset, tmp_pat
                  "--stop-radius-cm", "2"]) == 2
 
 
-def test_the_stream_figure_is_drawn(sim: pedloc.Dataset, tmp_path: Path) -> None:
+def test_the_stream_figure_is_drawn(sim: pedloc.Dataset, tmp_path: Path,
+                                    monkeypatch: pytest.MonkeyPatch) -> None:
     import dataclasses
 
     from pedloc.evaluate.stream import stream_figure
 
+    from . import figure_checks
+
     one = dataclasses.replace(sim, trials=sim.trials[:1])     # a few seconds of fits
-    out = stream_figure(one, tmp_path / "stream_stop.png")
+    with figure_checks.capture(monkeypatch) as figures:
+        out = stream_figure(one, tmp_path / "stream_stop.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert figure_checks.problems(figures[0]) == []
 
 
 def test_the_stop_radius_holds_the_last_two_spheres() -> None:

@@ -44,6 +44,7 @@ __all__ = [
     "plot_optimization_path",
     "plot_quality_vs_error",
     "plot_runtimes",
+    "plot_stream_stop",
     "write_figures",
 ]
 
@@ -472,6 +473,60 @@ def write_figures(evaluation: Evaluation, out_dir: str | Path, *,
         plot_quality_vs_error(evaluation, out / "quality_vs_error.png")
         written["quality_vs_error.png"] = FIGURES["quality_vs_error.png"]
     return written, example_name
+
+
+def plot_stream_stop(path: str | Path, *, method: str, radii_cm: Sequence[float],
+                     median_err_cm: Sequence[float], median_stop_s: Sequence[float],
+                     threshold_n: float, median_threshold_s: float,
+                     thresholds_n: Sequence[float],
+                     err_by_method: Mapping[str, Sequence[float]]) -> Path:
+    """``stream_stop.png``: what the early stop and the tension threshold cost.
+
+    Left: the median localization error at the stop and the median stop time against the
+    stop radius R, with the median time to `threshold_n` (no stop) dotted. Right: the
+    median error of batch fits against the tension threshold, one line per method, this
+    dataset's threshold dotted. NaN (no scored pick) is left out, and a panel with nothing
+    to show says so.
+    """
+    fig = _figure(12.0, 4.8)
+    ax_stop, ax_threshold = fig.subplots(1, 2)
+    err_colour, time_colour = "#0072B2", "#E69F00"
+    ax_time = ax_stop.twinx()
+    ax_stop.plot(radii_cm, median_err_cm, "o-", color=err_colour,
+                 label="median localization error at the stop")
+    ax_time.plot(radii_cm, median_stop_s, "s--", color=time_colour, label="median stop time")
+    if np.isfinite(median_threshold_s):
+        ax_time.axhline(median_threshold_s, color=time_colour, lw=0.9, ls=":",
+                        label=f"median time to {threshold_n:g} N (no stop)")
+    if not np.isfinite(np.asarray(median_err_cm, float)).any():
+        _empty(ax_stop, "no scored pick: no error to show")
+    ax_stop.set_xlabel("stop radius R [cm]")
+    ax_stop.set_ylabel("median localization error at the stop [cm]", color=err_colour)
+    ax_time.set_ylabel("median stop time from the pull's start [s]", color=time_colour)
+    ax_stop.set_title(f"Early stop at radius R ({method})")
+    ax_stop.grid(True, alpha=0.3)
+    handles, labels = ax_stop.get_legend_handles_labels()
+    more = ax_time.get_legend_handles_labels()
+    ax_stop.legend(handles + more[0], labels + more[1], loc="upper center",
+                   bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=8)
+
+    shown = False
+    for name, line in err_by_method.items():
+        ax_threshold.plot(thresholds_n, line, "o-", label=name)
+        shown = shown or bool(np.isfinite(np.asarray(line, float)).any())
+    ax_threshold.axvline(threshold_n, color="0.4", lw=0.9, ls=":",
+                         label=f"this dataset's threshold ({threshold_n:g} N)")
+    if shown:
+        ax_threshold.legend(loc="best", fontsize=8)
+    else:
+        _empty(ax_threshold, "no scored pick: no error to show")
+    ax_threshold.set_xlabel("tension threshold [N]")
+    ax_threshold.set_ylabel("median localization error [cm]")
+    ax_threshold.set_title("Error against the tension threshold (batch fits)")
+    ax_threshold.grid(True, alpha=0.3)
+    fig.suptitle("Stopping early or at another tension threshold: error and time",
+                 fontsize=13)
+    return _save(fig, path)
 
 
 def plot_learning_curve(evaluation: Evaluation, path: str | Path) -> Path | None:

@@ -129,27 +129,28 @@ def stream_row(result: PickResult) -> dict[str, str]:
     return {c: csv_cell(stats.get(c)) for c in STREAM_COLUMNS}
 
 
+def _median(values: Sequence[float]) -> float:
+    """The median, NaN for no values (no warning)."""
+    return float(np.median(values)) if len(values) else float("nan")
+
+
 def _median_err(results: Sequence[PickResult]) -> float:
-    errs = [r.loc_err_cm for r in results if r.loc_err_cm is not None]
-    return float(np.median(errs)) if errs else float("nan")
+    return _median([r.loc_err_cm for r in results if r.loc_err_cm is not None])
 
 
 def stream_figure(dataset: Dataset, path: str | Path, *, method: str = DEFAULT_METHOD) -> Path:
-    """Draw ``stream_stop.png``: error and stop time against R; error against the threshold."""
-    import matplotlib
+    """Draw ``stream_stop.png``: error and stop time against R; error against the threshold
+    (:func:`pedloc.plots.plot_stream_stop` draws what this computes)."""
+    from ..plots import plot_stream_stop
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    radii, errs, stop_s = [], [], []
+    errs, stop_s = [], []
     base = evaluate_stream(dataset, method=method)
     t5 = [r.estimate.window.duration_s for r in base.results if r.ok and r.estimate is not None]
     for radius in FIGURE_RADII_CM:
         ev = evaluate_stream(dataset, method=method, stop_radius_cm=radius)
         ok = [r for r in ev.results if r.ok and r.estimate is not None]
-        radii.append(radius)
         errs.append(_median_err(ok))
-        stop_s.append(float(np.median([r.estimate.window.duration_s for r in ok if r.estimate])))
+        stop_s.append(_median([r.estimate.window.duration_s for r in ok if r.estimate]))
     by_method: dict[str, list[float]] = {}
     for name in ("paper", method) if method != "paper" else ("paper",):
         solver = get_method(name)
@@ -167,28 +168,10 @@ def stream_figure(dataset: Dataset, path: str | Path, *, method: str = DEFAULT_M
                 except Exception:  # that pick has no estimate at this threshold
                     continue
                 found.append(float(np.linalg.norm(est.position_w - trial.probe_w) * 100))
-            line.append(float(np.median(found)) if found else float("nan"))
+            line.append(_median(found))
         by_method[name] = line
-    fig, (ax1, ax3) = plt.subplots(1, 2, figsize=(10, 4))
-    ax1.plot(radii, errs, "o-", color="C0", label="median error at the stop")
-    ax1.set_xlabel("stop radius R (cm)")
-    ax1.set_ylabel("median localisation error (cm)", color="C0")
-    ax2 = ax1.twinx()
-    ax2.plot(radii, stop_s, "s--", color="C1", label="median stop time")
-    if t5:
-        ax2.axhline(float(np.median(t5)), color="C1", lw=0.8, ls=":",
-                    label=f"median time to {dataset.config.signal.tension_threshold:g} N")
-    ax2.set_ylabel("median stop time from the pull's start (s)", color="C1")
-    ax2.legend(loc="lower right", fontsize=8)
-    ax1.set_title(f"early stop ({method})")
-    for name, line in by_method.items():
-        ax3.plot(FIGURE_THRESHOLDS_N, line, "o-", label=name)
-    ax3.set_xlabel("tension threshold (N)")
-    ax3.set_ylabel("median localisation error (cm)")
-    ax3.set_title("error against the threshold (batch fits)")
-    ax3.legend()
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return plot_stream_stop(path, method=method, radii_cm=FIGURE_RADII_CM, median_err_cm=errs,
+                            median_stop_s=stop_s,
+                            threshold_n=dataset.config.signal.tension_threshold,
+                            median_threshold_s=_median(t5), thresholds_n=FIGURE_THRESHOLDS_N,
+                            err_by_method=by_method)
