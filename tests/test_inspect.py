@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pedloc.cli import main
@@ -78,3 +79,28 @@ def test_a_figure_under_a_file_is_refused_as_such(tmp_path):
         figure_path(str(tmp_path / "notes.txt" / "f.png"), "pick.csv")
     with pytest.raises(ConfigError, match=r"^--figure .*: folder .*nowhere does not exist$"):
         figure_path(str(tmp_path / "nowhere" / "f.png"), "pick.csv")
+
+
+@pytest.mark.parametrize("threshold", [5.0, 200.0])
+def test_the_figure_shows_the_threshold_the_window_ends_at(tmp_path, tiny_dataset, monkeypatch,
+                                                           threshold):
+    """The window ends where |F| first reaches the threshold; without the threshold drawn
+    a reader cannot see why it ends there (or why there is no window)."""
+    from pedloc.inspect import plot_pick
+
+    from . import figure_checks
+
+    cfg_text = (tiny_dataset / "dataset.toml").read_text().replace(
+        "tension_threshold = 5.0", f"tension_threshold = {threshold}")
+    (tmp_path / "d.toml").write_text(cfg_text)
+    report = describe_pick(tiny_dataset / "picks" / "p0.csv", read_config(tmp_path / "d.toml"))
+    assert (report.window is None) == (threshold > 100)
+    with figure_checks.capture(monkeypatch) as figures:
+        plot_pick(report, tmp_path / "f.png")
+    fig = figures[0]
+    force_axes = fig.axes[0]
+    lines = [line for line in force_axes.get_lines()
+             if str(line.get_label()).startswith("tension")]
+    assert [line.get_label() for line in lines] == [f"tension threshold {threshold:g} N"]
+    assert np.asarray(lines[0].get_ydata()).tolist() == [threshold, threshold]
+    assert figure_checks.problems(fig) == []

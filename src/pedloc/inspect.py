@@ -44,6 +44,8 @@ class PickReport:
     tare_force_s : ndarray, shape (3,)
         The force subtracted before ``peak_force_n`` and the figure: the window's tare,
         or without a window the mean over the recording's first 0.1 s.
+    tension_threshold_n : float
+        The configured tension threshold, N: where the window ends (NaN when unknown).
     """
 
     path: str
@@ -55,6 +57,7 @@ class PickReport:
     peak_force_n: float
     travel_m: float
     tare_force_s: np.ndarray
+    tension_threshold_n: float = float("nan")
 
 
 def describe_pick(path: str | Path, config: Config, *, pull_start_s: float | None = None
@@ -77,7 +80,8 @@ def describe_pick(path: str | Path, config: Config, *, pull_start_s: float | Non
     travel = float(np.linalg.norm(pick.sensor2world_pos - pick.sensor2world_pos[0], axis=1).max())
     return PickReport(path=str(path), form=form, pick=pick, window=window, window_problem=problem,
                       window_status=status, peak_force_n=peak, travel_m=travel,
-                      tare_force_s=tare)
+                      tare_force_s=tare,
+                      tension_threshold_n=float(config.signal.tension_threshold))
 
 
 def format_report(report: PickReport) -> str:
@@ -109,19 +113,21 @@ def format_report(report: PickReport) -> str:
 
 
 def plot_pick(report: PickReport, out: str | Path) -> Path:
-    """Figure: tared |F| and the hand's displacement over time, the window shaded."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Figure: tared |F| and the hand's displacement over time, the window shaded and
+    the tension threshold dotted."""
+    from .plots import _figure
 
     pick = report.pick
     t = pick.stamp_s
     w = report.window
     force = np.linalg.norm(pick.force_s - report.tare_force_s, axis=1)
     disp = np.linalg.norm(pick.sensor2world_pos - pick.sensor2world_pos[0], axis=1) * 100
-    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    fig = _figure(8.0, 4.5)
+    ax = fig.subplots()
     ax.plot(t, force, color="tab:blue", lw=1.2, label="tared |F|")
+    if np.isfinite(report.tension_threshold_n):
+        ax.axhline(report.tension_threshold_n, color="tab:blue", lw=0.9, ls=":",
+                   label=f"tension threshold {report.tension_threshold_n:g} N")
     ax.set_xlabel("time t (s)")
     ax.set_ylabel("tared force magnitude |F| (N)", color="tab:blue")
     ax2 = ax.twinx()
@@ -148,8 +154,6 @@ def plot_pick(report: PickReport, out: str | Path) -> Path:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    finally:
-        plt.close(fig)
     return out
 
 
