@@ -53,27 +53,30 @@ def main(argv: list[str] | None = None) -> int:
                          "truth.csv; a dataset whose picks all read is needed")
     beta = np.array([float(truth[t]["cavity_angle_deg"]) for t in trials])
     compliance = np.array([1e3 / float(truth[t]["branch_stiffness_across_n_m"]) for t in trials])
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5), sharey=True, layout="constrained")
+    rhos: dict[str, list[str]] = {"exit angle": [], "compliance": []}
     for method, colour in zip(args.methods.split(","), ("tab:orange", "tab:blue"), strict=False):
         loc, _ = errors(METHODS[method].fit_batch(windows, stems), windows, probes)
         for ax, x, name in ((axes[0], beta, "exit angle"), (axes[1], compliance, "compliance")):
             rho = spearmanr(x, loc)[0]
             print(f"{method:6s} error vs {name:10s}: Spearman rho {rho:+.2f}, "
                   f"median {np.median(loc):.2f} cm")
+            rhos[name].append(f"{method} {rho:+.2f}")
             for outcome, marker in MARKERS.items():
                 pick = outcomes == outcome
                 ax.scatter(x[pick], loc[pick], marker=marker, color=colour, alpha=0.7, s=22,
-                           label=f"{method}, {outcome} (rho {rho:+.2f})"
-                           if outcome == "success" else f"{method}, {outcome}")
+                           label=f"{method}, {outcome}")
     axes[0].set_xlabel("stem's exit angle off the centre–r_O line (deg)")
     axes[1].set_xlabel("branch compliance across its axis, 1/k_across (mm/N)")
-    axes[0].set_ylabel("localisation error |r_O estimate − probe| (cm)")
-    for ax in axes:
+    axes[0].set_ylabel("localization error |r_O estimate − probe| (cm)")
+    for ax, name in zip(axes, rhos, strict=True):
+        ax.set_title(f"against the {name} (Spearman ρ, all picks: {', '.join(rhos[name])})",
+                     fontsize=10)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle(f"orchard preset ({len(windows)} picks): error against the stem's exit angle "
-                 "and the branch's compliance")
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9)
+    fig.suptitle(f"orchard preset ({len(windows)} picks): localization error against the "
+                 "stem's exit angle and the branch's compliance")
     fig.savefig(args.out, dpi=120)
     print(f"figure {args.out}")
     return 0
