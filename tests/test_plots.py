@@ -114,16 +114,33 @@ def test_learning_curve_baseline_is_the_folds_uncalibrated_median():
     assert ax.get_xlabel().endswith("[picks]")
     assert ax.get_ylabel().endswith("[cm]")
     labels = set(ax.get_legend_handles_labels()[1])
-    assert labels == {"held, uncalibrated", "held, calibrated", "failed, calibrated"}
+    # named as the other figures name outcomes; no entry for the failed line, not drawn
+    assert labels == {"success, uncalibrated", "success, calibrated"}
+    ticks = [t.get_text() for t in ax.get_xticklabels()]
+    assert ticks == ["5", "12\n(all but\nthe fold)"]
 
 
-def test_learning_curve_figure(example_evaluation, tmp_path):
+def test_learning_curve_figure(example_evaluation, tmp_path, monkeypatch):
     assert plots.plot_learning_curve(example_evaluation, tmp_path / "lc.png") is None
     cv = {"k": 2, "learning_curve": _curve(fold_mean=3.2, overall=2.7)}
     with_cv = dataclasses.replace(example_evaluation, cv=cv)
-    out = plots.plot_learning_curve(with_cv, tmp_path / "lc.png")
+    with figure_checks.capture(monkeypatch) as figures:
+        out = plots.plot_learning_curve(with_cv, tmp_path / "lc.png")
     assert out == tmp_path / "lc.png"
     assert _is_png(out)
+    assert figure_checks.problems(figures[0]) == []
+
+
+def test_learning_curve_with_no_scored_fold_says_so():
+    from matplotlib.figure import Figure
+
+    curve = _curve(fold_mean=float("nan"), overall=float("nan"))
+    for p in curve["points"]:
+        p["success_median_loc_err_cm_mean"] = None
+    ax = Figure().add_subplot()
+    plots.draw_learning_curve(ax, curve, k=3)
+    assert ax.get_legend() is None
+    assert [t.get_text() for t in ax.texts] == ["no fold has a scored pick"]
 
 
 # ---------------------------------------------------------------------------------------

@@ -11,7 +11,7 @@ nothing here touches pyplot's global state or needs a display.
 - ``runtimes.png`` (Fig. 9): the solver's runtime per pick, by outcome;
 - ``quality_vs_error.png``: the method's quality rating against the true localization
   error, when the method rates its estimates;
-- ``learning_curve.png``: with ``--cv``, the held and failed median errors against the
+- ``learning_curve.png``: with ``--cv``, the success and failed median errors against the
   labelled picks calibrated on, beside each fold's uncalibrated medians.
 """
 
@@ -530,7 +530,7 @@ def plot_stream_stop(path: str | Path, *, method: str, radii_cm: Sequence[float]
 
 
 def plot_learning_curve(evaluation: Evaluation, path: str | Path) -> Path | None:
-    """``learning_curve.png``: held and failed median errors against labelled picks.
+    """``learning_curve.png``: success and failed median errors against labelled picks.
 
     Returns None, drawing nothing, when the evaluation has no learning curve (``--cv``
     computes one).
@@ -555,12 +555,13 @@ def draw_learning_curve(ax: Axes, curve: Mapping[str, Any], *, k: int) -> None:
     points = curve["points"]
     n = [p["labelled_picks"] for p in points]
     base = curve["uncalibrated"]
-    for outcome, label, colour in (("success", "held", _COLOURS["success"]),
-                                   ("failed", "failed", _COLOURS["failed"])):
+    for outcome in OUTCOMES:
+        label, colour = _LABELS[outcome], _COLOURS[outcome]
         mean = [_finite(p[f"{outcome}_median_loc_err_cm_mean"]) for p in points]
         std = [_finite(p[f"{outcome}_median_loc_err_cm_std"], 0.0) for p in points]
-        ax.errorbar(n, mean, yerr=std, marker="o", capsize=3, color=colour,
-                    label=f"{label}, calibrated")
+        if np.isfinite(mean).any():  # no legend entry for a line that is not there
+            ax.errorbar(n, mean, yerr=std, marker="o", capsize=3, color=colour,
+                        label=f"{label}, calibrated")
         fold_mean = _finite(base[f"{outcome}_median_loc_err_cm_fold_mean"])
         if np.isfinite(fold_mean):
             fold_std = _finite(base[f"{outcome}_median_loc_err_cm_fold_std"], 0.0)
@@ -570,12 +571,17 @@ def draw_learning_curve(ax: Axes, curve: Mapping[str, Any], *, k: int) -> None:
                 ax.axhspan(fold_mean - fold_std, fold_mean + fold_std, color=colour,
                            alpha=0.1, linewidth=0)
     ax.set_xscale("log")
-    ax.set_xticks(n, [f"{v:.0f}" for v in n])
+    ax.set_xticks(n, [f"{p['labelled_picks']:.0f}" + ("\n(all but\nthe fold)"
+                                                     if p.get("all_but_fold") else "")
+                      for p in points])
     ax.minorticks_off()
     ax.set_xlabel("labelled (probed) picks calibrated on [picks]")
     ax.set_ylabel("median localization error per fold [cm]")
     ax.set_title(f"Learning curve, {k}-fold cross-validated (mean ± std over folds)")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    else:
+        _empty(ax, "no fold has a scored pick")
     ax.grid(True, alpha=0.3)
 
 
