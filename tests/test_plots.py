@@ -211,6 +211,8 @@ def test_runtime_figure_says_when_every_pick_shows_one_batch_time(example_evalua
     shared, own = (fig.axes[0].get_title() for fig in figures)
     assert f"every pick shows 2 ms: the batch's time over its {n} picks" in shared
     assert "batch" not in own
+    # the failed bars stand on the held ones: a reader must not read them from zero
+    assert figures[1].axes[0].get_ylabel() == "picks (bars stacked by outcome)"
 
 
 def test_cost_legend_leaves_a_late_spike_visible(example_evaluation, tmp_path, monkeypatch):

@@ -395,7 +395,7 @@ def plot_runtimes(evaluation: Evaluation, path: str | Path) -> Path:
         _empty(ax, "no localised picks")
     ax.set_xlabel("runtime per pick [s]" + (" (log scale)" if positive.size and
                                            _log_scale_wanted(positive) else ""))
-    ax.set_ylabel("picks")
+    ax.set_ylabel("picks (bars stacked by outcome)")
     title = f"Runtime per pick of the {evaluation.method} method (dashed: medians)"
     if values.size > 1 and np.ptp(values) == 0.0:  # a batch fit: one time shared out
         title += (f"\nevery pick shows {values[0] * 1000:.3g} ms: the batch's time over its "
