@@ -263,7 +263,8 @@ def plot_attachment_points(evaluation: Evaluation, path: str | Path) -> Path:
             if frame == "{S0}" and fruit_s0 is not None:
                 ax.scatter(fruit_s0[i], fruit_s0[j], s=120, marker="*", color="k",
                            label="fruit centre r_a")
-                ax.scatter(0.0, 0.0, s=50, marker="+", color="0.3", label="sensor origin")
+                ax.scatter(0.0, 0.0, s=50, marker="+", color="0.6", zorder=4,  # over r_a
+                           label="sensor origin")
             ax.set_xlabel(f"{'xyz'[i]} in {frame} [cm]")
             ax.set_ylabel(f"{'xyz'[j]} in {frame} [cm]")
             ax.set_title(f"{frame}: {'xyz'[i]}–{'xyz'[j]}")
