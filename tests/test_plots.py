@@ -256,3 +256,27 @@ def test_stream_stop_figure_without_a_scored_pick(tmp_path, monkeypatch):
     assert figure_checks.problems(fig) == []
     said = [t.get_text() for ax in fig.axes for t in ax.texts]
     assert said.count("no scored pick: no error to show") == 2
+
+
+def test_iterate_legend_and_note_stay_off_the_paths(example_evaluation, tmp_path, monkeypatch):
+    """SLSQP's path can cross every corner of the view (seen on a validation pick, where
+    the 'best' corner was over the probe): the legend and the note on iterates outside the
+    view sit below the panels, over no data."""
+    example = example_fit(example_evaluation)
+    assert example is not None
+    shown, est = example
+    far = np.vstack([est.path_w[:1], est.path_w[:1] + [[5.0, 5.0, 5.0]], est.path_w[1:]])
+    est = dataclasses.replace(est, path_w=far, cost_path=np.r_[est.cost_path[:1],
+                                                               1e6, est.cost_path[1:]])
+    with figure_checks.capture(monkeypatch) as figures:
+        plots.plot_optimization_path(est, tmp_path / "path.png", probe_w=shown.trial.probe_w)
+    fig = figures[0]
+    fig.canvas.draw()
+    axes_xy, axes_xz = fig.axes[:2]
+    legend = axes_xy.get_legend()
+    assert legend is not None
+    assert legend.get_window_extent().y1 <= axes_xy.get_window_extent().y0
+    notes = [t for t in axes_xz.texts if "outside both views" in t.get_text()]
+    assert len(notes) == 1
+    assert notes[0].get_window_extent().y1 <= axes_xz.get_window_extent().y0
+    assert not axes_xy.texts

@@ -167,13 +167,14 @@ def plot_optimization_path(estimate: Estimate, path: str | Path, *,
             mid = 0.5 * float(lo[axis_k] + hi[axis_k])
             set_lim(mid - half, mid + half)
         ax.set_aspect("equal", adjustable="box")
-        if outside:
-            far = float(np.linalg.norm(rel, axis=1).max())
-            ax.text(0.02, 0.02, f"{outside} iterate(s) outside the view\n(up to {far:.3g} cm "
-                    f"from r_a0)", transform=ax.transAxes, fontsize=8, color="0.35",
-                    va="bottom")
         ax.grid(True, alpha=0.3)
-    axes_xy.legend(loc="best", fontsize=8)
+    # below the panels: a crowded path leaves no free corner, and the probe must not hide
+    axes_xy.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8)
+    if outside:
+        far = float(np.linalg.norm(rel, axis=1).max())
+        axes_xz.text(0.5, -0.16, f"{outside} iterate(s) outside both views (up to {far:.3g} cm "
+                     f"from r_a0)", transform=axes_xz.transAxes, fontsize=8, color="0.35",
+                     ha="center", va="top")
 
     cost = np.asarray(estimate.cost_path, dtype=float)
     if cost.size:
