@@ -11,7 +11,7 @@ nothing here touches pyplot's global state or needs a display.
 - ``runtimes.png`` (Fig. 9): the solver's runtime per pick, by outcome;
 - ``quality_vs_error.png``: the method's quality rating against the true localization
   error, when the method rates its estimates;
-- ``learning_curve.png``: with ``--cv``, the held and failed median errors against the
+- ``learning_curve.png``: with ``--cv``, the success and failed median errors against the
   labelled picks calibrated on, beside each fold's uncalibrated medians.
 """
 
@@ -44,6 +44,7 @@ __all__ = [
     "plot_optimization_path",
     "plot_quality_vs_error",
     "plot_runtimes",
+    "plot_stream_stop",
     "write_figures",
 ]
 
@@ -166,13 +167,14 @@ def plot_optimization_path(estimate: Estimate, path: str | Path, *,
             mid = 0.5 * float(lo[axis_k] + hi[axis_k])
             set_lim(mid - half, mid + half)
         ax.set_aspect("equal", adjustable="box")
-        if outside:
-            far = float(np.linalg.norm(rel, axis=1).max())
-            ax.text(0.02, 0.02, f"{outside} iterate(s) outside the view\n(up to {far:.3g} cm "
-                    f"from r_a0)", transform=ax.transAxes, fontsize=8, color="0.35",
-                    va="bottom")
         ax.grid(True, alpha=0.3)
-    axes_xy.legend(loc="best", fontsize=8)
+    # below the panels: a crowded path leaves no free corner, and the probe must not hide
+    axes_xy.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8)
+    if outside:
+        far = float(np.linalg.norm(rel, axis=1).max())
+        axes_xz.text(0.5, -0.16, f"{outside} iterate(s) outside both views (up to {far:.3g} cm "
+                     f"from r_a0)", transform=axes_xz.transAxes, fontsize=8, color="0.35",
+                     ha="center", va="top")
 
     cost = np.asarray(estimate.cost_path, dtype=float)
     if cost.size:
@@ -183,7 +185,7 @@ def plot_optimization_path(estimate: Estimate, path: str | Path, *,
         axes_cost.axhline(estimate.final_mse if estimate.final_mse > 0 else floor * 0.5,
                           color="0.4", ls=":", lw=1,
                           label=f"final MSE {estimate.final_mse:.3g} N²")
-        axes_cost.legend(loc="upper right", fontsize=8)
+        axes_cost.legend(loc="best", fontsize=8)
     else:
         _empty(axes_cost, "the method recorded no cost path")
     axes_cost.set_xlabel("iteration (all restarts)")
@@ -262,7 +264,8 @@ def plot_attachment_points(evaluation: Evaluation, path: str | Path) -> Path:
             if frame == "{S0}" and fruit_s0 is not None:
                 ax.scatter(fruit_s0[i], fruit_s0[j], s=120, marker="*", color="k",
                            label="fruit centre r_a")
-                ax.scatter(0.0, 0.0, s=50, marker="+", color="0.3", label="sensor origin")
+                ax.scatter(0.0, 0.0, s=50, marker="+", color="0.6", zorder=4,  # over r_a
+                           label="sensor origin")
             ax.set_xlabel(f"{'xyz'[i]} in {frame} [cm]")
             ax.set_ylabel(f"{'xyz'[j]} in {frame} [cm]")
             ax.set_title(f"{frame}: {'xyz'[i]}–{'xyz'[j]}")
@@ -312,7 +315,7 @@ def plot_error_vs_mse(evaluation: Evaluation, path: str | Path) -> Path:
     if all_mse.size == 0:
         _empty(ax_scatter, "no scored picks")
     else:
-        ax_scatter.legend(loc="upper left", fontsize=9)
+        ax_scatter.legend(loc="best", fontsize=9)
     ax_scatter.set_xlabel("final MSE [N²]")
     ax_scatter.set_ylabel("localization error [cm]")
     ax_scatter.set_title("Localization error against final MSE")
@@ -325,6 +328,7 @@ def plot_error_vs_mse(evaluation: Evaluation, path: str | Path) -> Path:
         test = student_t_test(groups[0], groups[1])
         p = "—" if not np.isfinite(test.p) else f"{test.p:.2g}"
         ax.set_title(f"{metric} by outcome\n(Student t-test p = {p})")
+        ax.set_xlabel("grasp outcome")
         ax.set_ylabel(label)
         if index == 0 and _log_scale_wanted(all_mse):
             ax.set_yscale("log")
@@ -388,13 +392,17 @@ def plot_runtimes(evaluation: Evaluation, path: str | Path) -> Path:
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         if log:
             ax.set_xscale("log")
-        ax.legend(loc="upper right", fontsize=9)
+        ax.legend(loc="best", fontsize=9)
     else:
         _empty(ax, "no localised picks")
     ax.set_xlabel("runtime per pick [s]" + (" (log scale)" if positive.size and
                                            _log_scale_wanted(positive) else ""))
-    ax.set_ylabel("picks")
-    ax.set_title(f"Runtime per pick of the {evaluation.method} method (dashed: medians)")
+    ax.set_ylabel("picks (bars stacked by outcome)")
+    title = f"Runtime per pick of the {evaluation.method} method (dashed: medians)"
+    if values.size > 1 and np.ptp(values) == 0.0:  # a batch fit: one time shared out
+        title += (f"\nevery pick shows {values[0] * 1000:.3g} ms: the batch's time over its "
+                  f"{values.size} picks, fitted together")
+    ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     return _save(fig, path)
 
@@ -469,8 +477,62 @@ def write_figures(evaluation: Evaluation, out_dir: str | Path, *,
     return written, example_name
 
 
+def plot_stream_stop(path: str | Path, *, method: str, radii_cm: Sequence[float],
+                     median_err_cm: Sequence[float], median_stop_s: Sequence[float],
+                     threshold_n: float, median_threshold_s: float,
+                     thresholds_n: Sequence[float],
+                     err_by_method: Mapping[str, Sequence[float]]) -> Path:
+    """``stream_stop.png``: what the early stop and the tension threshold cost.
+
+    Left: the median localization error at the stop and the median stop time against the
+    stop radius R, with the median time to `threshold_n` (no stop) dotted. Right: the
+    median error of batch fits against the tension threshold, one line per method, this
+    dataset's threshold dotted. NaN (no scored pick) is left out, and a panel with nothing
+    to show says so.
+    """
+    fig = _figure(12.0, 4.8)
+    ax_stop, ax_threshold = fig.subplots(1, 2)
+    err_colour, time_colour = "#0072B2", "#E69F00"
+    ax_time = ax_stop.twinx()
+    ax_stop.plot(radii_cm, median_err_cm, "o-", color=err_colour,
+                 label="median localization error at the stop")
+    ax_time.plot(radii_cm, median_stop_s, "s--", color=time_colour, label="median stop time")
+    if np.isfinite(median_threshold_s):
+        ax_time.axhline(median_threshold_s, color=time_colour, lw=0.9, ls=":",
+                        label=f"median time to {threshold_n:g} N (no stop)")
+    if not np.isfinite(np.asarray(median_err_cm, float)).any():
+        _empty(ax_stop, "no scored pick: no error to show")
+    ax_stop.set_xlabel("stop radius R [cm]")
+    ax_stop.set_ylabel("median localization error at the stop [cm]", color=err_colour)
+    ax_time.set_ylabel("median stop time from the pull's start [s]", color=time_colour)
+    ax_stop.set_title(f"Early stop at radius R ({method})")
+    ax_stop.grid(True, alpha=0.3)
+    handles, labels = ax_stop.get_legend_handles_labels()
+    more = ax_time.get_legend_handles_labels()
+    ax_stop.legend(handles + more[0], labels + more[1], loc="upper center",
+                   bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=8)
+
+    shown = False
+    for name, line in err_by_method.items():
+        ax_threshold.plot(thresholds_n, line, "o-", label=name)
+        shown = shown or bool(np.isfinite(np.asarray(line, float)).any())
+    ax_threshold.axvline(threshold_n, color="0.4", lw=0.9, ls=":",
+                         label=f"this dataset's threshold ({threshold_n:g} N)")
+    if shown:
+        ax_threshold.legend(loc="best", fontsize=8)
+    else:
+        _empty(ax_threshold, "no scored pick: no error to show")
+    ax_threshold.set_xlabel("tension threshold [N]")
+    ax_threshold.set_ylabel("median localization error [cm]")
+    ax_threshold.set_title("Error against the tension threshold (batch fits)")
+    ax_threshold.grid(True, alpha=0.3)
+    fig.suptitle("Stopping early or at another tension threshold: error and time",
+                 fontsize=13)
+    return _save(fig, path)
+
+
 def plot_learning_curve(evaluation: Evaluation, path: str | Path) -> Path | None:
-    """``learning_curve.png``: held and failed median errors against labelled picks.
+    """``learning_curve.png``: success and failed median errors against labelled picks.
 
     Returns None, drawing nothing, when the evaluation has no learning curve (``--cv``
     computes one).
@@ -495,12 +557,13 @@ def draw_learning_curve(ax: Axes, curve: Mapping[str, Any], *, k: int) -> None:
     points = curve["points"]
     n = [p["labelled_picks"] for p in points]
     base = curve["uncalibrated"]
-    for outcome, label, colour in (("success", "held", _COLOURS["success"]),
-                                   ("failed", "failed", _COLOURS["failed"])):
+    for outcome in OUTCOMES:
+        label, colour = _LABELS[outcome], _COLOURS[outcome]
         mean = [_finite(p[f"{outcome}_median_loc_err_cm_mean"]) for p in points]
         std = [_finite(p[f"{outcome}_median_loc_err_cm_std"], 0.0) for p in points]
-        ax.errorbar(n, mean, yerr=std, marker="o", capsize=3, color=colour,
-                    label=f"{label}, calibrated")
+        if np.isfinite(mean).any():  # no legend entry for a line that is not there
+            ax.errorbar(n, mean, yerr=std, marker="o", capsize=3, color=colour,
+                        label=f"{label}, calibrated")
         fold_mean = _finite(base[f"{outcome}_median_loc_err_cm_fold_mean"])
         if np.isfinite(fold_mean):
             fold_std = _finite(base[f"{outcome}_median_loc_err_cm_fold_std"], 0.0)
@@ -510,12 +573,17 @@ def draw_learning_curve(ax: Axes, curve: Mapping[str, Any], *, k: int) -> None:
                 ax.axhspan(fold_mean - fold_std, fold_mean + fold_std, color=colour,
                            alpha=0.1, linewidth=0)
     ax.set_xscale("log")
-    ax.set_xticks(n, [f"{v:.0f}" for v in n])
+    ax.set_xticks(n, [f"{p['labelled_picks']:.0f}" + ("\n(all but\nthe fold)"
+                                                     if p.get("all_but_fold") else "")
+                      for p in points])
     ax.minorticks_off()
     ax.set_xlabel("labelled (probed) picks calibrated on [picks]")
     ax.set_ylabel("median localization error per fold [cm]")
     ax.set_title(f"Learning curve, {k}-fold cross-validated (mean ± std over folds)")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    else:
+        _empty(ax, "no fold has a scored pick")
     ax.grid(True, alpha=0.3)
 
 
