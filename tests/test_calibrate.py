@@ -431,6 +431,111 @@ def test_a_broken_pick_is_down_weighted_and_cannot_drag_it(known_errors: Path) -
     assert np.abs(cal.fruit_in_sensor - clean.fruit_in_sensor).max() < 0.001
 
 
+def _theta_blocks(cal: Calibration) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Every calibrated value with its standard error, by block."""
+    def one(v: float, se: float) -> tuple[np.ndarray, np.ndarray]:
+        return np.array([v]), np.array([se])
+
+    return {"fruit_in_sensor": (cal.fruit_in_sensor, cal.fruit_in_sensor_se),
+            "rest_length": one(cal.rest_length, cal.rest_length_se),
+            "stiffness": one(cal.stiffness, cal.stiffness_se),
+            "force_to_torque": (cal.wrench_correction[3:, :3].ravel(),
+                                cal.wrench_correction_se[3:, :3].ravel()),
+            "rest_length_sigma": one(cal.rest_length_sigma_m, cal.rest_length_sigma_se),
+            "stiffness_rel_sigma": one(cal.stiffness_rel_sigma, cal.stiffness_rel_sigma_se),
+            "fruit_offset_sigma": one(cal.fruit_offset_sigma_m, cal.fruit_offset_sigma_se)}
+
+
+def _drag_in_se(cal: Calibration, ref: Calibration) -> dict[str, float]:
+    """How far each block of `cal` lies from `ref`'s, in `ref`'s standard errors (max)."""
+    got, want = _theta_blocks(cal), _theta_blocks(ref)
+    return {k: float(np.max(np.abs(got[k][0] - want[k][0]) / want[k][1])) for k in want}
+
+
+@pytest.fixture(scope="module")
+def without_one(known_errors: Path) -> tuple[ProbedPicks, Calibration]:
+    """The known-errors set's probed picks, and its calibration without its third."""
+    from pedloc.calibrate import probed_picks
+
+    probed = probed_picks(read_dataset(known_errors))
+    names = [t.name for t in probed.trials]
+    cal, _ = calibrate_dataset(read_dataset(known_errors),
+                               probed=probed.subset(names[:2] + names[3:]))
+    return probed, cal
+
+
+@pytest.mark.parametrize("case", ["typo_3cm", "typo_30cm", "broken"])
+def test_a_probe_typo_or_a_broken_pick_is_left_out_of_every_calibrated_value(
+        known_errors: Path, without_one: tuple[ProbedPicks, Calibration], case: str) -> None:
+    # one pick of 20 whose probe is 3 or 30 cm off, or whose recording is another pick's:
+    # every calibrated value (the fruit's correction, l, k, the force-to-torque block,
+    # the spreads) stays within half its se of the calibration without that pick. The
+    # soft-L1 tie alone bounded its pull but kept it: 3 cm moved fruit_in_sensor by
+    # 0.8 se, 30 cm by 1.4 se and rest_length_sigma by 15 se (the tie pulls r_O along
+    # the stem at the cost of the pick's own l), the broken pick l by 2 se
+    probed, without = without_one
+    trials, windows = list(probed.trials), list(probed.windows)
+    probe = trials[2].probe_w
+    assert probe is not None, "the known-errors set probes every trial"
+    if case == "broken":
+        windows[2] = windows[9]
+    else:
+        shift = 0.03 if case == "typo_3cm" else 0.3
+        trials[2] = dataclasses.replace(trials[2], probe_w=probe + shift * np.array(
+            [0.0, 0.6, 0.8]))
+    spoilt = dataclasses.replace(probed, trials=tuple(trials), windows=tuple(windows))
+    cal, _ = calibrate_dataset(read_dataset(known_errors), probed=spoilt)
+    assert [name for name, _, _ in cal.down_weighted()] == [trials[2].name]
+    if case != "typo_3cm":  # 3 cm along the stem's line is 1.5 of the typical strain
+        assert cal.weights[2] == 0.0
+        assert cal.probe_offset_m[2] > 0.2    # the probe from where the data put r_O
+    drag = _drag_in_se(cal, without)
+    assert max(drag.values()) < 0.5, drag
+
+
+def test_the_free_miss_is_the_fit_without_the_tie_on_a_quadratic() -> None:
+    # a pick's objective 1/2 (x - x_f)^T A (x - x_f) plus the tie t/2 |r_O - p|^2: the
+    # tied optimum's miss, put through the deletion formula, is the free optimum's
+    from pedloc.calibrate.fit import free_misses
+
+    rng = np.random.default_rng(4)
+    m, t, probe_var = 3, 2.5e5, 4e-6
+    q = rng.normal(size=(m, 14, 14))
+    a = q @ q.transpose(0, 2, 1) * 1e3 + 10.0 * np.eye(14)
+    x_free = rng.normal(scale=0.02, size=(m, 14))
+    probe = x_free[:, :3] + rng.normal(scale=0.05, size=(m, 3))
+    tied = a.copy()
+    tied[:, :3, :3] += t * np.eye(3)
+    rhs = np.einsum("mab,mb->ma", a, x_free)
+    rhs[:, :3] += t * probe
+    x_tied = np.linalg.solve(tied, rhs[..., None])[..., 0]
+    assert np.abs(x_tied[:, :3] - probe).max() < 0.01        # the tie won
+    e, d2 = free_misses(x_tied, probe, tied, np.full(m, t), probe_var)
+    np.testing.assert_allclose(e, x_free[:, :3] - probe, rtol=1e-6, atol=1e-9)
+    v = np.linalg.inv(a)[:, :3, :3] + probe_var * np.eye(3)
+    np.testing.assert_allclose(
+        d2, [ej @ np.linalg.solve(vj, ej) for ej, vj in zip(e, v, strict=True)], rtol=1e-6)
+
+
+def test_weighted_median_and_the_biweight_by_hand() -> None:
+    from pedloc.calibrate.fit import pick_weights, weighted_median
+
+    x = np.array([3.0, 1.0, 2.0, 10.0])
+    assert weighted_median(x, np.ones(4)) == 2.5                 # numpy's median
+    assert weighted_median(x, np.array([1.0, 1.0, 1.0, 0.0])) == 2.0   # left out
+    assert weighted_median(x[:, None] * [1.0, 1.0], np.ones(4)) == 2.5
+    # strains of 4 picks in one group: median 2.366 (kappa 1), so q^2 = d2 / 3; with
+    # c = 3: (1 - q^2/9)^2, and 0 beyond
+    d2 = np.array([0.0, 2.366, 2.366, 27.0 * 0.9])
+    np.testing.assert_allclose(pick_weights(d2, 3.0, np.zeros(4)),
+                               [1.0, (1 - 2.366 / 27) ** 2, (1 - 2.366 / 27) ** 2, 0.01],
+                               rtol=1e-3)
+    assert pick_weights(np.array([1.0, 2.366, 2.366, 30.0]), 3.0, np.zeros(4))[3] == 0.0
+    # a group whose typical strain is 4 times the covariances' is scaled by it
+    np.testing.assert_allclose(pick_weights(d2 * 4, 3.0, np.zeros(4)),
+                               pick_weights(d2, 3.0, np.zeros(4)), rtol=1e-3)
+
+
 def test_calibrate_writes_a_complete_config_that_fit_reads(
         tmp_path: Path, known_errors: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "calibrated.toml"

@@ -56,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     print(moved_table(dataset.config, cal))
     low = cal.down_weighted()
     if low:
-        print("down-weighted by the robust loss (weight, fitted r_O from the probe):")
+        print("down-weighted by the robust loss (weight, 0 = left out; the probe's distance "
+              "from where the pick's data put r_O):")
         for name, w, off in low:
             print(f"  {name}: {w:.2f}, {off * 100:.2f} cm")
     else:

@@ -11,11 +11,25 @@ pick) and solves the reduced system in θ alone (Schur complement,
 :math:`S = H_{\theta\theta} - \sum_j H_{\theta j}H_{jj}^{-1}H_{j\theta}`), then
 back-substitutes: a step costs about one linearisation of the batch.
 
-Robust loss: the probe's tie carries a soft-L1 weight, :math:`w_j = 1/\sqrt{1 + q_j^2/c^2}`
-with :math:`q_j` the fitted r_O's distance from its probe in units of the picks' typical
-one (iteratively reweighted): a probe typo, or a pick whose data disagree with its probe
-(a broken pick), then pulls θ with a bounded force. Those weighed below half the median
-are reported.
+Robust loss, in two stages. The first pass is convex: the probe's tie carries a soft-L1
+weight, :math:`w_j = 1/\sqrt{1 + q_j^2/c^2}` with :math:`q_j` the fitted r_O's distance
+from its probe in units of the picks' typical one (iteratively reweighted), so that a
+probe typo or a broken pick pulls θ with a bounded force. Bounded is not removed: one
+10 cm typo of 40 picks still moved θ by 1–3 of its standard errors, through the tie and
+through what the tie does to the pick's own unknowns (along the line of action r_O is
+pulled to the probe at the cost of the pick's l_j and c_j, and so of l0, k0 and the
+spreads). From there on the picks are weighed by a redescending loss (:func:`pick_weights`,
+Tukey's biweight, c = ``reject_scale``): each pick's strain is its probe's distance from
+where its data alone put r_O, in that fit's covariance with the probe's noise
+(:func:`free_misses`: the tie taken out, so what the tie did to the pick's other
+unknowns does not hide it), scaled by its outcome's typical strain (a median, over the
+picks kept). The weight multiplies the pick's whole objective in θ (its Schur complement
+and reduced score; its tie too, so that a pick left out relaxes to its own fit) and its
+place in the spreads' and c0's medians and in the nominal's refit: a pick beyond c is
+left out of the calibration altogether, as if it had not been given. A typo and a
+broken recording look alike (the data and the probe disagree), so neither part is
+trusted. The weights are refreshed between passes until they settle. Those weighed
+below half the median are reported.
 
 Passes: the first with broad priors on the picks' :math:`l_j` and :math:`c_j`; then,
 until they settle, the spreads of :math:`l_j`, :math:`\ln c_j` and :math:`\delta_j` about
@@ -56,6 +70,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._typing import Array
 from ..api import calibrated_options, stem_for
@@ -90,25 +105,46 @@ _STEP_TOL_M = 1e-5
 _MAX_STEP_M = (0.01, 0.005)
 
 
+def weighted_median(values: Array, weights: Array) -> float:
+    """The median of `values` (m,) or (m, k) with each row weighing `weights` (m,): the
+    value below and above which half the weight lies, the two middle values' mean
+    where the halves meet at one (so that equal weights give :func:`numpy.median`)."""
+    rows = np.asarray(values, dtype=float).reshape(values.shape[0], -1)
+    w = np.broadcast_to(np.asarray(weights, dtype=float)[:, None], rows.shape).ravel()
+    v = rows.ravel()
+    v, w = v[w > 0], w[w > 0]
+    order = np.argsort(v, kind="stable")
+    v, w = v[order], w[order]
+    cum = np.cumsum(w)
+    half = 0.5 * cum[-1]
+    k = int(np.searchsorted(cum, half * (1.0 - 1e-12)))
+    if math.isclose(float(cum[k]), half, rel_tol=1e-9) and k + 1 < v.size:
+        return 0.5 * float(v[k] + v[k + 1])
+    return float(v[k])
+
+
 def _spread(x: Array, centre: Array | float, var: Array, floor: float,
-            ceiling: float, prior: tuple[float, float] | None = None) -> float:
+            ceiling: float, weights: Array, prior: tuple[float, float] | None = None
+            ) -> float:
     """The picks' spread about `centre` for the next pass, within [floor, ceiling]: the
     expectation step of an EM for a hierarchical variance, robust, s² = (1.4826 MAD of
     the estimates `x`)² + the median of their own variances `var` (estimates under a
-    prior shrink towards its centre; their variances put back what they lost). With a
-    `prior` (s0, ν0), pooled with it as ν0 picks of spread s0: (ν0 s0² + m s²)/(ν0 + m)."""
-    raw = 1.4826 * float(np.median(np.abs(x - centre)))
-    var_hat = raw**2 + float(np.median(var))
+    prior shrink towards its centre; their variances put back what they lost), each pick
+    weighing its `weights` (the picks' weights in θ). With a `prior` (s0, ν0), pooled with
+    it as ν0 picks of spread s0: (ν0 s0² + m s²)/(ν0 + m), m the picks' weight."""
+    raw = 1.4826 * weighted_median(np.abs(x - centre), weights)
+    var_hat = raw**2 + weighted_median(var, weights)
     if prior is not None:
         s0, nu0 = prior
-        m = x.shape[0]
+        m = float(np.sum(weights))
         var_hat = (nu0 * s0 * s0 + m * var_hat) / (nu0 + m)
     return min(max(math.sqrt(var_hat), floor), ceiling)
 
 
-def _log_compliance_prior(prob: ProbedProblem, m: int, spread: float) -> tuple[float, float]:
-    """The variance of the picks' median ln c_j as the centre of ln c0 (1.2533 s/√m),
-    and the prior's: (median's, prior's)."""
+def _log_compliance_prior(prob: ProbedProblem, m: float, spread: float
+                          ) -> tuple[float, float]:
+    """The variance of the picks' median ln c_j as the centre of ln c0 (1.2533 s/√m, m
+    the picks' weight), and the prior's: (median's, prior's)."""
     return (1.2533 * spread) ** 2 / m, prob.opts.stiffness_log_sigma ** 2
 
 
@@ -119,12 +155,14 @@ def _centre_compliance(state: _State, prob: ProbedProblem) -> float:
     stiffnesses. Not a least-squares centre: c's prior is one-sided (tight on the stiff
     side, weak on the soft), and its weighted centre runs to the stiffest pick's c_j,
     to c = 0 if one pick's is."""
-    log_c = np.log(np.maximum(state.x[np.isnan(prob.own_compliance), COMPLIANCE], 1e-12))
+    follows = np.isnan(prob.own_compliance) & (state.omega > 0)
+    log_c = np.log(np.maximum(state.x[follows, COMPLIANCE], 1e-12))
     if log_c.size == 0:  # every pick's k is its own: nothing informs c0
         return math.exp(prob.log_c_config)
-    med = float(np.median(log_c))
-    spread = max(1.4826 * float(np.median(np.abs(log_c - med))), _SPREAD_FLOORS[1])
-    v_med, v_prior = _log_compliance_prior(prob, log_c.size, spread)
+    w = state.omega[follows]
+    med = weighted_median(log_c, w)
+    spread = max(1.4826 * weighted_median(np.abs(log_c - med), w), _SPREAD_FLOORS[1])
+    v_med, v_prior = _log_compliance_prior(prob, float(w.sum()), spread)
     centre = (med / v_med + prob.log_c_config / v_prior) / (1.0 / v_med + 1.0 / v_prior)
     lo, hi = STIFFNESS_N_PER_M
     return float(min(max(math.exp(centre), 1.0 / hi), 1.0 / lo))
@@ -132,33 +170,51 @@ def _centre_compliance(state: _State, prob: ProbedProblem) -> float:
 
 def _spreads(state: _State, prob: ProbedProblem) -> tuple[float, float, float]:
     """The spreads of l_j (m), ln c_j and δ_j (m, per axis) about their centres in θ,
-    each pooled with the config's own (the fused priors it sets)."""
-    x, theta, var = state.x, state.theta, state.hinv_diag
+    each pooled with the config's own (the fused priors it sets), each pick weighing its
+    weight in θ."""
+    x, theta, var, w = state.x, state.theta, state.hinv_diag, state.omega
     c = np.maximum(x[:, COMPLIANCE], 1e-9)
     nu0 = prob.opts.spread_prior_picks
     return (_spread(x[:, REST_LENGTH], prob.rest_length_centres(theta), var[:, REST_LENGTH],
-                    _SPREAD_FLOORS[0], _SPREAD_CEILINGS[0],
+                    _SPREAD_FLOORS[0], _SPREAD_CEILINGS[0], w,
                     (prob.fused.rest_length_sigma_m, nu0)),
             _spread(np.log(c), np.log(prob.compliance_centres(theta)),
-                    var[:, COMPLIANCE] / c**2, _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1],
+                    var[:, COMPLIANCE] / c**2, _SPREAD_FLOORS[1], _SPREAD_CEILINGS[1], w,
                     (prob.fused.stiffness_rel_sigma, nu0)),
             # δ_j: the grasp's scatter and where the stem leaves the fruit, about the
             # calibrated centre (a lab proxy's few mm, centimetres on hanging fruit)
             _spread(x[:, FRUIT_OFFSET], theta[Theta.fruit][None, :], var[:, FRUIT_OFFSET],
-                    _SPREAD_FLOORS[2], _SPREAD_CEILINGS[2],
+                    _SPREAD_FLOORS[2], _SPREAD_CEILINGS[2], w,
                     (prob.fused.fruit_offset_sigma_m, nu0)))
 
 
-#: Passes after the first at most, and the relative change of the spreads that ends them.
+def _reweigh(state: _State, prob: ProbedProblem) -> None:
+    """The picks' weights in θ for the next pass, from `state`'s strains (in place);
+    the groups' scales over the picks it kept (all, after the convex stage); at least
+    ``min_picks`` (the least-missing) are kept."""
+    opts = prob.opts
+    omega = pick_weights(state.strain, opts.reject_scale, prob.groups, state.omega > 0)
+    if np.count_nonzero(omega > 0) < opts.min_picks:
+        keep = np.argsort(-omega, kind="stable")[:opts.min_picks]
+        omega[keep] = np.maximum(omega[keep], 1e-3)
+    state.omega = omega
+
+
+#: Passes after the first at most, and the relative change of the spreads and the change
+#: of the picks' weights in θ that end them.
 _SPREAD_PASSES = 4
 _SPREAD_RTOL = 0.1
+_WEIGHT_TOL = 0.05
 
 
 @dataclass
 class _State:
     x: Array             # (m, 14) the picks' unknowns, centred as the fused fit has them
     theta: Array         # (14,)
-    weights: Array       # (m,) the probe ties' robust weights
+    weights: Array       # (m,) the probe ties' robust weights (soft-L1)
+    omega: Array         # (m,) the picks' weights in θ (Tukey's biweight; 0: left out)
+    misses: Array        # (m, 3) the picks' free misses from their probes, m
+    strain: Array        # (m,) their squared distances in their covariances
     cov: Array           # (14, 14) θ's covariance (model)
     sandwich: Array      # (14, 14) θ's covariance (picks' scatter)
     hinv_diag: Array     # (m, 14) the picks' own variances given θ
@@ -170,9 +226,13 @@ class ProbedProblem:
 
     def __init__(self, windows: list[Window], probes_w: Array, config: Config,
                  opts: CalibrationOptions,
-                 overrides: Sequence[tuple[float | None, float | None]] | None = None) -> None:
+                 overrides: Sequence[tuple[float | None, float | None]] | None = None,
+                 groups: Sequence[str] | None = None) -> None:
         self.fused = FusedOptions(**calibrated_options(config, "fused", {}))
         self.opts = opts
+        # each pick's group (its outcome) as an integer: its misses' own scale
+        self.groups = (np.zeros(len(windows)) if groups is None else
+                       np.unique(np.asarray(groups), return_inverse=True)[1].astype(float))
         given = list(overrides) if overrides is not None else [(None, None)] * len(windows)
         # a pick whose trials.csv row gives its k or l is centred on it, as the fit of it
         # is, and does not inform the nominal (NaN: the pick follows θ)
@@ -249,6 +309,58 @@ def _robust_weights(x: Array, probe: Array, sigma: float, c: float) -> Array:
     return miss_weights(e, sigma, c, np.zeros(e.shape[0]))[0]
 
 
+def free_misses(x: Array, probe: Array, normal: Array, tie: Array,
+                probe_var: float) -> tuple[Array, Array]:
+    r"""Each pick's miss from its probe with the probe's tie taken out, {W}, (m, 3): where
+    its data and priors alone put r_O, less the probe (the deletion residual); and its
+    squared distance in its own covariance, (m,).
+
+    With the tie :math:`\tfrac12 t\lVert r_O - p\rVert^2` in the pick's normal matrix
+    `normal` (`tie` = t, (m,)), the tied miss :math:`e_t` and the free one are related by
+    :math:`e_f = (I + tV)\,e_t`, V the free fit's covariance of r_O (the r_O block of the
+    inverse of `normal` less the tie): exact for a quadratic objective, one Newton step
+    otherwise. The distance is :math:`d^2 = e_f^T(V + \sigma_p^2 I)^{-1}e_f`
+    (`probe_var` = :math:`\sigma_p^2`): how hard the probe strains the pick's data. A
+    typo strains them by its size over what they know of r_O, whatever the tie did to
+    the pick's other unknowns (along the line of action the tie moves r_O at the cost of
+    l_j and c_j, and the tied miss alone hides it); a pick whose data barely know where
+    r_O is (its free fit far off) is not strained by a good probe, and the probe tells it
+    much."""
+    free = normal.copy()
+    free[:, R_O, R_O] -= tie[:, None, None] * np.eye(3)
+    v = np.linalg.inv(free)[:, R_O, R_O]
+    e_t = x[:, R_O] - probe
+    e_f = e_t + tie[:, None] * np.einsum("mab,mb->ma", v, e_t)
+    d2 = np.einsum("ma,ma->m", e_f,
+                   np.linalg.solve(v + probe_var * np.eye(3), e_f[..., None])[..., 0])
+    return np.asarray(e_f), np.asarray(d2)
+
+
+#: The median of the χ² distribution with 3 degrees of freedom.
+_CHI2_3_MEDIAN = 2.3660
+
+
+def pick_weights(d2: Array, c: float, groups: Array,
+                 kept: NDArray[np.bool_] | None = None) -> Array:
+    r"""The picks' weights in θ, (m,): Tukey's biweight of their probes' strains `d2`
+    (:func:`free_misses`), :math:`(1 - q^2/c^2)^2` below c and 0 beyond, with
+    :math:`q^2 = d^2 / (3\kappa_g)` and :math:`\kappa_g` = the median :math:`d^2` of pick
+    j's group (outcome) over that of :math:`\chi^2_3`, at least 1 (the model's own error,
+    which the covariances leave out, in the typical pick's units; q is then a per-axis
+    RMS, typically 0.9; a probe is never held to better than its own noise): a pick its
+    probe strains by many typical strains is left out of θ (its probe a typo, or its
+    recording broken: the data cannot tell which, so none of it is trusted). c = 4.685 is
+    Tukey's constant for 95 % efficiency on normal residuals. The scales are over the
+    picks `kept` (a mask; by default all), so that a pick left out does not widen them."""
+    q2 = np.empty(d2.shape[0])
+    for g in np.unique(groups):
+        sel = groups == g
+        typical = sel if kept is None or not np.any(sel & kept) else sel & kept
+        kappa = max(float(np.median(d2[typical])) / _CHI2_3_MEDIAN, 1.0)
+        q2[sel] = d2[sel] / (3.0 * kappa)
+    return np.asarray(np.maximum(0.0, 1.0 - q2 / (c * c)) ** 2)
+
+
 def rest_from_calibrated_centre(prob: ProbedProblem, x: Array, theta: Array, normal: Array,
                                 grad: Array, h_xt: Array, h_tt: Array, g_t: Array) -> None:
     r"""Measure each pick's rest block from the calibrated fruit centre, in place.
@@ -288,17 +400,20 @@ def rest_from_calibrated_centre(prob: ProbedProblem, x: Array, theta: Array, nor
 
 
 def _solve_pass(prob: ProbedProblem, x: Array, theta: Array, spreads: tuple[float, float, float],
-                weights: Array) -> _State:
-    """Gauss–Newton steps with the picks eliminated (see the module's text)."""
+                omega: Array) -> _State:
+    """Gauss–Newton steps with the picks eliminated (see the module's text); pick j's
+    whole objective weighed by `omega` [j] in θ (its own x_j's fit given θ is unchanged:
+    its Schur complement and reduced score scale)."""
     ctx, pieces, opts = prob.ctx, prob.pieces, prob.opts
     m = prob.m
     x, theta = x.copy(), theta.copy()
     sigma_p2 = opts.probe_sigma_m ** 2
     w_t = prob.block_weights[:, TORQUE]
     n_steps = 0
+    kept = omega > 0
     cov = sandwich = np.eye(N_THETA)
     for it in range(opts.max_steps + 1):
-        weights = _robust_weights(x, prob.probe, opts.probe_sigma_m, opts.loss_scale)
+        weights = omega * _robust_weights(x, prob.probe, opts.probe_sigma_m, opts.loss_scale)
         prior_weight, prior_mean, one_sided = prob.prior_pieces(theta, spreads)
         lin = linearise(ctx, x)
         prior_w, prior_g = priors(prior_weight, prior_mean, one_sided, x)
@@ -334,13 +449,14 @@ def _solve_pass(prob: ProbedProblem, x: Array, theta: Array, spreads: tuple[floa
         h_tx = h_xt.transpose(0, 2, 1)
         schur_j = h_tt - h_tx @ hinv_h
         score_j = g_t - (h_tx @ hinv_g[..., None])[..., 0]     # pick j's reduced gradient
-        schur = schur_j.sum(axis=0) + np.diag(prob.theta_prior)
+        score_j = omega[:, None] * score_j
+        schur = (omega[:, None, None] * schur_j).sum(axis=0) + np.diag(prob.theta_prior)
         schur[Theta.compliance, Theta.compliance] = 1.0
         score = score_j.sum(axis=0) + prob.theta_prior * (theta - prob.theta_centre)
         cov = np.asarray(np.linalg.pinv(schur, hermitian=True))
         # the picks' scatter about their mean score (at a MAP the mean is the prior's
-        # pull, not scatter)
-        centred = score_j - score_j.mean(axis=0)
+        # pull, not scatter), over the picks θ keeps
+        centred = (score_j - score_j[kept].mean(axis=0))[kept]
         sandwich = cov @ (centred.T @ centred) @ cov
         if it == opts.max_steps:
             break
@@ -356,8 +472,10 @@ def _solve_pass(prob: ProbedProblem, x: Array, theta: Array, spreads: tuple[floa
                 and float(np.abs(dx[:, R_O]).max()) < _STEP_TOL_M):
             break
     hinv_diag = np.diagonal(np.linalg.inv(normal), axis1=1, axis2=2)
-    return _State(x=x, theta=theta, weights=weights, cov=cov, sandwich=sandwich,
-                  hinv_diag=hinv_diag, steps=n_steps)
+    misses, strain = free_misses(x, prob.probe, normal, weights / sigma_p2, sigma_p2)
+    return _State(x=x, theta=theta, weights=weights, omega=omega, misses=misses,
+                  strain=strain, cov=cov, sandwich=sandwich, hinv_diag=hinv_diag,
+                  steps=n_steps)
 
 
 def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
@@ -403,36 +521,43 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         raise ConfigError(f"calibrate: {m} probed pick(s) could be windowed, need at least "
                           f"{opts.min_picks}")
     prob = ProbedProblem(list(windows), np.asarray(probes_w, dtype=float).reshape(m, 3), config,
-                         opts, overrides)
+                         opts, overrides, groups)
     theta = np.zeros(N_THETA)
     theta[Theta.rest_length] = config.model.rest_length
     theta[Theta.compliance] = 1.0 / config.model.stiffness
-    weights = np.ones(m)
+    # the convex stage: every pick in, the ties soft-L1
     state = _solve_pass(prob, prob.start, theta,
-                        (*_BROAD_SPREADS, prob.fused.fruit_offset_sigma_m), weights)
+                        (*_BROAD_SPREADS, prob.fused.fruit_offset_sigma_m), np.ones(m))
+    # then the redescending one: the picks weighed by their probes' strains from there on;
     # the spreads of the picks' own l_j, c_j and δ_j; then the hierarchical model with
     # those spreads, until they settle
+    _reweigh(state, prob)
     state.theta[Theta.compliance] = _centre_compliance(state, prob)
     spreads = _spreads(state, prob)
     steps_taken = state.steps
     for _ in range(_SPREAD_PASSES):
-        state = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
+        state = _solve_pass(prob, state.x, state.theta, spreads, state.omega)
+        used = state.omega
+        _reweigh(state, prob)
         state.theta[Theta.compliance] = _centre_compliance(state, prob)
         steps_taken += state.steps
         new = _spreads(state, prob)
-        settled = all(abs(a - b) <= _SPREAD_RTOL * b for a, b in zip(new, spreads, strict=True))
+        settled = (all(abs(a - b) <= _SPREAD_RTOL * b for a, b in zip(new, spreads, strict=True))
+                   and float(np.abs(state.omega - used).max()) <= _WEIGHT_TOL)
         spreads = new
         if settled:
             break
-    final = _solve_pass(prob, state.x, state.theta, spreads, state.weights)
+    final = _solve_pass(prob, state.x, state.theta, spreads, state.omega)
     steps_taken += final.steps
+    m_kept = int(np.count_nonzero(final.omega > 0))
     sigma_l, sigma_k, sigma_d = spreads
     # c0's standard error: the median's, 1.2533 sigma / sqrt(m) in logs, with its prior
-    v_med, v_prior = _log_compliance_prior(prob, m, sigma_k)
+    v_med, v_prior = _log_compliance_prior(prob, float(final.omega.sum()), sigma_k)
     final.cov[Theta.compliance, Theta.compliance] = (
         float(final.theta[Theta.compliance]) ** 2 / (1.0 / v_med + 1.0 / v_prior))
     final.sandwich[Theta.compliance, Theta.compliance] = 0.0
-    var = np.maximum(np.diag(final.cov), np.diag(final.sandwich) * m / max(m - 1, 1))
+    var = np.maximum(np.diag(final.cov),
+                     np.diag(final.sandwich) * m_kept / max(m_kept - 1, 1))
     # a posterior is no wider than its prior (the sandwich of a few picks can be)
     has_prior = prob.theta_prior > 0
     var[has_prior] = np.minimum(var[has_prior], 1.0 / prob.theta_prior[has_prior])
@@ -451,9 +576,8 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
             rest_length_sigma_m=opts.rest_length_sigma_m,
             stiffness_log_sigma=opts.stiffness_log_sigma, probe_sigma_m=opts.probe_sigma_m,
             loss_scale=opts.loss_scale, compliance_limits=(1.0 / hi, 1.0 / lo),
-            own=(prob.own_rest_length, prob.own_compliance),
-            groups=None if groups is None else np.unique(np.asarray(groups),
-                                                         return_inverse=True)[1].astype(float))
+            own=(prob.own_rest_length, prob.own_compliance), groups=prob.groups,
+            pick_weights=final.omega)
         theta[Theta.rest_length], theta[Theta.compliance] = (nominal.rest_length,
                                                              nominal.compliance)
         se[Theta.rest_length], se[Theta.compliance] = (nominal.rest_length_se,
@@ -482,7 +606,8 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
     c0 = float(theta[Theta.compliance])
     k0 = 1.0 / c0
     rest_length = min(max(float(theta[Theta.rest_length]), REST_LENGTH_M[0]), REST_LENGTH_M[1])
-    spread_se = 1.0 / math.sqrt(2.0 * max(m + opts.spread_prior_picks - 1, 1))
+    spread_se = 1.0 / math.sqrt(2.0 * max(float(final.omega.sum()) + opts.spread_prior_picks
+                                          - 1, 1))
     fruit = np.asarray(config.model.fruit_in_sensor, dtype=float)
     return Calibration(
         fruit_in_sensor=fruit + theta[Theta.fruit], fruit_in_sensor_se=se[Theta.fruit],
@@ -494,7 +619,7 @@ def calibrate_windows(windows: list[Window], probes_w: Array, names: list[str],
         rest_length_sigma_m=sigma_l, rest_length_sigma_se=sigma_l * spread_se,
         stiffness_rel_sigma=sigma_k, stiffness_rel_sigma_se=sigma_k * spread_se,
         fruit_offset_sigma_m=sigma_d, fruit_offset_sigma_se=sigma_d * spread_se,
-        picks=tuple(names), weights=final.weights,
-        probe_offset_m=np.linalg.norm(final.x[:, R_O] - prob.probe, axis=1),
+        picks=tuple(names), weights=final.omega,
+        probe_offset_m=np.linalg.norm(final.misses, axis=1),
         scales=prob.block_weights, iterations=steps_taken, batch_fits=fits,
         elapsed_s=time.perf_counter() - started)

@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._typing import Array
 from ..model import StemModel
@@ -127,13 +128,16 @@ def free_fits(windows: list[Window], fused: FusedOptions, theta: Array,
 
 
 def miss_weights(e: Array, probe_sigma_m: float, loss_scale: float,
-                 groups: Array) -> tuple[Array, Array]:
+                 groups: Array, kept: NDArray[np.bool_] | None = None
+                 ) -> tuple[Array, Array]:
     """Soft-L1 weights of the misses `e` (m, 3) and each pick's variance per axis: the
-    probe's plus its group's typical miss's, (1.4826 MAD)²."""
+    probe's plus its group's typical miss's, (1.4826 MAD)², over the picks `kept` (a
+    mask, by default all; a group with none kept takes all of its own)."""
     s2 = np.empty(e.shape[0])
     for g in np.unique(groups):
         sel = groups == g
-        s2[sel] = probe_sigma_m ** 2 + (1.4826 * float(np.median(np.abs(e[sel])))) ** 2
+        typical = sel if kept is None or not np.any(sel & kept) else sel & kept
+        s2[sel] = probe_sigma_m ** 2 + (1.4826 * float(np.median(np.abs(e[typical])))) ** 2
     q2 = (e * e).sum(axis=1) / (3.0 * s2)
     return np.asarray(1.0 / np.sqrt(1.0 + q2 / loss_scale ** 2)), s2
 
@@ -145,12 +149,17 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
                    stiffness_log_sigma: float, probe_sigma_m: float, loss_scale: float,
                    compliance_limits: tuple[float, float],
                    groups: Array | None = None,
-                   own: tuple[Array, Array] | None = None) -> Nominal:
+                   own: tuple[Array, Array] | None = None,
+                   pick_weights: Array | None = None) -> Nominal:
     """l0 and c0 fitted to the free fits' misses from the probes `probes_w` (see the
     module's text), from θ's (the rest of θ held), c0 kept within `compliance_limits`;
-    `own` as :func:`free_fits` takes it."""
+    `own` as :func:`free_fits` takes it; `pick_weights` the joint fit's weights of the
+    picks in θ (:func:`.fit.pick_weights`; by default 1), which these multiply, a pick
+    weighed 0 left out of the groups' scales too."""
     m = len(windows)
     groups = np.zeros(m, dtype=int) if groups is None else np.asarray(groups)
+    omega = np.ones(m) if pick_weights is None else np.asarray(pick_weights, dtype=float)
+    kept = omega > 0
     prior = np.array([rest_length_sigma_m ** -2, stiffness_log_sigma ** -2])
     centre = np.array([config_rest_length, math.log(config_compliance)])
     log_lo, log_hi = (math.log(v) for v in compliance_limits)
@@ -172,8 +181,8 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
     a_inv = np.diag(1.0 / prior)
     sandwich = np.zeros((2, 2))
     for it in range(_MAX_STEPS + 1):
-        weights, s2 = miss_weights(e, probe_sigma_m, loss_scale, groups)
-        w = weights / s2
+        weights, s2 = miss_weights(e, probe_sigma_m, loss_scale, groups, kept)
+        w = omega * weights / s2
         jac = np.empty((m, 3, 2))
         for k in range(2):
             moved = phi.copy()
@@ -184,8 +193,9 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
         a = (w[:, None, None] * (jt @ jac)).sum(axis=0) + np.diag(prior)
         score_j = w[:, None] * (jt @ e[..., None])[..., 0]
         a_inv = np.linalg.inv(a)
-        centred = score_j - score_j.mean(axis=0)
-        sandwich = a_inv @ (centred.T @ centred) @ a_inv * m / max(m - 1, 1)
+        centred = (score_j - score_j[kept].mean(axis=0))[kept]
+        n_kept = int(np.count_nonzero(kept))
+        sandwich = a_inv @ (centred.T @ centred) @ a_inv * n_kept / max(n_kept - 1, 1)
         step = -a_inv @ (score_j.sum(axis=0) + prior * (phi - centre))
         if it == _MAX_STEPS or float(step @ a @ step) < _STEP_TOL:
             break

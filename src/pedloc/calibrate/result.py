@@ -45,6 +45,12 @@ class CalibrationOptions:
     loss_scale : float
         The probe's distance from the fitted r_O, in units of the picks' typical one,
         beyond which the soft-L1 weight falls off.
+    reject_scale : float
+        The probe's distance from where the pick's data alone put r_O (in that fit's
+        covariance with the probe's noise, per axis), in units of its outcome's typical
+        one, at which the pick's weight in θ (Tukey's biweight) reaches 0: the pick is
+        left out of the calibration (:func:`pedloc.calibrate.fit.pick_weights`). 4.685:
+        Tukey's constant for 95 % efficiency on normal residuals.
     max_steps : int
         Gauss–Newton steps per pass at most.
     min_picks : int
@@ -64,6 +70,7 @@ class CalibrationOptions:
     stiffness_log_sigma: float = 0.4
     spread_prior_picks: float = 4.0
     loss_scale: float = 2.5
+    reject_scale: float = 4.685
     max_steps: int = 12
     min_picks: int = 3
     shrink: bool = True
@@ -98,10 +105,12 @@ class Calibration:
     picks : tuple of str
         The picks it was fitted to.
     weights : ndarray, shape (m,)
-        Per pick, the robust loss's weight on its probe's tie: 1 for a pick the fit took
-        at face value.
+        Per pick, the robust loss's weight on it (its data and its probe's tie): 1 for a
+        pick the fit took at face value, 0 for one it left out (a probe typo or a broken
+        recording).
     probe_offset_m : ndarray, shape (m,)
-        How far each pick's fitted r_O lies from its probe, m.
+        How far each pick's probe lies from where its data alone put r_O (the fit under
+        the calibration, the probe's tie taken out), m.
     scales : ndarray, shape (m, 4)
         The block weights each pick's own fused fit found (1 / block scale, per
         :data:`pedloc.solvers.fused.BLOCKS`), held.
