@@ -536,6 +536,30 @@ def test_weighted_median_and_the_biweight_by_hand() -> None:
                                pick_weights(d2, 3.0, np.zeros(4)), rtol=1e-3)
 
 
+def test_the_nominals_jackknife_is_the_leave_one_out_fits_on_a_linear_model() -> None:
+    # least squares in 2 unknowns over 5 picks, a prior in A: each pick's leave-one-out
+    # fit moves the estimate by exactly (A - A_j)^-1 s_j, s_j its score at the full fit
+    from pedloc.calibrate.predict import _jackknife
+
+    rng = np.random.default_rng(5)
+    jac = rng.normal(size=(5, 3, 2))
+    e0 = rng.normal(size=(5, 3))
+    prior = np.diag([0.5, 2.0])
+    a_j = jac.transpose(0, 2, 1) @ jac
+    b_j = -np.einsum("mka,mk->ma", jac, e0)           # misses e0 + J phi, phi at 0 a priori
+    a = a_j.sum(axis=0) + prior
+    phi = np.linalg.solve(a, b_j.sum(axis=0))
+    score = np.einsum("mab,b->ma", a_j, phi) - b_j
+    left_out = np.array([np.linalg.solve(a - a_j[j], b_j.sum(axis=0) - b_j[j]) - phi
+                         for j in range(5)])
+    np.testing.assert_allclose(_jackknife(a, a_j, score), left_out.T @ left_out * 4 / 5,
+                               rtol=1e-10)
+    # and it is wider than the plain sandwich, which reads the few picks' scatter as less
+    a_inv = np.linalg.inv(a)
+    plain = a_inv @ (score.T @ score) @ a_inv
+    assert np.all(np.diag(_jackknife(a, a_j, score)) > np.diag(plain))
+
+
 def test_calibrate_writes_a_complete_config_that_fit_reads(
         tmp_path: Path, known_errors: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "calibrated.toml"

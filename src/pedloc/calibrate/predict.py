@@ -30,7 +30,14 @@ from the tied fit's values, the Jacobian by forward differences of the batch fit
 extra batch fits per step), each step halved until the objective falls.
 
 Standard errors: the larger of :math:`A^{-1}` (A the normal matrix above, the prior in
-it) and the sandwich over picks, at most the prior's σ.
+it) and the picks' own scatter, at most the prior's σ. The scatter is the jackknife's
+over picks, each pick's score put through the normal matrix without it,
+:math:`\tfrac{m-1}{m}\sum_j (A - A_j)^{-1}\tilde s_j\tilde s_j^T(A - A_j)^{-1}` (the
+one-step leave-one-out, CR3 of the cluster-robust estimators), not :math:`A^{-1}`'s: with
+two unknowns from a few picks each pick weighs much in A, and the plain sandwich then
+reads their scatter as a third of what it is (on the reference dataset, 5 picks: ln k0's
+spread from draw to draw 0.27 against a median se of 0.16), so that the shrinkage keeps
+noise as a move.
 """
 
 from __future__ import annotations
@@ -142,6 +149,15 @@ def miss_weights(e: Array, probe_sigma_m: float, loss_scale: float,
     return np.asarray(1.0 / np.sqrt(1.0 + q2 / loss_scale ** 2)), s2
 
 
+def _jackknife(a: Array, a_j: Array, score_j: Array) -> Array:
+    """The jackknife's covariance over picks from one step of each leave-one-out fit:
+    (m-1)/m sum_j d_j d_j^T, d_j = (A - A_j)^-1 s_j; `a` (k, k), `a_j` (m, k, k) each
+    pick's part of it, `score_j` (m, k) their (centred) scores."""
+    m = score_j.shape[0]
+    d = np.linalg.solve(a[None] - a_j, score_j[..., None])[..., 0]
+    return np.asarray(d.T @ d * (m - 1) / max(m, 1))
+
+
 def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
                    theta: Array, spreads: tuple[float, float, float], *,
                    config_rest_length: float,
@@ -193,9 +209,8 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
         a = (w[:, None, None] * (jt @ jac)).sum(axis=0) + np.diag(prior)
         score_j = w[:, None] * (jt @ e[..., None])[..., 0]
         a_inv = np.linalg.inv(a)
-        centred = (score_j - score_j[kept].mean(axis=0))[kept]
-        n_kept = int(np.count_nonzero(kept))
-        sandwich = a_inv @ (centred.T @ centred) @ a_inv * n_kept / max(n_kept - 1, 1)
+        sandwich = _jackknife(a, (w[:, None, None] * (jt @ jac))[kept],
+                              score_j[kept] - score_j[kept].mean(axis=0))
         step = -a_inv @ (score_j.sum(axis=0) + prior * (phi - centre))
         if it == _MAX_STEPS or float(step @ a @ step) < _STEP_TOL:
             break
