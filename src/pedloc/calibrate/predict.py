@@ -30,7 +30,14 @@ from the tied fit's values, the Jacobian by forward differences of the batch fit
 extra batch fits per step), each step halved until the objective falls.
 
 Standard errors: the larger of :math:`A^{-1}` (A the normal matrix above, the prior in
-it) and the sandwich over picks, at most the prior's σ.
+it) and the picks' own scatter, at most the prior's σ. The scatter is the jackknife's
+over picks, each pick's score put through the normal matrix without it,
+:math:`\tfrac{m-1}{m}\sum_j (A - A_j)^{-1}\tilde s_j\tilde s_j^T(A - A_j)^{-1}` (the
+one-step leave-one-out, CR3 of the cluster-robust estimators), not :math:`A^{-1}`'s: with
+two unknowns from a few picks each pick weighs much in A, and the plain sandwich then
+reads their scatter as a third of what it is (on the reference dataset, 5 picks: ln k0's
+spread from draw to draw 0.27 against a median se of 0.16), so that the shrinkage keeps
+noise as a move.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._typing import Array
 from ..model import StemModel
@@ -127,15 +135,27 @@ def free_fits(windows: list[Window], fused: FusedOptions, theta: Array,
 
 
 def miss_weights(e: Array, probe_sigma_m: float, loss_scale: float,
-                 groups: Array) -> tuple[Array, Array]:
+                 groups: Array, kept: NDArray[np.bool_] | None = None
+                 ) -> tuple[Array, Array]:
     """Soft-L1 weights of the misses `e` (m, 3) and each pick's variance per axis: the
-    probe's plus its group's typical miss's, (1.4826 MAD)²."""
+    probe's plus its group's typical miss's, (1.4826 MAD)², over the picks `kept` (a
+    mask, by default all; a group with none kept takes all of its own)."""
     s2 = np.empty(e.shape[0])
     for g in np.unique(groups):
         sel = groups == g
-        s2[sel] = probe_sigma_m ** 2 + (1.4826 * float(np.median(np.abs(e[sel])))) ** 2
+        typical = sel if kept is None or not np.any(sel & kept) else sel & kept
+        s2[sel] = probe_sigma_m ** 2 + (1.4826 * float(np.median(np.abs(e[typical])))) ** 2
     q2 = (e * e).sum(axis=1) / (3.0 * s2)
     return np.asarray(1.0 / np.sqrt(1.0 + q2 / loss_scale ** 2)), s2
+
+
+def _jackknife(a: Array, a_j: Array, score_j: Array) -> Array:
+    """The jackknife's covariance over picks from one step of each leave-one-out fit:
+    (m-1)/m sum_j d_j d_j^T, d_j = (A - A_j)^-1 s_j; `a` (k, k), `a_j` (m, k, k) each
+    pick's part of it, `score_j` (m, k) their (centred) scores."""
+    m = score_j.shape[0]
+    d = np.linalg.solve(a[None] - a_j, score_j[..., None])[..., 0]
+    return np.asarray(d.T @ d * (m - 1) / max(m, 1))
 
 
 def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
@@ -145,12 +165,17 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
                    stiffness_log_sigma: float, probe_sigma_m: float, loss_scale: float,
                    compliance_limits: tuple[float, float],
                    groups: Array | None = None,
-                   own: tuple[Array, Array] | None = None) -> Nominal:
+                   own: tuple[Array, Array] | None = None,
+                   pick_weights: Array | None = None) -> Nominal:
     """l0 and c0 fitted to the free fits' misses from the probes `probes_w` (see the
     module's text), from θ's (the rest of θ held), c0 kept within `compliance_limits`;
-    `own` as :func:`free_fits` takes it."""
+    `own` as :func:`free_fits` takes it; `pick_weights` the joint fit's weights of the
+    picks in θ (:func:`.fit.pick_weights`; by default 1), which these multiply, a pick
+    weighed 0 left out of the groups' scales too."""
     m = len(windows)
     groups = np.zeros(m, dtype=int) if groups is None else np.asarray(groups)
+    omega = np.ones(m) if pick_weights is None else np.asarray(pick_weights, dtype=float)
+    kept = omega > 0
     prior = np.array([rest_length_sigma_m ** -2, stiffness_log_sigma ** -2])
     centre = np.array([config_rest_length, math.log(config_compliance)])
     log_lo, log_hi = (math.log(v) for v in compliance_limits)
@@ -172,8 +197,8 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
     a_inv = np.diag(1.0 / prior)
     sandwich = np.zeros((2, 2))
     for it in range(_MAX_STEPS + 1):
-        weights, s2 = miss_weights(e, probe_sigma_m, loss_scale, groups)
-        w = weights / s2
+        weights, s2 = miss_weights(e, probe_sigma_m, loss_scale, groups, kept)
+        w = omega * weights / s2
         jac = np.empty((m, 3, 2))
         for k in range(2):
             moved = phi.copy()
@@ -184,8 +209,8 @@ def refine_nominal(windows: list[Window], probes_w: Array, fused: FusedOptions,
         a = (w[:, None, None] * (jt @ jac)).sum(axis=0) + np.diag(prior)
         score_j = w[:, None] * (jt @ e[..., None])[..., 0]
         a_inv = np.linalg.inv(a)
-        centred = score_j - score_j.mean(axis=0)
-        sandwich = a_inv @ (centred.T @ centred) @ a_inv * m / max(m - 1, 1)
+        sandwich = _jackknife(a, (w[:, None, None] * (jt @ jac))[kept],
+                              score_j[kept] - score_j[kept].mean(axis=0))
         step = -a_inv @ (score_j.sum(axis=0) + prior * (phi - centre))
         if it == _MAX_STEPS or float(step @ a @ step) < _STEP_TOL:
             break
