@@ -141,13 +141,14 @@ def _print(rows: list[dict[str, Any]], folds: int) -> None:
         print(f"{r['name']:16s} {cells[0]:>22s} {cells[1]:>20s} {cells[2]:>22s} {cells[3]:>20s}")
     print("\nLearning curve (held median cm, each fold's median, mean over folds: "
           "uncalibrated, 10 and 20 labelled picks, all but the fold) and cost")
-    print(f"{'dataset':16s} {'uncal':>6s} {'10':>6s} {'20':>6s} {'all':>6s} {'halfway@20':>10s} "
-          f"{'cal s':>6s} {'batch s':>8s} {'x batch':>8s}")
+    print(f"{'dataset':16s} {'uncal':>6s} {'10':>6s} {'20':>6s} {'all':>6s} {'halfway':>8s} "
+          f"{'@20 ok':>6s} {'cal s':>6s} {'batch s':>8s} {'x batch':>8s}")
     for r in rows:
+        # at least halfway from the uncalibrated median to the all-picks one
         half = (r["lc_raw"] + r["lc_all"]) / 2
-        ok = "yes" if r.get("lc20", np.nan) <= max(half, r["lc_raw"]) else "no"
+        ok = "yes" if r.get("lc20", np.nan) <= half else "no"
         print(f"{r['name']:16s} {r['lc_raw']:6.2f} {r.get('lc10', np.nan):6.2f} "
-              f"{r.get('lc20', np.nan):6.2f} {r['lc_all']:6.2f} {ok:>10s} "
+              f"{r.get('lc20', np.nan):6.3f} {r['lc_all']:6.2f} {half:8.3f} {ok:>6s} "
               f"{r['calibrate_s']:6.2f} {r['batch_s']:8.3f} "
               f"{r['calibrate_s'] / r['batch_s']:8.1f}")
     print("\nLearning curve, failed (the same, failed median cm)")
