@@ -35,7 +35,7 @@ MARKERS = {"success": "o", "failed": "x"}
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, help="an orchard-preset dataset (default: simulate one)")
     parser.add_argument("--out", type=Path, default=Path("orchard_errors.png"))
     parser.add_argument("--methods", default="paper,fused")
