@@ -358,3 +358,22 @@ def test_covariance_is_positive_definite_on_real_tree_picks(tmp_path) -> None:
         cov = _covariance(est)
         assert np.linalg.eigvalsh(cov).min() > 0
         assert np.linalg.eigvalsh(est.details["covariance_widened_w"] - cov).min() >= -1e-15
+
+
+def test_a_sample_missing_from_an_example_pull_barely_moves_the_estimate() -> None:
+    """One sample missing from the pull of a recorded pick (a lost message, or a spike left
+    out as saturated) is a gap in the stamps, not a jolt of the hand. Read as a jolt, it
+    took the weight of the twenty samples about it and moved this pick's estimate by
+    13 mm; what is left is the bins' partition, one sample shorter (about 3 mm here)."""
+    from ...conftest import EXAMPLES
+
+    config = pedloc.read_config(EXAMPLES / "dataset.toml")
+    pick = pedloc.read_pick(EXAMPLES / "picks" / "pick_003.csv", config)
+    keep = np.delete(np.arange(pick.stamp_s.size), 299)        # mid-pull
+    gapped = dataclasses.replace(
+        pick, stamp_s=pick.stamp_s[keep], force_s=pick.force_s[keep],
+        torque_s=pick.torque_s[keep], sensor2world_rot=pick.sensor2world_rot[keep],
+        sensor2world_pos=pick.sensor2world_pos[keep])
+    full, missing = (pedloc.localize(p, config, method="fused") for p in (pick, gapped))
+    assert missing.window.n_samples == full.window.n_samples - 1
+    assert np.linalg.norm(missing.position_w - full.position_w) < 5e-3

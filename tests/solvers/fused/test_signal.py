@@ -235,3 +235,20 @@ def test_acceleration_does_not_amplify_white_pose_noise(sigma: float) -> None:
     both = acceleration([pos, noisy], [t, t])
     np.testing.assert_allclose(both[0], clean_acc, atol=1e-9)
     np.testing.assert_allclose(both[1], acc, atol=1e-9)
+
+
+def test_acceleration_reads_a_missing_sample_as_the_gap_it_is() -> None:
+    """A sample missing from the pull (a lost message, a saturated sample left out) is a
+    gap of two periods in the stamps, not a jump of the hand: the acceleration at the
+    other samples is the full recording's, alone and in a batch (it read a 0.2 m/s² jolt
+    there, which took the weight of some twenty samples about the gap)."""
+    t, pos, _ = _ramp()
+    keep = np.delete(np.arange(t.size), 250)          # in the cruise: the pull's speed
+    full = acceleration([pos], [t])[0]
+    np.testing.assert_allclose(acceleration([pos[:, keep]], [t[keep]])[0], full[keep],
+                               atol=1e-9)
+    both = acceleration([pos, pos[:, keep], pos[:, :300]], [t, t[keep], t[:300]])
+    np.testing.assert_allclose(both[1], full[keep], atol=1e-9)
+    np.testing.assert_allclose(both[0], full, atol=1e-9)
+    _, dt = _acceleration(_flat([pos[:, keep]], [t[keep]]), 0.02)
+    assert dt[0] == pytest.approx(0.002)

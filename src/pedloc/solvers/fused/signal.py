@@ -279,16 +279,21 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         n = int(cnt[0])
         dt1 = (float(flat.stamp[-1]) - float(flat.stamp[0])) / max(n - 1, 1)
         dt1 = dt1 if dt1 > 0 else 1.0
-        h1 = min(max(round(span_s / dt1), 1, int(noise_span(flat, np.array([dt1]))[0])),
-                 (n - 1) // 2)
+        span1 = int(noise_span(flat, np.array([dt1]))[0])
+        grid = _sample_grid(flat.stamp, dt1)
+        if grid is not None:
+            acc1, dt1 = _acceleration_on_grid(flat.pos, flat.stamp, grid, span_s, span1)
+            return acc1, np.array([dt1])
+        h1 = min(max(round(span_s / dt1), 1, span1), (n - 1) // 2)
         tr1 = flat.pos[:, -1] - flat.pos[:, 0]
         tr1 /= max(math.sqrt(float(tr1 @ tr1)), 1e-12)
         return _acceleration_one(flat.pos, h1, tr1, dt1), np.array([dt1])
     last = flat.ends - 1
     dt = (flat.stamp[last] - flat.stamp[s]) / np.maximum(cnt - 1, 1)
     dt = np.where(dt > 0, dt, 1.0)
+    spans = noise_span(flat, dt)
     h = np.minimum(np.maximum(np.maximum(np.rint(span_s / dt).astype(np.intp), 1),
-                              noise_span(flat, dt)), (cnt - 1) // 2)
+                              spans), (cnt - 1) // 2)
     travel = flat.pos[:, last] - flat.pos[:, s]                       # (3, m)
     travel /= np.maximum(np.sqrt((travel * travel).sum(axis=0)), 1e-12)
     tr = np.repeat(travel, cnt, axis=1)
@@ -325,7 +330,58 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         acc = tri[x + 1] - 2.0 * tri[x + 1 - hh] + tri[x + 1 - 2 * hh]
         acc /= hh**4 * np.repeat(dt[sel] ** 2, n_sel)
         out[samples] = acc
+    # windows that miss samples (rare): each on its own sampling grid
+    steps = np.diff(flat.stamp)
+    missing = steps >= _MISSING_STEP * np.repeat(dt, cnt)[1:]
+    missing[last[:-1]] = False                 # the steps from one window to the next
+    for k in np.unique(flat.pick[1:][missing]).tolist():
+        rows = slice(int(s[k]), int(s[k] + cnt[k]))
+        grid = _sample_grid(flat.stamp[rows], float(dt[k]))
+        if grid is not None:
+            out[rows], dt[k] = _acceleration_on_grid(flat.pos[:, rows], flat.stamp[rows],
+                                                     grid, span_s, int(spans[k]))
     return out, dt
+
+
+#: A step between stamps of at least this many of the window's mean intervals has samples
+#: missing (a lost message, a saturated sample left out of the window).
+_MISSING_STEP = 1.5
+
+
+def _sample_grid(stamp: Array, dt: float) -> Index | None:
+    """Each sample's place on the grid the window was sampled on, (n,), or None when no
+    sample is missing (no step of ``_MISSING_STEP`` mean intervals ``dt``).
+
+    A step is a whole number of the stamps' median period (at least one), so the stamps'
+    jitter does not move a sample off its place.
+    """
+    if stamp.size < 3:
+        return None
+    steps = np.diff(stamp)
+    if not float(steps.max()) >= _MISSING_STEP * dt:
+        return None
+    period = float(np.median(steps))
+    if not period > 0:
+        return None
+    grid = np.zeros(stamp.size, dtype=np.intp)
+    np.cumsum(np.maximum(np.rint(steps / period), 1).astype(np.intp), out=grid[1:])
+    return grid
+
+
+def _acceleration_on_grid(pos: Array, stamp: Array, grid: Index, span_s: float,
+                          noise_h: int) -> tuple[Array, float]:
+    """:func:`acceleration` of one window (3, n) that misses samples: its positions filled in
+    linearly at the missing places of its sampling grid `grid` (n,), the stencil run there,
+    read back at its samples; and the grid's interval, s."""
+    m = int(grid[-1]) + 1
+    dt = (float(stamp[-1]) - float(stamp[0])) / (m - 1)
+    dt = dt if dt > 0 else 1.0
+    places = np.arange(m)
+    filled = np.stack([np.interp(places, grid, pos[k]) for k in range(3)])
+    h = min(max(round(span_s / dt), 1, noise_h), (m - 1) // 2)
+    travel = pos[:, -1] - pos[:, 0]
+    travel = travel / max(math.sqrt(float(travel @ travel)), 1e-12)
+    return _acceleration_one(filled, h, travel, dt)[grid], dt
 
 
 #: White pose noise may add at most this to the acceleration (one σ), m/s²: a fifth of
