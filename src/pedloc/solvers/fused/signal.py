@@ -42,7 +42,10 @@ ripple far better than a box. The hand is still before the pull's start, so the
 positions are extended back by the first one; near the window's end the stencil would
 leave it and the last samples take the nearest value from inside. Time enters through the
 window's mean sample interval ``dt`` alone: the poses of a recording are sampled on the
-controller's clock, while the stamps carry the transport's jitter. Accelerations below
+controller's clock, while the stamps carry the transport's jitter. A window that misses
+samples (a step of 1.5 mean intervals or more: a lost message, a saturated sample left
+out) runs the stencil on its sampling grid, its positions filled in linearly at the
+missing places, so that a gap is no jolt of the hand. Accelerations below
 ``accel_resolution_m_s2`` are faded out smoothly (the pose stream's noise).
 
 Per-sample force variance
