@@ -252,3 +252,16 @@ def test_acceleration_reads_a_missing_sample_as_the_gap_it_is() -> None:
     np.testing.assert_allclose(both[0], full, atol=1e-9)
     _, dt = _acceleration(_flat([pos[:, keep]], [t[keep]]), 0.02)
     assert dt[0] == pytest.approx(0.002)
+
+
+def test_acceleration_takes_jittered_stamps_for_no_gap() -> None:
+    """Stamps late or early by up to 0.35 of a period (steps of 0.3 to 1.7 periods) miss no
+    sample: the acceleration is the evenly stamped recording's."""
+    t, pos, _ = _ramp()
+    jittered = t.copy()
+    jittered[1:-1] += np.random.default_rng(3).uniform(-0.35, 0.35, t.size - 2) * 0.002
+    assert np.diff(jittered).max() > 1.6 * 0.002
+    np.testing.assert_array_equal(acceleration([pos], [jittered])[0],
+                                  acceleration([pos], [t])[0])
+    np.testing.assert_array_equal(acceleration([pos, pos], [jittered, t])[0],
+                                  acceleration([pos, pos], [t, t])[0])

@@ -43,9 +43,10 @@ positions are extended back by the first one; near the window's end the stencil 
 leave it and the last samples take the nearest value from inside. Time enters through the
 window's mean sample interval ``dt`` alone: the poses of a recording are sampled on the
 controller's clock, while the stamps carry the transport's jitter. A window that misses
-samples (a step of 1.5 mean intervals or more: a lost message, a saturated sample left
-out) runs the stencil on its sampling grid, its positions filled in linearly at the
-missing places, so that a gap is no jolt of the hand. Accelerations below
+samples (a step of 1.75 periods or more: a lost message, a saturated sample left out;
+the stamps' jitter stays well below that) runs the stencil on its sampling grid, its
+positions filled in linearly at the missing places, so that a gap is no jolt of the
+hand. Accelerations below
 ``accel_resolution_m_s2`` are faded out smoothly (the pose stream's noise).
 
 Per-sample force variance
@@ -335,7 +336,8 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         out[samples] = acc
     # windows that miss samples (rare): each on its own sampling grid
     steps = np.diff(flat.stamp)
-    missing = steps >= _MISSING_STEP * np.repeat(dt, cnt)[1:]
+    # a cheap test against the mean interval first; _sample_grid decides on the median
+    missing = steps >= _PRE_STEP * np.repeat(dt, cnt)[1:]
     missing[last[:-1]] = False                 # the steps from one window to the next
     for k in np.unique(flat.pick[1:][missing]).tolist():
         rows = slice(int(s[k]), int(s[k] + cnt[k]))
@@ -346,28 +348,36 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
     return out, dt
 
 
-#: A step between stamps of at least this many of the window's mean intervals has samples
-#: missing (a lost message, a saturated sample left out of the window).
-_MISSING_STEP = 1.5
+#: A step between stamps of at least this many periods has samples missing (a lost
+#: message, a saturated sample left out of the window); a shorter one is the stamps'
+#: jitter (a stamp late by half a period and the next one on time is a step of 1.5).
+_MISSING_STEP = 1.75
+#: Below this many mean intervals no step can be one of ``_MISSING_STEP`` periods (the mean
+#: exceeds the median period only by what is missing).
+_PRE_STEP = 1.25
 
 
 def _sample_grid(stamp: Array, dt: float) -> Index | None:
     """Each sample's place on the grid the window was sampled on, (n,), or None when no
-    sample is missing (no step of ``_MISSING_STEP`` mean intervals ``dt``).
+    sample is missing (no step of ``_MISSING_STEP`` periods).
 
-    A step is a whole number of the stamps' median period (at least one), so the stamps'
-    jitter does not move a sample off its place.
+    A step of ``_MISSING_STEP`` median periods or more is the nearest whole number of them;
+    every other step is one, so the stamps' jitter does not move a sample off its place.
     """
     if stamp.size < 3:
         return None
     steps = np.diff(stamp)
-    if not float(steps.max()) >= _MISSING_STEP * dt:
+    if not float(steps.max()) >= _PRE_STEP * dt:
         return None
     period = float(np.median(steps))
     if not period > 0:
         return None
+    ratio = steps / period
+    gaps = ratio >= _MISSING_STEP
+    if not gaps.any():
+        return None
     grid = np.zeros(stamp.size, dtype=np.intp)
-    np.cumsum(np.maximum(np.rint(steps / period), 1).astype(np.intp), out=grid[1:])
+    np.cumsum(np.where(gaps, np.rint(ratio), 1.0).astype(np.intp), out=grid[1:])
     return grid
 
 
