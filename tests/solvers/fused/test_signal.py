@@ -235,3 +235,33 @@ def test_acceleration_does_not_amplify_white_pose_noise(sigma: float) -> None:
     both = acceleration([pos, noisy], [t, t])
     np.testing.assert_allclose(both[0], clean_acc, atol=1e-9)
     np.testing.assert_allclose(both[1], acc, atol=1e-9)
+
+
+def test_acceleration_reads_a_missing_sample_as_the_gap_it_is() -> None:
+    """A sample missing from the pull (a lost message, a saturated sample left out) is a
+    gap of two periods in the stamps, not a jump of the hand: the acceleration at the
+    other samples is the full recording's, alone and in a batch (it read a 0.2 m/s² jolt
+    there, which took the weight of some twenty samples about the gap)."""
+    t, pos, _ = _ramp()
+    keep = np.delete(np.arange(t.size), 250)          # in the cruise: the pull's speed
+    full = acceleration([pos], [t])[0]
+    np.testing.assert_allclose(acceleration([pos[:, keep]], [t[keep]])[0], full[keep],
+                               atol=1e-9)
+    both = acceleration([pos, pos[:, keep], pos[:, :300]], [t, t[keep], t[:300]])
+    np.testing.assert_allclose(both[1], full[keep], atol=1e-9)
+    np.testing.assert_allclose(both[0], full, atol=1e-9)
+    _, dt = _acceleration(_flat([pos[:, keep]], [t[keep]]), 0.02)
+    assert dt[0] == pytest.approx(0.002)
+
+
+def test_acceleration_takes_jittered_stamps_for_no_gap() -> None:
+    """Stamps late or early by up to 0.35 of a period (steps of 0.3 to 1.7 periods) miss no
+    sample: the acceleration is the evenly stamped recording's."""
+    t, pos, _ = _ramp()
+    jittered = t.copy()
+    jittered[1:-1] += np.random.default_rng(3).uniform(-0.35, 0.35, t.size - 2) * 0.002
+    assert np.diff(jittered).max() > 1.6 * 0.002
+    np.testing.assert_array_equal(acceleration([pos], [jittered])[0],
+                                  acceleration([pos], [t])[0])
+    np.testing.assert_array_equal(acceleration([pos, pos], [jittered, t])[0],
+                                  acceleration([pos, pos], [t, t])[0])

@@ -42,7 +42,11 @@ ripple far better than a box. The hand is still before the pull's start, so the
 positions are extended back by the first one; near the window's end the stencil would
 leave it and the last samples take the nearest value from inside. Time enters through the
 window's mean sample interval ``dt`` alone: the poses of a recording are sampled on the
-controller's clock, while the stamps carry the transport's jitter. Accelerations below
+controller's clock, while the stamps carry the transport's jitter. A window that misses
+samples (a step of 1.75 periods or more: a lost message, a saturated sample left out;
+the stamps' jitter stays well below that) runs the stencil on its sampling grid, its
+positions filled in linearly at the missing places, so that a gap is no jolt of the
+hand. Accelerations below
 ``accel_resolution_m_s2`` are faded out smoothly (the pose stream's noise).
 
 Per-sample force variance
@@ -279,16 +283,21 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         n = int(cnt[0])
         dt1 = (float(flat.stamp[-1]) - float(flat.stamp[0])) / max(n - 1, 1)
         dt1 = dt1 if dt1 > 0 else 1.0
-        h1 = min(max(round(span_s / dt1), 1, int(noise_span(flat, np.array([dt1]))[0])),
-                 (n - 1) // 2)
+        span1 = int(noise_span(flat, np.array([dt1]))[0])
+        grid = _sample_grid(flat.stamp, dt1)
+        if grid is not None:
+            acc1, dt1 = _acceleration_on_grid(flat.pos, flat.stamp, grid, span_s, span1)
+            return acc1, np.array([dt1])
+        h1 = min(max(round(span_s / dt1), 1, span1), (n - 1) // 2)
         tr1 = flat.pos[:, -1] - flat.pos[:, 0]
         tr1 /= max(math.sqrt(float(tr1 @ tr1)), 1e-12)
         return _acceleration_one(flat.pos, h1, tr1, dt1), np.array([dt1])
     last = flat.ends - 1
     dt = (flat.stamp[last] - flat.stamp[s]) / np.maximum(cnt - 1, 1)
     dt = np.where(dt > 0, dt, 1.0)
+    spans = noise_span(flat, dt)
     h = np.minimum(np.maximum(np.maximum(np.rint(span_s / dt).astype(np.intp), 1),
-                              noise_span(flat, dt)), (cnt - 1) // 2)
+                              spans), (cnt - 1) // 2)
     travel = flat.pos[:, last] - flat.pos[:, s]                       # (3, m)
     travel /= np.maximum(np.sqrt((travel * travel).sum(axis=0)), 1e-12)
     tr = np.repeat(travel, cnt, axis=1)
@@ -325,7 +334,67 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         acc = tri[x + 1] - 2.0 * tri[x + 1 - hh] + tri[x + 1 - 2 * hh]
         acc /= hh**4 * np.repeat(dt[sel] ** 2, n_sel)
         out[samples] = acc
+    # windows that miss samples (rare): each on its own sampling grid
+    steps = np.diff(flat.stamp)
+    # a cheap test against the mean interval first; _sample_grid decides on the median
+    missing = steps >= _PRE_STEP * np.repeat(dt, cnt)[1:]
+    missing[last[:-1]] = False                 # the steps from one window to the next
+    for k in np.unique(flat.pick[1:][missing]).tolist():
+        rows = slice(int(s[k]), int(s[k] + cnt[k]))
+        grid = _sample_grid(flat.stamp[rows], float(dt[k]))
+        if grid is not None:
+            out[rows], dt[k] = _acceleration_on_grid(flat.pos[:, rows], flat.stamp[rows],
+                                                     grid, span_s, int(spans[k]))
     return out, dt
+
+
+#: A step between stamps of at least this many periods has samples missing (a lost
+#: message, a saturated sample left out of the window); a shorter one is the stamps'
+#: jitter (a stamp late by half a period and the next one on time is a step of 1.5).
+_MISSING_STEP = 1.75
+#: Below this many mean intervals no step can be one of ``_MISSING_STEP`` periods (the mean
+#: exceeds the median period only by what is missing).
+_PRE_STEP = 1.25
+
+
+def _sample_grid(stamp: Array, dt: float) -> Index | None:
+    """Each sample's place on the grid the window was sampled on, (n,), or None when no
+    sample is missing (no step of ``_MISSING_STEP`` periods).
+
+    A step of ``_MISSING_STEP`` median periods or more is the nearest whole number of them;
+    every other step is one, so the stamps' jitter does not move a sample off its place.
+    """
+    if stamp.size < 3:
+        return None
+    steps = np.diff(stamp)
+    if not float(steps.max()) >= _PRE_STEP * dt:
+        return None
+    period = float(np.median(steps))
+    if not period > 0:
+        return None
+    ratio = steps / period
+    gaps = ratio >= _MISSING_STEP
+    if not gaps.any():
+        return None
+    grid = np.zeros(stamp.size, dtype=np.intp)
+    np.cumsum(np.where(gaps, np.rint(ratio), 1.0).astype(np.intp), out=grid[1:])
+    return grid
+
+
+def _acceleration_on_grid(pos: Array, stamp: Array, grid: Index, span_s: float,
+                          noise_h: int) -> tuple[Array, float]:
+    """:func:`acceleration` of one window (3, n) that misses samples: its positions filled in
+    linearly at the missing places of its sampling grid `grid` (n,), the stencil run there,
+    read back at its samples; and the grid's interval, s."""
+    m = int(grid[-1]) + 1
+    dt = (float(stamp[-1]) - float(stamp[0])) / (m - 1)
+    dt = dt if dt > 0 else 1.0
+    places = np.arange(m)
+    filled = np.stack([np.interp(places, grid, pos[k]) for k in range(3)])
+    h = min(max(round(span_s / dt), 1, noise_h), (m - 1) // 2)
+    travel = pos[:, -1] - pos[:, 0]
+    travel = travel / max(math.sqrt(float(travel @ travel)), 1e-12)
+    return _acceleration_one(filled, h, travel, dt)[grid], dt
 
 
 #: White pose noise may add at most this to the acceleration (one σ), m/s²: a fifth of
