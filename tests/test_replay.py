@@ -57,6 +57,7 @@ def test_text_timeline_names_each_event(sim: pedloc.Dataset,
     for text in ("still hand", "pull starts", "estimate", "STOP (sure enough)", "r95"):
         assert text in out
     assert "threshold reached" not in out
+    assert all(line == line.rstrip() for line in out.splitlines())  # "still hand" was padded
 
 
 def test_realtime_paces_pushes_to_the_stamps(sim: pedloc.Dataset) -> None:

@@ -151,7 +151,7 @@ def _line(event: StreamEvent) -> str:
             text += f"  quality {est.quality:.2f}"
     if event.kind == "error":
         text += f"  {event.message}"
-    return text
+    return text.rstrip()  # a line with no force or estimate ends at its words
 
 
 def _messages(pick: Pick, events: list[StreamEvent], config: Config, base_ns: int,
