@@ -265,3 +265,18 @@ def test_acceleration_takes_jittered_stamps_for_no_gap() -> None:
                                   acceleration([pos], [t])[0])
     np.testing.assert_array_equal(acceleration([pos, pos], [jittered, t])[0],
                                   acceleration([pos, pos], [t, t])[0])
+
+
+def test_acceleration_of_a_window_whose_stamps_jump_on_stays_within_memory() -> None:
+    """A stamp stepped on by far more than the window's length (a clock set forward) is no
+    gap of lost samples to fill in: the window keeps its mean interval (filled in, the grid
+    had a place per period of the jump, 5e14 for this one, more than any memory holds)."""
+    t, pos, _ = _ramp()
+    jumped = t.copy()
+    jumped[250:] += 1e12
+    alone = acceleration([pos], [jumped])[0]
+    both = acceleration([pos, pos], [t, jumped])
+    assert alone.shape == (t.size,)
+    assert np.isfinite(alone).all()
+    np.testing.assert_allclose(both[1], alone, atol=1e-9)
+    np.testing.assert_allclose(both[0], acceleration([pos], [t])[0], atol=1e-9)

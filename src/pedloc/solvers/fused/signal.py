@@ -355,6 +355,10 @@ _MISSING_STEP = 1.75
 #: Below this many mean intervals no step can be one of ``_MISSING_STEP`` periods (the mean
 #: exceeds the median period only by what is missing).
 _PRE_STEP = 1.25
+#: A window whose grid would have this many places per sample or more misses more than it
+#: holds: a stamp stepped on by seconds or days (a clock set forward), not lost messages;
+#: it keeps the mean interval, as the grid (filled in, in memory) would be that long.
+_MAX_GRID = 2.0
 
 
 def _sample_grid(stamp: Array, dt: float) -> Index | None:
@@ -376,8 +380,11 @@ def _sample_grid(stamp: Array, dt: float) -> Index | None:
     gaps = ratio >= _MISSING_STEP
     if not gaps.any():
         return None
+    places = np.where(gaps, np.rint(ratio), 1.0)
+    if not float(places.sum()) < _MAX_GRID * stamp.size:
+        return None   # not samples lost but the stamps' clock stepped on: the mean interval
     grid = np.zeros(stamp.size, dtype=np.intp)
-    np.cumsum(np.where(gaps, np.rint(ratio), 1.0).astype(np.intp), out=grid[1:])
+    np.cumsum(places.astype(np.intp), out=grid[1:])
     return grid
 
 
