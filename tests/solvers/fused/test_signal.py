@@ -280,3 +280,17 @@ def test_acceleration_of_a_window_whose_stamps_jump_on_stays_within_memory() -> 
     assert np.isfinite(alone).all()
     np.testing.assert_allclose(both[1], alone, atol=1e-9)
     np.testing.assert_allclose(both[0], acceleration([pos], [t])[0], atol=1e-9)
+
+
+@pytest.mark.parametrize("late", [0.8, -0.8])
+def test_acceleration_takes_one_stamp_late_or_early_for_no_gap(late: float) -> None:
+    """A stamp late by 0.8 of a period, its neighbours on time (a driver stamping on
+    receipt, held up once), makes a step of 1.8 periods and one of 0.2: no sample is
+    missing, and the acceleration is the evenly stamped recording's (read as a gap, the
+    grid put every later sample a place off and the hand jolted there)."""
+    t, pos, _ = _ramp()
+    shifted = t.copy()
+    shifted[250] += late * 0.002
+    np.testing.assert_array_equal(acceleration([pos], [shifted])[0], acceleration([pos], [t])[0])
+    np.testing.assert_array_equal(acceleration([pos, pos], [t, shifted])[1],
+                                  acceleration([pos, pos], [t, t])[1])

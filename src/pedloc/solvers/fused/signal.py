@@ -352,6 +352,10 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
 #: message, a saturated sample left out of the window); a shorter one is the stamps'
 #: jitter (a stamp late by half a period and the next one on time is a step of 1.5).
 _MISSING_STEP = 1.75
+#: Two consecutive steps spanning fewer periods than this miss no sample between them,
+#: however long the first or the second (a stamp late or early by up to 0.5 of a period
+#: and its neighbours on time span 2; with a sample missing, 3).
+_LATE_PAIR = 2.5
 #: Below this many mean intervals no step can be one of ``_MISSING_STEP`` periods (the mean
 #: exceeds the median period only by what is missing).
 _PRE_STEP = 1.25
@@ -365,7 +369,8 @@ def _sample_grid(stamp: Array, dt: float) -> Index | None:
     """Each sample's place on the grid the window was sampled on, (n,), or None when no
     sample is missing (no step of ``_MISSING_STEP`` periods).
 
-    A step of ``_MISSING_STEP`` median periods or more is the nearest whole number of them;
+    A step of ``_MISSING_STEP`` median periods or more is the nearest whole number of them,
+    unless it and a step beside it span fewer than ``_LATE_PAIR`` (a stamp late or early);
     every other step is one, so the stamps' jitter does not move a sample off its place.
     """
     if stamp.size < 3:
@@ -378,6 +383,11 @@ def _sample_grid(stamp: Array, dt: float) -> Index | None:
         return None
     ratio = steps / period
     gaps = ratio >= _MISSING_STEP
+    # a long step beside a short one is one stamp late (or early), no sample missing: the
+    # two span two periods, not the three a missing sample leaves
+    pair = ratio[:-1] + ratio[1:]
+    gaps[:-1] &= ~(pair < _LATE_PAIR)
+    gaps[1:] &= ~(pair < _LATE_PAIR)
     if not gaps.any():
         return None
     places = np.where(gaps, np.rint(ratio), 1.0)
