@@ -1073,3 +1073,33 @@ def test_a_picks_own_rest_length_or_stiffness_in_trials_csv_is_its_own(
     assert own_l.rest_length_se == pytest.approx(CalibrationOptions().rest_length_sigma_m)
     own_k = calibrate_with({"stiffness": "series_stiffness_n_m"})
     assert own_k.stiffness == pytest.approx(read_config(toml).model.stiffness)
+
+
+def test_a_calibration_far_beyond_its_priors_is_said(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """One held and three failed grasps of the reference physics (seed 11): the joint fit
+    runs along l and the fruit's centre together, 10 cm off with a 5 mm prior, while the
+    standard errors it reports stay at the priors'; the command says so."""
+    root = tmp_path / "few"
+    simulate_dataset(root, n_success=1, n_failed=3, seed=11, progress=False)
+    out = tmp_path / "few.toml"
+    assert main(["calibrate", str(root), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "pedloc: warning: calibrate: " in err
+    assert re.search(r"fruit_in_sensor z moved -\d+ mm \(\d+x its prior's 5 mm\)", err)
+    assert "on 4 probed pick(s) (3 failed, 1 success)" in err
+    assert out.exists()  # said, not refused: a config can be that wrong
+
+
+def test_a_calibration_within_its_priors_says_nothing(
+        calibrated: tuple[Calibration, ProbedPicks], known_errors: Path) -> None:
+    from pedloc.calibrate.write import implausible_moves
+
+    cal, _ = calibrated
+    config = read_config(known_errors / "dataset.toml")
+    assert implausible_moves(config, cal, CalibrationOptions()) == []
+    far = dataclasses.replace(cal, rest_length=config.model.rest_length + 0.05,
+                              stiffness=config.model.stiffness * 5.0)
+    said = implausible_moves(config, far, CalibrationOptions())
+    assert said == ["rest_length moved +50 mm (5x its prior's 10 mm)",
+                    "stiffness moved by a factor 5 (4x its prior's 0.4 in logs)"]

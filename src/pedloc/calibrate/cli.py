@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import warnings
+from collections import Counter
 from pathlib import Path
 
 from ..cli_args import add_topic_args, config_with_topics, positive_float
@@ -11,7 +13,13 @@ from ..config import read_config
 from ..io import read_dataset
 from .fit import CalibrationOptions
 from .run import calibrate_dataset, probed_picks, starting_config
-from .write import calibrated_toml, check_calibrated_target, moved_table, write_calibrated
+from .write import (
+    calibrated_toml,
+    check_calibrated_target,
+    implausible_moves,
+    moved_table,
+    write_calibrated,
+)
 
 __all__ = ["add_arguments", "run"]
 
@@ -54,6 +62,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"calibrated on {len(cal.picks)} probed pick(s) in {cal.elapsed_s:.2f} s "
           f"({cal.iterations} Gauss-Newton steps, {cal.batch_fits} batch fits)")
     print(moved_table(dataset.config, cal))
+    far = implausible_moves(dataset.config, cal, options)
+    if far:
+        outcomes = Counter(t.outcome for t in probed.trials)
+        counts = ", ".join(f"{n} {o}" for o, n in sorted(outcomes.items()))
+        warnings.warn(f"calibrate: {'; '.join(far)}: far beyond what the priors allow for, "
+                      f"on {len(cal.picks)} probed pick(s) ({counts}); too few picks, or "
+                      "picks that disagree with the model, can do this: check before using "
+                      f"{out}, or calibrate on more probed picks", stacklevel=1)
     low = cal.down_weighted()
     if low:
         print("down-weighted by the robust loss (weight, 0 = left out; the probe's distance "

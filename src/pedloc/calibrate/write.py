@@ -28,10 +28,10 @@ from ..api import calibrated_options
 from ..config import Config, RosConfig
 from ..errors import ConfigError, describe_os_error
 from ..solvers.fused.options import FusedOptions
-from .fit import Calibration
+from .fit import Calibration, CalibrationOptions
 from .result import prior_of
 
-__all__ = ["MARKER", "calibrated_toml", "moved_table", "write_calibrated"]
+__all__ = ["MARKER", "calibrated_toml", "implausible_moves", "moved_table", "write_calibrated"]
 
 #: The first line of every file ``pedloc calibrate`` writes.
 MARKER = "# written by pedloc calibrate"
@@ -204,6 +204,44 @@ def moved_table(config: Config, cal: Calibration) -> str:
     out.append("(* moved by more than 3 se; C[T,F] in N m per N, shown as cm: the torque "
                "line's shift per unit force; the rest of C is kept)")
     return "\n".join(out)
+
+
+#: A calibrated value this many of its prior's σ from the config's is beyond what the
+#: prior was set from (PHYSICS.md's errors of a hand measurement, an orchard's spread):
+#: it is said, not refused, since a config can be that wrong.
+IMPLAUSIBLE_PRIOR_SIGMAS = 4.0
+
+
+def implausible_moves(config: Config, cal: Calibration, options: CalibrationOptions
+                      ) -> list[str]:
+    """The calibrated values that moved more than :data:`IMPLAUSIBLE_PRIOR_SIGMAS` of their
+    prior's σ from `config`'s, each as a few words (empty when none did). The reported
+    standard errors are at most the prior's σ, so such a move is not what the picks'
+    scatter says: on a few picks that disagree with the model (a handful of failed
+    grasps) the joint fit can run along l and the fruit's centre together."""
+    out = []
+    fruit = (np.asarray(cal.fruit_in_sensor) - np.asarray(config.model.fruit_in_sensor))
+    for axis, move in zip("xyz", fruit, strict=True):
+        if abs(move) > IMPLAUSIBLE_PRIOR_SIGMAS * options.fruit_sigma_m:
+            out.append(f"fruit_in_sensor {axis} moved {move * 1e3:+.3g} mm "
+                       f"({abs(move) / options.fruit_sigma_m:.0f}x its prior's "
+                       f"{options.fruit_sigma_m * 1e3:g} mm)")
+    move = cal.rest_length - config.model.rest_length
+    if abs(move) > IMPLAUSIBLE_PRIOR_SIGMAS * options.rest_length_sigma_m:
+        out.append(f"rest_length moved {move * 1e3:+.3g} mm ({abs(move) / options.rest_length_sigma_m:.0f}x "
+                   f"its prior's {options.rest_length_sigma_m * 1e3:g} mm)")
+    log_move = math.log(cal.stiffness / config.model.stiffness)
+    if abs(log_move) > IMPLAUSIBLE_PRIOR_SIGMAS * options.stiffness_log_sigma:
+        out.append(f"stiffness moved by a factor {math.exp(log_move):.3g} "
+                   f"({abs(log_move) / options.stiffness_log_sigma:.0f}x its prior's "
+                   f"{options.stiffness_log_sigma:g} in logs)")
+    block = (cal.wrench_correction - config.calibration.correction_matrix)[3:, :3]
+    worst = float(np.max(np.abs(block)))
+    if worst > IMPLAUSIBLE_PRIOR_SIGMAS * options.correction_sigma:
+        out.append(f"the force-to-torque correction moved {worst * 100:.3g} cm "
+                   f"({worst / options.correction_sigma:.0f}x its prior's "
+                   f"{options.correction_sigma * 100:g} cm)")
+    return out
 
 
 def _fmt(x: float) -> str:
