@@ -284,14 +284,9 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         dt1 = (float(flat.stamp[-1]) - float(flat.stamp[0])) / max(n - 1, 1)
         dt1 = dt1 if dt1 > 0 else 1.0
         span1 = int(noise_span(flat, np.array([dt1]))[0])
-        grid = _sample_grid(flat.stamp, dt1)
-        if grid is not None:
-            acc1, dt1 = _acceleration_on_grid(flat.pos, flat.stamp, grid, span_s, span1)
-            return acc1, np.array([dt1])
-        h1 = min(max(round(span_s / dt1), 1, span1), (n - 1) // 2)
-        tr1 = flat.pos[:, -1] - flat.pos[:, 0]
-        tr1 /= max(math.sqrt(float(tr1 @ tr1)), 1e-12)
-        return _acceleration_one(flat.pos, h1, tr1, dt1), np.array([dt1])
+        acc1, dt1 = _window_acceleration(flat.pos, flat.stamp, span_s, span1,
+                                         _sample_grid(flat.stamp, dt1))
+        return acc1, np.array([dt1])
     last = flat.ends - 1
     dt = (flat.stamp[last] - flat.stamp[s]) / np.maximum(cnt - 1, 1)
     dt = np.where(dt > 0, dt, 1.0)
@@ -343,8 +338,8 @@ def acceleration(flat: Flat, span_s: float) -> tuple[Array, Array]:
         rows = slice(int(s[k]), int(s[k] + cnt[k]))
         grid = _sample_grid(flat.stamp[rows], float(dt[k]))
         if grid is not None:
-            out[rows], dt[k] = _acceleration_on_grid(flat.pos[:, rows], flat.stamp[rows],
-                                                     grid, span_s, int(spans[k]))
+            out[rows], dt[k] = _window_acceleration(flat.pos[:, rows], flat.stamp[rows],
+                                                    span_s, int(spans[k]), grid)
     return out, dt
 
 
@@ -398,20 +393,22 @@ def _sample_grid(stamp: Array, dt: float) -> Index | None:
     return grid
 
 
-def _acceleration_on_grid(pos: Array, stamp: Array, grid: Index, span_s: float,
-                          noise_h: int) -> tuple[Array, float]:
-    """:func:`acceleration` of one window (3, n) that misses samples: its positions filled in
-    linearly at the missing places of its sampling grid `grid` (n,), the stencil run there,
-    read back at its samples; and the grid's interval, s."""
-    m = int(grid[-1]) + 1
-    dt = (float(stamp[-1]) - float(stamp[0])) / (m - 1)
+def _window_acceleration(pos: Array, stamp: Array, span_s: float, noise_h: int,
+                         grid: Index | None) -> tuple[Array, float]:
+    """:func:`acceleration` of one window (3, n), and its interval, s. With the sampling
+    grid `grid` (n,) of a window that misses samples (:func:`_sample_grid`), its positions
+    are filled in linearly at the missing places, the stencil run there and read back at
+    its samples; with None, the samples are the grid."""
+    m = pos.shape[1] if grid is None else int(grid[-1]) + 1
+    dt = (float(stamp[-1]) - float(stamp[0])) / max(m - 1, 1)
     dt = dt if dt > 0 else 1.0
-    places = np.arange(m)
-    filled = np.stack([np.interp(places, grid, pos[k]) for k in range(3)])
+    filled = pos if grid is None else np.stack(
+        [np.interp(np.arange(m), grid, pos[k]) for k in range(3)])
     h = min(max(round(span_s / dt), 1, noise_h), (m - 1) // 2)
     travel = pos[:, -1] - pos[:, 0]
     travel = travel / max(math.sqrt(float(travel @ travel)), 1e-12)
-    return _acceleration_one(filled, h, travel, dt)[grid], dt
+    acc = _acceleration_one(filled, h, travel, dt)
+    return (acc if grid is None else acc[grid]), dt
 
 
 #: White pose noise may add at most this to the acceleration (one σ), m/s²: a fifth of
