@@ -605,20 +605,22 @@ def _finish(
             status="unreadable",
         )
     notes = (*notes, *_unstamped_note(wrench.topic, w_ns), *_unstamped_note(pose.topic, p_ns))
-    w = wrench.array(6)[w_ns != 0]
-    w_message = np.asarray(wrench.message, dtype=np.intp)[w_ns != 0]
-    w_ns = w_ns[w_ns != 0]
-    _check_clock(path, wrench.topic, w_ns, w_message, wrench.receives()[wrench.stamps() != 0])
+    stamped = w_ns != 0
+    w = wrench.array(6)[stamped]
+    w_message = np.asarray(wrench.message, dtype=np.intp)[stamped]
+    w_ns = w_ns[stamped]
+    _check_clock(path, wrench.topic, w_ns, w_message, wrench.receives()[stamped])
     if (i := _first_bad_row(w)) is not None:
         raise DataError(
             f"{path}: topic {wrench.topic}: message {w_message[i]}: wrench is not finite",
             status="unreadable",
         )
     width = 6 if source == "joints" else 7
-    values = pose.array(width)[p_ns != 0]
-    message = np.asarray(pose.message, dtype=np.intp)[p_ns != 0]
-    p_ns = p_ns[p_ns != 0]
-    _check_clock(path, pose.topic, p_ns, message, pose.receives()[pose.stamps() != 0])
+    stamped = p_ns != 0
+    values = pose.array(width)[stamped]
+    message = np.asarray(pose.message, dtype=np.intp)[stamped]
+    p_ns = p_ns[stamped]
+    _check_clock(path, pose.topic, p_ns, message, pose.receives()[stamped])
     if (i := _first_bad_row(values[:, :3] if source != "joints" else values)) is not None:
         what = "joint position" if source == "joints" else "position"
         raise DataError(
