@@ -160,6 +160,18 @@ class CalibrationPrior:
     stiffness_rel_sigma: float | None = None
     fruit_offset_sigma_m: float | None = None
 
+    @classmethod
+    def of(cls, config: Config) -> CalibrationPrior:
+        """`config`'s own values, the ones a calibration from it starts from (the inverse
+        of :meth:`Config.uncalibrated`)."""
+        c = config.calibration
+        return cls(stiffness=config.model.stiffness, rest_length=config.model.rest_length,
+                   fruit_in_sensor=config.model.fruit_in_sensor,
+                   wrench_correction=c.wrench_correction,
+                   rest_length_sigma_m=c.rest_length_sigma_m,
+                   stiffness_rel_sigma=c.stiffness_rel_sigma,
+                   fruit_offset_sigma_m=c.fruit_offset_sigma_m)
+
 
 @dataclass(frozen=True)
 class CalibrationConfig:
@@ -261,7 +273,8 @@ class Config:
 
     def uncalibrated(self) -> Config:
         """The configuration a calibration started from: ``[model]``'s nominal values and
-        ``[calibration]`` as they were before it (``[calibration.prior]``). A config
+        ``[calibration]`` as they were before it (``[calibration.prior]``; the inverse of
+        :meth:`CalibrationPrior.of`). A config
         without a recorded prior (never calibrated, or calibrated by hand) is returned as
         it is."""
         prior = self.calibration.prior

@@ -12,7 +12,7 @@ import numpy as np
 from .._typing import Array
 from ..config import CalibrationPrior, Config
 
-__all__ = ["Calibration", "CalibrationOptions", "prior_of"]
+__all__ = ["Calibration", "CalibrationOptions"]
 
 
 @dataclass(frozen=True)
@@ -165,17 +165,5 @@ class Calibration:
                       rest_length_sigma_m=float(self.rest_length_sigma_m),
                       stiffness_rel_sigma=float(self.stiffness_rel_sigma),
                       fruit_offset_sigma_m=float(self.fruit_offset_sigma_m),
-                      prior=prior_of(config))
+                      prior=CalibrationPrior.of(config))
         return replace(config, model=model, calibration=cal)
-
-
-def prior_of(config: Config) -> CalibrationPrior:
-    """`config`'s values a calibration from it starts from: its ``[calibration.prior]``."""
-    c = config.calibration
-    return CalibrationPrior(stiffness=config.model.stiffness,
-                            rest_length=config.model.rest_length,
-                            fruit_in_sensor=config.model.fruit_in_sensor,
-                            wrench_correction=c.wrench_correction,
-                            rest_length_sigma_m=c.rest_length_sigma_m,
-                            stiffness_rel_sigma=c.stiffness_rel_sigma,
-                            fruit_offset_sigma_m=c.fruit_offset_sigma_m)

@@ -25,11 +25,10 @@ import numpy as np
 
 from .. import __version__
 from ..api import calibrated_options
-from ..config import Config, RosConfig
+from ..config import CalibrationPrior, Config, RosConfig
 from ..errors import ConfigError, describe_os_error
 from ..solvers.fused.options import FusedOptions
 from .fit import Calibration, CalibrationOptions
-from .result import prior_of
 
 __all__ = ["MARKER", "calibrated_toml", "implausible_moves", "moved_table", "write_calibrated"]
 
@@ -150,7 +149,7 @@ def calibrated_toml(config: Config, cal: Calibration, *, source: str) -> str:
 def _prior_table(config: Config) -> list[str]:
     """``[calibration.prior]``: what the calibration started from, `config`'s own values,
     so that calibrating again from the file written starts there too."""
-    prior = prior_of(config)
+    prior = CalibrationPrior.of(config)
     lines = ["[calibration.prior]",
              "# the values this calibration started from (its priors' centres): calibrating",
              "# again from this file starts from them, so it replaces this calibration",
